@@ -1,0 +1,257 @@
+"""Simulation of the coupled model with diffrax: outputs on a user time grid, failures surfaced.
+
+Defaults (solver, tolerances) come from the convergence study in ``benchmarks/convergence.py``,
+recorded in ``docs/model.md`` ("Solver and convergence").
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from ._inputs import Inputs, check_inputs
+from ._model import N_STATE, STATE_NAMES, STATE_SCALE, ModelArgs, SGCMGModel, derived_outputs, make_args, vector_field
+from ._params import SGCMGParams, check_params, params_ok
+
+DEFAULT_RTOL = 1e-8
+DEFAULT_ATOL = 1e-8  # on the scaled state (see STATE_SCALE): 1e-14 rad on the rocking angles
+DEFAULT_MAX_STEPS = 500_000
+
+
+class SimulationError(RuntimeError):
+    """The solver did not reach the end time (max_steps, step size collapse, non-finite state)."""
+
+
+class Trajectory(eqx.Module):
+    """A solved trajectory on the requested time grid.
+
+    ys[:, i] is state ``STATE_NAMES[i]`` in SI units.  ``result`` is diffrax's status (inspect it with
+    ``traj.ok`` or ``traj.message`` when ``throw=False``); ``num_steps`` counts accepted steps.
+    """
+
+    ts: Float[Array, "... n"]
+    ys: Float[Array, "... n 9"]
+    result: diffrax.RESULTS
+    num_steps: Int[Array, "..."]
+    num_rejected_steps: Int[Array, "..."]
+    finite: Array
+
+    @property
+    def phi(self):
+        return self.ys[..., 0]
+
+    @property
+    def psi(self):
+        return self.ys[..., 1]
+
+    @property
+    def theta(self):
+        return self.ys[..., 4]
+
+    @property
+    def omega(self):
+        return self.ys[..., 5]
+
+    @property
+    def xi(self):
+        return self.ys[..., 6]
+
+    @property
+    def ok(self) -> Array:
+        """True where the solve succeeded and every saved state is finite."""
+        return (self.result == diffrax.RESULTS.successful) & self.finite
+
+    def state(self, name: str):
+        return self.ys[..., STATE_NAMES.index(name)]
+
+
+def initial_state(
+    gimbal_rate=0.0, theta=0.0, xi=0.0, phi=0.0, psi=0.0, dphi=0.0, dpsi=0.0, spin_angle=0.0
+) -> Float[Array, " 9"]:
+    """A state vector from named components (SI units); the default is the flywheel at rest in its
+    bearings and the gimbal at rest."""
+    vals = [phi, psi, dphi, dpsi, theta, gimbal_rate, xi, spin_angle, 0.0]
+    return jnp.stack([jnp.asarray(v, jnp.float64) for v in vals])
+
+
+def default_solver() -> diffrax.AbstractSolver:
+    return diffrax.Tsit5()
+
+
+@eqx.filter_jit
+def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive):
+    args = make_args(model, params, inputs)
+    scale = jnp.asarray(STATE_SCALE)
+
+    def scaled_field(t, z, a):
+        return vector_field(t, z * scale, a) / scale
+
+    if adaptive:
+        controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax, norm=_frozen_norm)
+        jumps = inputs.jump_times()
+        if jumps is not None:
+            controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
+    else:
+        controller = diffrax.ConstantStepSize()
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(scaled_field),
+        solver,
+        t0=t0,
+        t1=ts[-1],
+        dt0=dt0,
+        y0=y0 / scale,
+        args=args,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=controller,
+        max_steps=max_steps,
+        adjoint=adjoint,
+        throw=False,
+    )
+    ys = sol.ys * scale
+    finite = jnp.all(jnp.isfinite(ys))
+    # Failed solves leave inf in the unsaved tail; keep them visible (not zero) for inspection.
+    return Trajectory(
+        ts=ts,
+        ys=ys,
+        result=sol.result,
+        num_steps=sol.stats["num_accepted_steps"],
+        num_rejected_steps=sol.stats["num_rejected_steps"],
+        finite=finite,
+    ), params_ok(params)
+
+
+def _frozen_norm(x):
+    """RMS error norm with its gradient stopped.
+
+    The step sizes then depend on the parameters only through values, not derivatives: AD gives
+    the derivative of the solution on the chosen grid, which converges to the true sensitivity at
+    the method's order.  Letting AD see the controller adds the derivative of the step choices,
+    which for weakly sensitive parameters (the rocking damping) was off by a factor 2 at rtol 1e-12
+    (diffrax issue #499).
+    """
+    return jax.lax.stop_gradient(_rms(x))
+
+
+def _rms(x):
+    leaves = jax.tree_util.tree_leaves(x)
+    sq = sum(jnp.sum(jnp.square(jnp.abs(v))) for v in leaves)
+    n = sum(v.size for v in leaves)
+    return jnp.sqrt(sq / n)
+
+
+def _is_traced(x) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
+def simulate(
+    params: SGCMGParams,
+    inputs: Inputs,
+    ts: Float[Array, " n"],
+    *,
+    y0: Float[Array, " 9"] | None = None,
+    t0=None,
+    model: SGCMGModel = SGCMGModel(),
+    solver: diffrax.AbstractSolver | None = None,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    dt0: float | None = None,
+    dtmax: float | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    throw: bool = True,
+    adaptive: bool = True,
+) -> Trajectory:
+    """Integrate the coupled SGCMG model and return the state at the times ``ts`` (s).
+
+    params: ``SGCMGParams`` (``paper_params()`` is the paper's set).
+    inputs: ``Inputs`` (constants, logged series or steps; optional PI speed loop).
+    ts: increasing output times; the solve runs from ``t0`` (default ``ts[0]``) to ``ts[-1]``.
+    y0: initial state (``initial_state(...)``); default: everything at rest.
+    model: structural choices (coupled or constant stiffness, torque variant, friction form).
+    solver, rtol, atol: diffrax solver (default Tsit5) and PID tolerances on the scaled state.
+    adjoint: ``diffrax.RecursiveCheckpointAdjoint()`` (default, reverse mode: ``jax.grad``) or
+        ``diffrax.ForwardMode()`` (for ``jax.jacfwd``, the Gauss-Newton fits).
+    adaptive: ``False`` takes constant steps of ``dt0`` (for step-size studies and for gradients of
+        the exact discrete map; the paper's setting is RK4 at 1e-4 s).
+    throw: raise ``SimulationError`` when the solver fails or the state turns non-finite; with
+        ``throw=False`` the status is in ``Trajectory.result`` / ``Trajectory.ok`` (batched use).
+
+    Works under ``jit``, ``vmap``, ``grad`` and ``jacfwd``; concrete parameters and inputs are
+    validated first (``check_params``, ``check_inputs``) with errors that name the bad value.
+    """
+    check_params(params)
+    check_inputs(inputs, params)
+    ts = jnp.asarray(ts, jnp.float64)
+    if ts.ndim != 1 or ts.shape[0] < 1:
+        raise ValueError(f"ts must be a 1-D array of output times, got shape {ts.shape}")
+    if not _is_traced(ts):
+        tsn = np.asarray(ts)
+        if not np.all(np.isfinite(tsn)):
+            raise ValueError("ts contains NaN/inf. Fix: pass finite output times.")
+        if tsn.size > 1 and not np.all(np.diff(tsn) > 0):
+            raise ValueError("ts must be strictly increasing. Fix: sort the output times and drop duplicates.")
+    if y0 is None:
+        y0 = initial_state()
+    y0 = jnp.asarray(y0, jnp.float64)
+    if y0.shape != (N_STATE,):
+        raise ValueError(f"y0 must have shape ({N_STATE},) (order {STATE_NAMES}), got {y0.shape}")
+    t0 = ts[0] if t0 is None else jnp.asarray(t0, jnp.float64)
+    solver = default_solver() if solver is None else solver
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    if not adaptive and dt0 is None:
+        raise ValueError("adaptive=False needs a step size dt0 (s), e.g. dt0=1e-5")
+    traj, ok_params = _solve(
+        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive
+    )
+    if not throw:
+        return traj
+    if _is_traced(traj.ys):
+        ys = eqx.error_if(
+            traj.ys,
+            ~ok_params,
+            "sgcmg_jax.simulate: parameters out of their physical range (positive inertias, "
+            "0 < F_C < F_S, ...). Call sgcmg_jax.check_params on concrete values to see which.",
+        )
+        ys = eqx.error_if(
+            ys,
+            ~traj.ok,
+            "sgcmg_jax.simulate: the solver did not reach the end time or the state became "
+            "non-finite (max_steps too small, step size collapse, or unphysical parameters). "
+            "Raise max_steps, loosen rtol, or pass throw=False and inspect Trajectory.result.",
+        )
+        return eqx.tree_at(lambda tr: tr.ys, traj, ys)
+    if not bool(np.all(np.asarray(traj.ok))):
+        raise SimulationError(describe_failure(traj, max_steps))
+    return traj
+
+
+def describe_failure(traj: Trajectory, max_steps: int | None = None) -> str:
+    """A human-readable account of why a (concrete) solve failed."""
+    res = traj.result
+    if res == diffrax.RESULTS.max_steps_reached:
+        good = np.isfinite(np.asarray(traj.ys)).all(axis=-1)
+        last = float(np.asarray(traj.ts)[good][-1]) if good.any() else float(np.asarray(traj.ts)[0])
+        return (
+            f"the solver hit max_steps={max_steps} before the end time (reached about t = {last:.6g} s "
+            f"of {float(np.asarray(traj.ts)[-1]):.6g} s). The rocking modes near 1 kHz need many steps "
+            "per simulated second: raise max_steps, shorten the span, or loosen rtol."
+        )
+    if res != diffrax.RESULTS.successful:
+        return f"the solver failed: {res}. Check the parameters and the step-size settings."
+    return (
+        "the state became non-finite (NaN/inf) during the solve: the parameters or inputs are "
+        "probably unphysical (check_params/check_inputs), or the step size is far too large."
+    )
+
+
+def trajectory_outputs(
+    traj: Trajectory, params: SGCMGParams, inputs: Inputs, model: SGCMGModel = SGCMGModel()
+) -> dict[str, Float[Array, " n"]]:
+    """Derived quantities at the saved times: k_phi, k_radial, T_z, w_st, drive_torque,
+    gimbal_acceleration (see ``derived_outputs``)."""
+    args: ModelArgs = make_args(model, params, inputs)
+    return jax.vmap(lambda t, y: derived_outputs(t, y, args))(traj.ts, traj.ys)

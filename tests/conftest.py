@@ -1,0 +1,32 @@
+"""Strict test configuration: float64 everywhere, real-data paths. Tolerances: tests/helpers.py."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+REAL_DATA = REPO.parent / "shared" / "real-data"
+
+
+@pytest.fixture(autouse=True)
+def _x64_guard():
+    assert jax.config.jax_enable_x64, "tests must run in float64"
+    yield
+
+
+@pytest.fixture
+def real_data_dir():
+    if not REAL_DATA.is_dir():
+        pytest.skip(f"real data folder {REAL_DATA} is absent (it ships in ../shared/real-data)")
+    return REAL_DATA
+
+
+os.environ.setdefault("MPLBACKEND", "Agg")

@@ -1,0 +1,26 @@
+"""The one tolerance helper of the test suite."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def assert_close(actual, expected, *, rtol: float = 1e-10, atol: float = 0.0, what: str = ""):
+    """The project's single tolerance helper.
+
+    Compares with ``|a - e| <= atol + rtol * |e|`` elementwise and reports the worst offender.
+    """
+    a = np.asarray(actual, dtype=np.float64)
+    e = np.asarray(expected, dtype=np.float64)
+    assert a.shape == e.shape or e.size == 1, f"{what}: shape {a.shape} != {e.shape}"
+    assert np.all(np.isfinite(a)), f"{what}: non-finite values in result"
+    err = np.abs(a - e)
+    tol = atol + rtol * np.abs(e)
+    bad = err > tol
+    if np.any(bad):
+        i = np.unravel_index(np.argmax(err - tol), np.broadcast(a, e).shape)
+        raise AssertionError(
+            f"{what}: {int(bad.sum())} of {bad.size} values out of tolerance; worst at {i}: "
+            f"actual={np.broadcast_to(a, bad.shape)[i]!r} expected={np.broadcast_to(e, bad.shape)[i]!r} "
+            f"(rtol={rtol}, atol={atol})"
+        )
