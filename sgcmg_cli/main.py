@@ -56,6 +56,8 @@ def cmd_simulate(a: argparse.Namespace) -> int:
     params = _load_params(a.params)
     inputs = sj.Inputs.constant(a.rpm, a.frequency, a.voltage, math.radians(a.phase_deg))
     model = sj.SGCMGModel(stiffness="constant" if a.model == "normal" else "coupled", torque=a.torque, friction=a.friction)
+    if not (a.duration > 0 and a.dt_out > 0):
+        raise ValueError(f"--duration ({a.duration}) and --dt-out ({a.dt_out}) must be > 0 seconds")
     n = int(round(a.duration / a.dt_out)) + 1
     ts = np.linspace(0.0, a.duration, n)
     y0 = sj.initial_state(gimbal_rate=math.radians(a.initial_rate_deg_s))
@@ -213,6 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--plot")
     k.set_defaults(func=cmd_stiffness)
 
+    from . import fit as fit_cmd
+    from . import synthesize as synth_cmd
+
+    synth_cmd.add_parser(sub)
+    fit_cmd.add_parser(sub)
+
     return p
 
 
@@ -221,13 +229,10 @@ def main(argv: list[str] | None = None) -> int:
     a = parser.parse_args(argv)
     from sgcmg_jax import InputError, ParameterError, SimulationError
 
-    known = (ParameterError, InputError, SimulationError, FileExistsError, FileNotFoundError)
-    try:
-        from identification import LogError
+    from identification import ExperimentError, FitSpecError, LogError
 
-        known = known + (LogError,)
-    except ImportError:
-        pass
+    known = (ParameterError, InputError, SimulationError, OSError, LogError,
+             ExperimentError, FitSpecError, KeyError, ValueError)
     try:
         return int(a.func(a) or 0)
     except known as exc:

@@ -234,6 +234,8 @@ def load_params(path: str | os.PathLike) -> SGCMGParams:
             data = json.load(fh)
     except json.JSONDecodeError as exc:
         raise ParameterError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not a JSON text file ({exc.reason}). Fix: pass the parameter JSON file") from None
     if not isinstance(data, Mapping):
         raise ParameterError(f"{path}: expected a JSON object of parameter names to values")
     try:

@@ -1,0 +1,441 @@
+"""Fitting the SGCMG model to encoder logs: residuals, Levenberg-Marquardt / optax, uncertainty.
+
+The fit works in the unconstrained space of ``_transform.ParameterTransform``.  Residuals are the
+encoder angle misfit, with the encoder offset of each log profiled out (its least-squares value is
+the mean misfit) and the flywheel phase at the first sample fitted as a per-log nuisance.  Logs
+whose inputs share a structure are batched with ``jax.vmap``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Mapping, Sequence
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import optimistix as optx
+
+import sgcmg_jax as sj
+
+from ._logs import GimbalLog
+from ._transform import FitSpecError, ParameterTransform
+
+DEFAULT_FREE = ("sigma0", "sigma1", "F_S", "F_C", "omega_s", "preload")
+DEFAULT_RANGE = 30.0
+
+
+@dataclasses.dataclass
+class FitOptions:
+    """Settings of a fit.  ``method``: "lm" (optimistix Levenberg-Marquardt, forward-mode Jacobian
+    through diffrax; the default) or "adam" (optax).  ``rtol``/``atol``: solver tolerances of the
+    simulations inside the fit.  ``checkpoint_every``: LM iterations per chunk (a checkpoint is
+    written after each chunk, so a killed fit resumes on the same path)."""
+
+    method: str = "lm"
+    max_iterations: int = 60
+    checkpoint_every: int = 5
+    rtol: float = 1e-8
+    atol: float = 1e-8
+    max_steps: int = 400_000
+    lm_rtol: float = 1e-7
+    lm_atol: float = 1e-9
+    adam_learning_rate: float = 0.05
+    phase_grid: int = 8
+    progress: bool = True
+    model: sj.SGCMGModel = dataclasses.field(default_factory=sj.SGCMGModel)
+
+
+@dataclasses.dataclass
+class _LogData:
+    log: GimbalLog
+    inputs: sj.Inputs
+    ts: np.ndarray
+    theta: np.ndarray
+    omega0: float
+
+
+def _prepare(log: GimbalLog) -> _LogData:
+    ts = np.asarray(log.t, dtype=np.float64)
+    th = np.asarray(log.theta, dtype=np.float64)
+    k = min(6, ts.size)
+    omega0 = float(np.polyfit(ts[:k] - ts[0], th[:k], 1)[0])
+    if log.experiment in (None, "constant_rate", "speed_step", "reversal", "motor_off") and abs(omega0) < 1e-3:
+        omega0 = 0.0
+    from ._experiment import experiment_from_log
+
+    return _LogData(log, experiment_from_log(log), ts, th, omega0)
+
+
+def _group(datas: Sequence[_LogData]) -> list[list[int]]:
+    """Indices of logs whose inputs (and lengths) share one PyTree structure: they can be vmapped."""
+    groups: dict[tuple, list[int]] = {}
+    for i, d in enumerate(datas):
+        leaves, tdef = jax.tree_util.tree_flatten(d.inputs)
+        key = (tdef, tuple(np.shape(x) for x in leaves), d.ts.size)
+        groups.setdefault(key, []).append(i)
+    return list(groups.values())
+
+
+class Problem:
+    """Logs + free parameters + base parameters: the residual function of the fit."""
+
+    def __init__(self, logs: Sequence[GimbalLog], free: Sequence[str], base: sj.SGCMGParams,
+                 bounds: Mapping[str, tuple[float, float]] | None = None, options: FitOptions | None = None):
+        if not logs:
+            raise FitSpecError("no logs given: pass at least one log file")
+        self.options = options or FitOptions()
+        self.transform = ParameterTransform(free, bounds)
+        self.base = sj.check_params(base)
+        self.datas = [_prepare(lg) for lg in logs]
+        for d in self.datas:
+            sj.check_inputs(d.inputs, base)
+        self.groups = _group(self.datas)
+        self.n_phys = len(self.transform.names)
+        self.n_logs = len(self.datas)
+        self.n_residuals = sum(d.ts.size for d in self.datas)
+        # residual scale: one encoder count (or 1 urad); only conditioning depends on it
+        res = [d.log.encoder_resolution_rad for d in self.datas if d.log.encoder_resolution_rad]
+        self.scale = float(min(res)) if res else 1e-6
+        self._stacked = []
+        for g in self.groups:
+            inp = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[self.datas[i].inputs for i in g])
+            ts = jnp.asarray(np.stack([self.datas[i].ts for i in g]))
+            th = jnp.asarray(np.stack([self.datas[i].theta for i in g]))
+            w0 = jnp.asarray([self.datas[i].omega0 for i in g])
+            self._stacked.append((inp, ts, th, w0))
+        # Multiplies the residuals in the optimiser only: set so that the start cost is O(1), which
+        # makes Levenberg-Marquardt's initial damping (lambda = 1) meaningful.
+        self.normaliser = 1.0
+        self.residuals_u = jax.jit(self._residuals_u)
+        self.residuals_x = jax.jit(self._residuals_x)
+        # one function object for the optimiser, so that its compiled solve is reused across chunks
+        self.lm_fn = lambda u, normaliser: self._residuals_u(u) * normaliser
+
+    # -- model evaluation ------------------------------------------------------------------
+    def _one(self, params, inputs, ts, theta, omega0, phase):
+        o = self.options
+        y0 = sj.initial_state(gimbal_rate=omega0, theta=theta[0], spin_angle=phase)
+        tr = sj.simulate(params, inputs, ts, y0=y0, model=o.model, rtol=o.rtol, atol=o.atol,
+                         max_steps=o.max_steps, adjoint=diffrax.ForwardMode(), throw=False)
+        r = tr.theta - theta
+        r = r - jnp.mean(r)  # the encoder offset, profiled out
+        r = jnp.where(tr.ok, r, 1.0)  # a failed solve is a huge misfit, not a NaN
+        return r / self.scale, tr.ok
+
+    def _residuals_params(self, params, phases):
+        out = [None] * self.n_logs
+        for g, (inp, ts, th, w0) in zip(self.groups, self._stacked):
+            ph = phases[jnp.asarray(g)]
+            r, _ = jax.vmap(lambda i, t, y, w, p: self._one(params, i, t, y, w, p))(inp, ts, th, w0, ph)
+            for k, idx in enumerate(g):
+                out[idx] = r[k]
+        return jnp.concatenate(out)
+
+    def _residuals_u(self, u):
+        params = self.transform.apply(u[: self.n_phys], self.base)
+        return self._residuals_params(params, u[self.n_phys:])
+
+    def _residuals_x(self, x):
+        """Residuals as a function of the physical values (for the covariance)."""
+        vals = {n: x[i] for i, n in enumerate(self.transform.names)}
+        params = sj.set_params(self.base, vals)
+        return self._residuals_params(params, x[self.n_phys:])
+
+    def cost(self, u) -> float:
+        r = self.residuals_u(jnp.asarray(u))
+        return 0.5 * float(jnp.sum(r**2))
+
+    def initial_phases(self, u_phys) -> np.ndarray:
+        """Per-log flywheel phase at the first sample by a coarse grid (the fit refines it)."""
+        grid = np.linspace(0, 2 * np.pi, self.options.phase_grid, endpoint=False)
+        best = np.zeros(self.n_logs)
+        costs = np.full((self.n_logs, grid.size), np.inf)
+        for j, ph in enumerate(grid):
+            u = np.concatenate([u_phys, np.full(self.n_logs, ph)])
+            r = np.asarray(self.residuals_u(jnp.asarray(u)))
+            offs = np.cumsum([0] + [d.ts.size for d in self.datas])
+            for i in range(self.n_logs):
+                costs[i, j] = np.sum(r[offs[i]:offs[i + 1]] ** 2)
+        best = grid[np.argmin(costs, axis=1)]
+        return best
+
+
+# ------------------------------------------------------------------------------------------
+# Optimisers
+
+
+def _lm_chunk(problem: Problem, u0: np.ndarray, steps: int):
+    o = problem.options
+    solver = optx.LevenbergMarquardt(rtol=o.lm_rtol, atol=o.lm_atol)
+    sol = optx.least_squares(problem.lm_fn, solver, jnp.asarray(u0), args=jnp.asarray(problem.normaliser),
+                             max_steps=steps, throw=False)
+    converged = bool(sol.result == optx.RESULTS.successful)
+    return np.asarray(sol.value), int(sol.stats["num_steps"]), converged
+
+
+def _adam_chunk(problem: Problem, u0: np.ndarray, steps: int, opt_state=None):
+    o = problem.options
+    opt = optax.adam(o.adam_learning_rate)
+    loss = jax.jit(jax.value_and_grad(lambda u: 0.5 * jnp.sum((problem._residuals_u(u) * problem.normaliser) ** 2)))
+    u = jnp.asarray(u0)
+    state = opt.init(u) if opt_state is None else opt_state
+    last = None
+    for _ in range(steps):
+        val, g = loss(u)
+        upd, state = opt.update(g, state)
+        u = optax.apply_updates(u, upd)
+        if last is not None and abs(last - float(val)) <= o.lm_rtol * abs(float(val)):
+            return np.asarray(u), steps, True
+        last = float(val)
+    return np.asarray(u), steps, False
+
+
+# ------------------------------------------------------------------------------------------
+# Uncertainty and identifiability
+
+
+SUGGESTIONS = {
+    "friction.F_S": "slip transients: speed steps and reversals (the stick-slip start), sampled faster than 1 kHz",
+    "friction.F_C": "slip transients: reversals and steps to low drive voltage, sampled faster than 1 kHz",
+    "friction.omega_s": "slip transients at several drive voltages (slip speeds across omega_s)",
+    "friction.sigma0": "motor-off or constant-rate logs at several flywheel speeds (the stuck-contact resonance)",
+    "friction.sigma1": "constant-rate logs near the contact resonance (flywheel speed sweep)",
+    "bearing.preload": "logs at several flywheel speeds and gimbal rates (the stiffness depends on the load)",
+}
+
+
+def uncertainty(problem: Problem, u: np.ndarray) -> dict:
+    """Gauss-Newton covariance in physical units, scaled by the residual variance."""
+    x_phys = problem.transform.to_physical(jnp.asarray(u[: problem.n_phys]), problem.base)
+    x = np.concatenate([[float(x_phys[n]) for n in problem.transform.names], u[problem.n_phys:]])
+    jac = np.asarray(jax.jacfwd(problem.residuals_x)(jnp.asarray(x)))
+    r = np.asarray(problem.residuals_x(jnp.asarray(x)))
+    n, p = jac.shape
+    dof = max(n - p - problem.n_logs, 1)  # the profiled offsets use one degree of freedom each
+    s2 = float(r @ r) / dof
+    # scale columns by the values: relative sensitivities, for conditioning and identifiability
+    colscale = np.where(np.abs(x) > 0, np.abs(x), 1.0)
+    colscale[problem.n_phys:] = 1.0
+    js = jac / colscale
+    fisher = js.T @ js
+    evals, evecs = np.linalg.eigh(fisher)
+    cov_s = np.linalg.pinv(fisher, rcond=1e-14, hermitian=True) * s2
+    cov = cov_s * np.outer(colscale, colscale)
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(se, se)
+    names = problem.transform.names
+    report = []
+    cond = float(evals.max() / max(evals.min(), 1e-300))
+    for k in range(evals.size):
+        if evals[k] / evals.max() < 1e-8:
+            v = evecs[:, k]
+            comp = [(names[i] if i < problem.n_phys else f"phase[{i - problem.n_phys}]", float(v[i]))
+                    for i in np.argsort(-np.abs(v)) if abs(v[i]) > 0.2]
+            lead = [c for c, _ in comp if c in SUGGESTIONS]
+            report.append({
+                "eigenvalue_ratio": float(evals[k] / evals.max()),
+                "combination": {c: round(w, 4) for c, w in comp},
+                "meaning": "the data constrain this combination of relative changes only weakly",
+                "suggested_experiment": "; ".join(SUGGESTIONS[c] for c in lead) or "more varied excitation",
+            })
+    poorly = [names[i] for i in range(problem.n_phys) if se[i] > 0.5 * abs(x[i])]
+    return dict(x=x, se=se, cov=cov, corr=corr, s2=s2, dof=dof, condition=cond, weak=report, poorly=poorly,
+                jac_rank=int(np.sum(evals > evals.max() * 1e-12)))
+
+
+# ------------------------------------------------------------------------------------------
+# The driver: chunks, checkpoints, resume, results
+
+
+def _atomic_json(path, obj):
+    sj.atomic_write_text(path, json.dumps(obj, indent=2, default=_json_default) + "\n")
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+@dataclasses.dataclass
+class FitResult:
+    names: list[str]
+    values: np.ndarray
+    stderr: np.ndarray
+    ci95: np.ndarray
+    correlation: np.ndarray
+    phases: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+    history: list[float]
+    identifiability: dict
+    start: dict
+    problem: Problem
+    u: np.ndarray
+    wall_time_s: float
+    compile_time_s: float
+
+    def table(self) -> str:
+        lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}"]
+        for i, n in enumerate(self.names):
+            lo, hi = self.ci95[i]
+            lines.append(f"{n:<18}{self.values[i]:>14.6g}{self.stderr[i]:>13.3g}   [{lo:>11.6g}, {hi:>11.6g}]"
+                         f"{self.start[n]:>12.6g}")
+        lines.append(f"cost {self.cost:.6g}  iterations {self.iterations}  converged {self.converged}")
+        for w in self.identifiability["weak"]:
+            lines.append(f"weakly determined: {w['combination']} -> try {w['suggested_experiment']}")
+        if self.identifiability["poorly"]:
+            lines.append("poorly determined (std. error > 50 %): " + ", ".join(self.identifiability["poorly"]))
+        return "\n".join(lines)
+
+
+def fit(
+    logs: Sequence[GimbalLog],
+    free: Sequence[str] = DEFAULT_FREE,
+    *,
+    base: sj.SGCMGParams | None = None,
+    start: Mapping[str, float] | None = None,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    options: FitOptions | None = None,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = False,
+) -> FitResult:
+    """Fit ``free`` parameters to ``logs``.
+
+    base: parameters for everything not free (default: the paper's set; ``--fix`` values go here).
+    start: start values of free parameters (default: their values in ``base``).
+    checkpoint: a JSON file written atomically after every chunk of iterations; with
+    ``resume=True`` an existing checkpoint is continued (same chunking, so the same answer).
+    """
+    base = sj.paper_params() if base is None else base
+    options = options or FitOptions()
+    names = [sj.resolve_name(n) for n in free]
+    start_vals = {n: float(sj.get_param(base, n)) for n in names}
+    for k, v in (start or {}).items():
+        start_vals[sj.resolve_name(k)] = float(v)
+    # Default search box: a factor DEFAULT_RANGE either side of the start (F_C is a ratio to F_S
+    # and needs none).  It keeps a wild Gauss-Newton step from producing a machine that cannot be
+    # simulated; a result at the edge of the box is flagged.
+    box = {n: (start_vals[n] / DEFAULT_RANGE, start_vals[n] * DEFAULT_RANGE) for n in names if n != "friction.F_C"}
+    box.update({sj.resolve_name(k): v for k, v in (bounds or {}).items()})
+    problem = Problem(logs, names, base, box, options)
+    t_start = time.perf_counter()
+    state = None
+    if resume and checkpoint is not None and os.path.exists(checkpoint):
+        with open(checkpoint, encoding="utf-8") as fh:
+            state = json.load(fh)
+        if state.get("names") != names or state.get("method") != options.method:
+            raise FitSpecError(f"checkpoint {checkpoint} belongs to another fit (free parameters or method differ); "
+                               "delete it or drop --resume")
+    t0 = time.perf_counter()
+    if state is None:
+        u_phys = problem.transform.to_unconstrained(start_vals, base)
+        phases = problem.initial_phases(u_phys)
+        u = np.concatenate([u_phys, phases])
+        cost0 = problem.cost(u)
+        problem.normaliser = 1.0 / math.sqrt(2 * cost0) if cost0 > 0 else 1.0
+        history = [cost0]
+        iterations, converged = 0, False
+    else:
+        u = np.asarray(state["u"], dtype=np.float64)
+        history, iterations, converged = state["history"], state["iterations"], state["converged"]
+        problem.normaliser = state["normaliser"]
+    compile_time = time.perf_counter() - t0
+    bar = None
+    if options.progress:
+        try:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=options.max_iterations, initial=iterations, desc="fit", unit="it", file=sys.stderr)
+        except ImportError:
+            bar = None
+    while not converged and iterations < options.max_iterations:
+        steps = min(options.checkpoint_every, options.max_iterations - iterations)
+        if options.method == "lm":
+            u, done, converged = _lm_chunk(problem, u, steps)
+        elif options.method == "adam":
+            u, done, converged = _adam_chunk(problem, u, steps * 20)
+            done = steps
+        else:
+            raise FitSpecError(f"unknown method {options.method!r}: use 'lm' or 'adam'")
+        iterations += max(done, 1)
+        history.append(problem.cost(u))
+        if bar is not None:
+            bar.update(max(done, 1))
+            bar.set_postfix(cost=f"{history[-1]:.4g}")
+        if checkpoint is not None:
+            _atomic_json(checkpoint, dict(names=names, method=options.method, u=u, history=history,
+                                          normaliser=problem.normaliser,
+                                          iterations=iterations, converged=converged))
+    if bar is not None:
+        bar.close()
+    unc = uncertainty(problem, u)
+    n_phys = problem.n_phys
+    tcrit = 1.959963984540054
+    vals = unc["x"][:n_phys]
+    se = unc["se"][:n_phys]
+    ci = np.stack([vals - tcrit * se, vals + tcrit * se], axis=1)
+    return FitResult(
+        names=names, values=vals, stderr=se, ci95=ci, correlation=unc["corr"][:n_phys, :n_phys],
+        phases=unc["x"][n_phys:], cost=history[-1], iterations=iterations, converged=converged,
+        history=history, identifiability=dict(condition=unc["condition"], weak=unc["weak"], poorly=unc["poorly"],
+                                              residual_std_rad=math.sqrt(unc["s2"]) * problem.scale,
+                                              dof=unc["dof"]),
+        start=start_vals, problem=problem, u=u, wall_time_s=time.perf_counter() - t_start,
+        compile_time_s=compile_time,
+    )
+
+
+def result_document(res: FitResult, *, command: str | None = None) -> dict:
+    """The content of fit.json."""
+    import sgcmg_jax
+
+    params = {}
+    for i, n in enumerate(res.names):
+        params[n] = dict(value=float(res.values[i]), stderr=float(res.stderr[i]),
+                         ci95=[float(res.ci95[i, 0]), float(res.ci95[i, 1])],
+                         unit=sj.PARAMETER_UNITS[n], start=res.start[n])
+    truth = {}
+    for d in res.problem.datas:
+        tp = d.log.metadata.get("true_params") if isinstance(d.log.metadata, dict) else None
+        if tp:
+            truth = {n: tp.get(n) for n in res.names if n in tp}
+    return dict(
+        format="sgcmg-fit/1",
+        parameters=params,
+        correlation=dict(names=res.names, matrix=res.correlation.tolist()),
+        nuisances={d.log.label or str(d.log.path): dict(flywheel_phase_rad=float(res.phases[i] % (2 * np.pi)))
+                   for i, d in enumerate(res.problem.datas)},
+        cost=res.cost, cost_history=res.history, iterations=res.iterations,
+        status="converged" if res.converged else "not converged (max iterations reached)",
+        method=res.problem.options.method,
+        identifiability=res.identifiability,
+        true_params_in_logs=truth or None,
+        data=[dict(path=str(d.log.path), sha256=d.log.sha256, sidecar_sha256=d.log.sidecar_sha256)
+              for d in res.problem.datas],
+        fixed={n: v for n, v in sj.params_to_dict(res.problem.base).items() if n not in res.names},
+        software=dict(sgcmg_jax=sgcmg_jax.__version__, jax=jax.__version__, diffrax=diffrax.__version__,
+                      optimistix=optx.__version__ if hasattr(optx, "__version__") else "?",
+                      python=sys.version.split()[0]),
+        command=command,
+        wall_time_s=res.wall_time_s,
+    )
+
+
+def write_result(res: FitResult, path, *, command: str | None = None) -> dict:
+    doc = result_document(res, command=command)
+    _atomic_json(path, doc)
+    return doc

@@ -1,0 +1,227 @@
+"""Synthetic encoder logs: simulate an experiment with ``sgcmg_jax`` and measure it like the bench does.
+
+``synthesize(params, experiment, out_stem)`` simulates the experiment description
+(``identification._experiment``) with ``sgcmg_jax.simulate`` at the sample times and writes a
+"sgcmg-log/1" log (``write_log``) whose sidecar says ``"synthetic": true`` and carries the true
+parameters, the full description (``x_experiment``) and the seed.  The measurement model:
+
+* encoder reading = theta + mount_gain * m + angle noise, quantized to the nearest count
+  (``round``, so that counts * 2 pi / counts_per_rev is within half a count of the reading);
+* m: the flexible mount (optional), m'' + 2 zeta w_m m' + w_m^2 m = theta'' (the gimbal angular
+  acceleration), w_m = 2 pi mount_resonance_Hz, m(0) = m'(0) = 0; see ``mount_response``;
+* the flywheel speed column is the rippled speed as the hall sensor reports it, rounded to 0.1 rpm.
+
+Everything is seeded (``numpy.random.default_rng(seed)``) and deterministic: the same call writes the
+same bytes (on the same platform and package versions).  Uses only ``sgcmg_jax``'s public API.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+import sgcmg_jax as sj
+
+from ._experiment import (
+    _as_desc,
+    _inputs,
+    _spec_at,
+    experiment_initial_state,
+    experiment_times,
+    parse_experiment,
+    true_flywheel_speed,
+)
+from ._logs import GimbalLog, write_log
+
+__all__ = ["synthesize", "mount_response", "MOUNT_OVERSAMPLE", "HALL_RESOLUTION_RPM"]
+
+# The mount filter is driven by the trajectory on a grid this many times finer than the samples.
+MOUNT_OVERSAMPLE = 10
+HALL_RESOLUTION_RPM = 0.1
+# Solver budget: the rocking modes near 1 kHz take ~35k steps per simulated second.
+STEPS_PER_SECOND = 200_000
+
+
+def _expm(a: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring of a 24-term Taylor series (small matrices)."""
+    norm = float(np.max(np.sum(np.abs(a), axis=0)))
+    s = int(math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
+    x = a / 2.0**s
+    e = np.eye(a.shape[0])
+    term = np.eye(a.shape[0])
+    for k in range(1, 25):
+        term = term @ x / k
+        e = e + term
+    for _ in range(s):
+        e = e @ e
+    return e
+
+
+def mount_response(t, theta, omega, resonance_Hz: float, damping_ratio: float) -> np.ndarray:
+    """Response m(t_k) (rad) of the flexible mount to the gimbal motion, exact for a cubic-Hermite theta.
+
+    m'' + 2 zeta w m' + w^2 m = theta''(t), w = 2 pi resonance_Hz, m(0) = m'(0) = 0.  Between two
+    samples theta is the cubic Hermite interpolant of (theta_k, omega_k) and (theta_k+1, omega_k+1)
+    (omega = theta', the simulated gimbal rate), so theta'' is linear there; the 2nd-order system
+    together with that polynomial input is a 6x6 linear system, integrated exactly over each step by
+    its matrix exponential.  ``t`` must be uniformly spaced.
+    """
+    t = np.asarray(t, np.float64)
+    theta = np.asarray(theta, np.float64)
+    omega = np.asarray(omega, np.float64)
+    n = t.size
+    if n < 2:
+        return np.zeros(n)
+    h = float(t[-1] - t[0]) / (n - 1)
+    steps = np.diff(t)
+    if not np.all(np.abs(steps - h) <= 1e-9 * h + 1e-15):
+        raise ValueError("mount_response needs uniformly spaced time stamps")
+    w = 2 * math.pi * float(resonance_Hz)
+    z = float(damping_ratio)
+    # state [m, m', q0 = theta, q1 = theta', q2 = theta'', q3 = theta''']; q3' = 0 on each step.
+    a = np.zeros((6, 6))
+    a[0, 1] = 1.0
+    a[1, 0] = -w * w
+    a[1, 1] = -2.0 * z * w
+    a[1, 4] = 1.0
+    a[2, 3] = a[3, 4] = a[4, 5] = 1.0
+    phi = _expm(a * h)
+    d = theta[1:] - theta[:-1] - omega[:-1] * h
+    e = omega[1:] - omega[:-1]
+    q3 = (6.0 * e * h - 12.0 * d) / h**3
+    q2 = e / h - 0.5 * q3 * h
+    forcing = np.stack([theta[:-1], omega[:-1], q2, q3], axis=1) @ phi[:2, 2:].T
+    a00, a01, a10, a11 = (float(v) for v in phi[:2, :2].ravel())
+    f0, f1 = forcing[:, 0].tolist(), forcing[:, 1].tolist()
+    m = [0.0] * n
+    x0 = x1 = 0.0
+    for k in range(n - 1):
+        x0, x1 = a00 * x0 + a01 * x1 + f0[k], a10 * x0 + a11 * x1 + f1[k]
+        m[k + 1] = x0
+    return np.asarray(m)
+
+
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover
+        return "unknown"
+
+
+def _varies(a: np.ndarray) -> bool:
+    return bool(np.any(a != a[0]))
+
+
+def synthesize(
+    params: sj.SGCMGParams | None,
+    experiment_desc: Any,
+    out_stem,
+    *,
+    overwrite: bool = False,
+    seed: int | None = None,
+) -> GimbalLog:
+    """Simulate an experiment and write its synthetic log ``out_stem.csv`` + ``out_stem.json``.
+
+    params: the true parameters (``None``: ``sgcmg_jax.paper_params()``).
+    experiment_desc: an experiment description (dict, see ``docs/experiments.md``) or its file path.
+    seed: overrides ``measurement.seed`` (and is what the sidecar records).
+    overwrite: replace existing files (otherwise ``FileExistsError``, nothing written).
+
+    Returns the written ``GimbalLog``.  Raises ``ExperimentError`` for a bad description and
+    ``sgcmg_jax.SimulationError`` (with the solver's message) when the simulation fails.
+    """
+    params = sj.paper_params() if params is None else params
+    desc = _as_desc(experiment_desc)
+    if seed is not None:
+        desc["measurement"]["seed"] = seed
+        desc = parse_experiment(desc)
+    meas = desc["measurement"]
+    seed = meas["seed"]
+    rng = np.random.default_rng(seed)
+
+    t = experiment_times(desc)
+    dt = desc["sample_period_s"]
+    n = t.size
+    speed = true_flywheel_speed(desc, rng)  # first draws of rng (None without ripple)
+    inputs = _inputs(desc, speed)
+    y0 = experiment_initial_state(desc)
+
+    mount = meas["mount_resonance_Hz"] is not None and meas["mount_gain"] > 0.0
+    if mount:
+        k = MOUNT_OVERSAMPLE
+        frac = np.arange(k) / k
+        ts_sim = np.concatenate([(t[:-1, None] + np.diff(t)[:, None] * frac[None, :]).ravel(), t[-1:]])
+    else:
+        k = 1
+        ts_sim = t
+    max_steps = max(sj.DEFAULT_MAX_STEPS, int(math.ceil(STEPS_PER_SECOND * desc["duration_s"])))
+    try:
+        traj = sj.simulate(params, inputs, ts_sim, y0=y0, max_steps=max_steps)
+    except sj.SimulationError as exc:
+        raise sj.SimulationError(f"synthesize {desc['label']!r}: the simulation failed: {exc}") from exc
+    theta_sim = np.asarray(traj.theta, np.float64)
+    theta = theta_sim[::k]
+    reading = theta.copy()
+    if mount:
+        m = mount_response(ts_sim, theta_sim, np.asarray(traj.omega, np.float64),
+                           meas["mount_resonance_Hz"], meas["mount_damping_ratio"])
+        reading = reading + meas["mount_gain"] * m[::k]
+    reading = reading + meas["angle_noise_rad"] * rng.standard_normal(n)
+    cpr = meas["encoder_counts_per_rev"]
+    counts = np.rint(reading / (2 * math.pi / cpr)).astype(np.int64)
+
+    # Inputs as logged: what varies is a column, what is constant goes to constant_inputs.
+    if speed is None:
+        nominal = _spec_at(desc["flywheel_speed_rpm"], t)
+        fly = np.round(nominal, 1) if _varies(nominal) else float(nominal[0])
+    else:
+        fly = np.round(speed, 1)
+    drive = {}
+    for key, spec in desc["drive"].items():
+        v = _spec_at(spec, t)
+        drive[key] = v if _varies(v) else float(v[0])
+    speed_loop = None
+    reference = None
+    if desc["speed_loop"] is not None:
+        sl = desc["speed_loop"]
+        speed_loop = dict(sl)
+        ref = _spec_at(sl["reference_rad_s"], t)
+        if _varies(ref):
+            reference = ref
+
+    generator = {
+        "program": "identification.synthesize",
+        "versions": {"sgcmg_jax": sj.__version__, "jax": _version("jax"), "diffrax": _version("diffrax"),
+                     "numpy": np.__version__},
+        "solver": {"name": type(sj.default_solver()).__name__, "rtol": sj.DEFAULT_RTOL, "atol": sj.DEFAULT_ATOL,
+                   "max_steps": max_steps, "num_steps": int(traj.num_steps)},
+        "quantization": "round (nearest count)",
+        "hall_resolution_rpm": HALL_RESOLUTION_RPM,
+        "mount_oversample": k,
+    }
+    notes = ("SYNTHETIC: simulated with sgcmg_jax and measured by identification.synthesize "
+             "(encoder quantization, white angle noise, BLDC speed ripple"
+             + (", flexible mount" if mount else "") + "); not a bench measurement.")
+    out_stem = os.fspath(out_stem)
+    return write_log(
+        out_stem,
+        t=t,
+        theta_counts=counts,
+        encoder_counts_per_rev=cpr,
+        flywheel_speed_rpm=fly,
+        drive=drive,
+        reference_rate=reference,
+        sample_period_s=dt,
+        label=desc["label"],
+        experiment=desc["experiment"],
+        notes=notes,
+        synthetic=True,
+        true_params=sj.params_to_dict(params),
+        speed_loop=speed_loop,
+        extra={"x_experiment": desc, "x_seed": seed, "x_generator": generator},
+        overwrite=overwrite,
+    )

@@ -1,0 +1,133 @@
+"""``sgcmg fit``: fit friction and stiffness parameters to encoder logs, write fit.json and plots."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+import shlex
+import sys
+
+import numpy as np
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    f = subparsers.add_parser(
+        "fit",
+        help="fit friction/stiffness parameters to encoder logs (fit.json with errors bars, plots)",
+        description="Fit the coupled SGCMG model to one or more sgcmg-log/1 logs (docs/log_format.md). "
+        "Free parameters are fitted in log space (F_C as a ratio to F_S); per-log nuisances (encoder "
+        "offset, flywheel phase) are estimated. Results go to OUT/fit.json (atomically) and OUT/*.png.",
+    )
+    f.add_argument("logs", nargs="+", metavar="LOG", help="log CSV files (or their stems, or a folder)")
+    f.add_argument("--free", default="sigma0,sigma1,F_S,F_C,omega_s,preload",
+                   help="comma-separated free parameters (dotted or short names)")
+    f.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE", help="fix a parameter (SI units)")
+    f.add_argument("--params", help="base parameter file (JSON); default: the paper's Table 1")
+    f.add_argument("--start", help="JSON file of start values for free parameters")
+    f.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI", help="search bounds")
+    f.add_argument("--method", choices=["lm", "adam"], default="lm")
+    f.add_argument("--max-iterations", type=int, default=60)
+    f.add_argument("--out", default="fit_out", help="output folder (default fit_out)")
+    f.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
+    f.add_argument("--no-plots", action="store_true")
+    f.set_defaults(func=cmd_fit)
+    return f
+
+
+def _parse_assignments(items, what):
+    out = {}
+    for it in items:
+        if "=" not in it:
+            raise ValueError(f"{what} {it!r}: expected NAME=VALUE")
+        k, v = it.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def cmd_fit(a: argparse.Namespace) -> int:
+    import json
+
+    import sgcmg_jax as sj
+    from identification import fit, load_logs, write_result
+    from identification._fit import FitOptions
+
+    base = sj.paper_params() if a.params is None else sj.load_params(a.params)
+    fixed = {k: float(v) for k, v in _parse_assignments(a.fix, "--fix").items()}
+    if fixed:
+        base = sj.check_params(sj.set_params(base, fixed))
+    free = [s for s in a.free.split(",") if s]
+    clash = {sj.resolve_name(n) for n in free} & {sj.resolve_name(n) for n in fixed}
+    if clash:
+        raise ValueError(f"{sorted(clash)} both free and fixed: drop it from --free or from --fix")
+    start = None
+    if a.start:
+        with open(a.start, encoding="utf-8") as fh:
+            start = json.load(fh)
+    bounds = {}
+    for k, v in _parse_assignments(a.bounds, "--bounds").items():
+        lo, hi = v.split(":")
+        bounds[k] = (float(lo), float(hi))
+    paths = []
+    for p in a.logs:
+        paths.extend(sorted(os.path.join(p, f) for f in os.listdir(p) if f.endswith(".csv")) if os.path.isdir(p) else [p])
+    logs = load_logs(paths)
+    os.makedirs(a.out, exist_ok=True)
+    res = fit(logs, free, base=base, start=start, bounds=bounds,
+              options=FitOptions(method=a.method, max_iterations=a.max_iterations),
+              checkpoint=os.path.join(a.out, "checkpoint.json"), resume=a.resume)
+    command = "sgcmg " + " ".join(shlex.quote(x) for x in sys.argv[1:]) if sys.argv else None
+    write_result(res, os.path.join(a.out, "fit.json"), command=command)
+    print(res.table())
+    print(f"wrote {os.path.join(a.out, 'fit.json')}  (wall {res.wall_time_s:.1f} s)")
+    if not a.no_plots:
+        _plots(res, a.out)
+    return 0
+
+
+def _plots(res, out):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sgcmg_jax import atomic_write_bytes
+
+    def save(fig, name):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+        atomic_write_bytes(os.path.join(out, name), buf.getvalue())
+        plt.close(fig)
+
+    pr = res.problem
+    r = np.asarray(pr.residuals_u(res.u)) * pr.scale
+    offs = np.cumsum([0] + [d.ts.size for d in pr.datas])
+    fig, axes = plt.subplots(len(pr.datas), 3, figsize=(13, 2.6 * len(pr.datas)), squeeze=False)
+    for i, d in enumerate(pr.datas):
+        ri = r[offs[i]:offs[i + 1]]
+        ax = axes[i]
+        ax[0].plot(d.ts, d.theta, label="measured")
+        ax[0].plot(d.ts, d.theta + ri - np.mean(d.theta + ri - d.theta), "--", label="fitted")
+        ax[0].set_ylabel(f"{d.log.label}\nangle (rad)")
+        ax[0].legend(fontsize=7)
+        ax[1].plot(d.ts, ri * 1e6)
+        ax[1].set_ylabel("residual (urad)")
+        spec = np.abs(np.fft.rfft(ri)) / ri.size
+        ax[2].semilogy(np.fft.rfftfreq(ri.size, d.ts[1] - d.ts[0]), spec + 1e-18)
+        ax[2].set_ylabel("|FFT| residual")
+    axes[-1][0].set_xlabel("time (s)")
+    axes[-1][1].set_xlabel("time (s)")
+    axes[-1][2].set_xlabel("frequency (Hz)")
+    save(fig, "fit_logs.png")
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    im = ax[0].imshow(res.correlation, vmin=-1, vmax=1, cmap="RdBu_r")
+    ax[0].set_xticks(range(len(res.names)), [n.split(".")[1] for n in res.names], rotation=45)
+    ax[0].set_yticks(range(len(res.names)), [n.split(".")[1] for n in res.names])
+    fig.colorbar(im, ax=ax[0])
+    ax[0].set_title("correlation")
+    ax[1].semilogy(res.history, "o-")
+    ax[1].set_xlabel("checkpoint")
+    ax[1].set_ylabel("cost")
+    ax[1].set_title("cost history")
+    save(fig, "fit_summary.png")
+    print(f"wrote {out}/fit_logs.png, {out}/fit_summary.png")
