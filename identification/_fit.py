@@ -36,13 +36,16 @@ DEFAULT_RANGE = 30.0
 @dataclasses.dataclass
 class FitOptions:
     """Settings of a fit.  ``method``: "lm" (optimistix Levenberg-Marquardt, forward-mode Jacobian
-    through diffrax; the default) or "adam" (optax).  ``rtol``/``atol``: solver tolerances of the
-    simulations inside the fit.  ``checkpoint_every``: LM iterations per chunk (a checkpoint is
+    through diffrax; the default) or "adam" (optax).  ``dt``: constant step (s) of the simulations
+    inside the fit (default 2e-5 s: the Jacobian is then exactly that of the discrete map, which
+    Gauss-Newton needs in the narrow valleys of this problem; see docs/identification.md); ``None``
+    uses adaptive steps with ``rtol``/``atol``.  ``checkpoint_every``: LM iterations per chunk (a checkpoint is
     written after each chunk, so a killed fit resumes on the same path)."""
 
     method: str = "lm"
     max_iterations: int = 60
     checkpoint_every: int = 5
+    dt: float | None = 2e-5
     rtol: float = 1e-8
     atol: float = 1e-8
     max_steps: int = 400_000
@@ -61,18 +64,22 @@ class _LogData:
     ts: np.ndarray
     theta: np.ndarray
     omega0: float
+    xi0: float
 
 
 def _prepare(log: GimbalLog) -> _LogData:
+    """Model inputs and initial gimbal state of a log.
+
+    A log is taken to start with the gimbal at rest and the contact relaxed (the paper's
+    experiments switch the drive on at t = 0) unless its sidecar's ``x_experiment.initial`` says
+    otherwise; the flywheel phase is always a fitted nuisance.
+    """
+    from ._experiment import experiment_from_log, initial_state_from_log
+
     ts = np.asarray(log.t, dtype=np.float64)
     th = np.asarray(log.theta, dtype=np.float64)
-    k = min(6, ts.size)
-    omega0 = float(np.polyfit(ts[:k] - ts[0], th[:k], 1)[0])
-    if log.experiment in (None, "constant_rate", "speed_step", "reversal", "motor_off") and abs(omega0) < 1e-3:
-        omega0 = 0.0
-    from ._experiment import experiment_from_log
-
-    return _LogData(log, experiment_from_log(log), ts, th, omega0)
+    y0 = np.asarray(initial_state_from_log(log))
+    return _LogData(log, experiment_from_log(log), ts, th, float(y0[5]), float(y0[6]))
 
 
 def _group(datas: Sequence[_LogData]) -> list[list[int]]:
@@ -110,7 +117,7 @@ class Problem:
             inp = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[self.datas[i].inputs for i in g])
             ts = jnp.asarray(np.stack([self.datas[i].ts for i in g]))
             th = jnp.asarray(np.stack([self.datas[i].theta for i in g]))
-            w0 = jnp.asarray([self.datas[i].omega0 for i in g])
+            w0 = jnp.asarray([[self.datas[i].omega0, self.datas[i].xi0] for i in g])
             self._stacked.append((inp, ts, th, w0))
         # Multiplies the residuals in the optimiser only: set so that the start cost is O(1), which
         # makes Levenberg-Marquardt's initial damping (lambda = 1) meaningful.
@@ -118,14 +125,15 @@ class Problem:
         self.residuals_u = jax.jit(self._residuals_u)
         self.residuals_x = jax.jit(self._residuals_x)
         # one function object for the optimiser, so that its compiled solve is reused across chunks
-        self.lm_fn = lambda u, normaliser: self._residuals_u(u) * normaliser
+        self.lm_fn_aux = lambda u, normaliser: (self._residuals_u(u) * normaliser, None)
 
     # -- model evaluation ------------------------------------------------------------------
-    def _one(self, params, inputs, ts, theta, omega0, phase):
+    def _one(self, params, inputs, ts, theta, init, phase):
         o = self.options
-        y0 = sj.initial_state(gimbal_rate=omega0, theta=theta[0], spin_angle=phase)
-        tr = sj.simulate(params, inputs, ts, y0=y0, model=o.model, rtol=o.rtol, atol=o.atol,
-                         max_steps=o.max_steps, adjoint=diffrax.ForwardMode(), throw=False)
+        y0 = sj.initial_state(gimbal_rate=init[0], xi=init[1], theta=theta[0], spin_angle=phase)
+        step = dict(rtol=o.rtol, atol=o.atol) if o.dt is None else dict(adaptive=False, dt0=o.dt)
+        tr = sj.simulate(params, inputs, ts, y0=y0, model=o.model, max_steps=o.max_steps,
+                         adjoint=diffrax.ForwardMode(), throw=False, **step)
         r = tr.theta - theta
         r = r - jnp.mean(r)  # the encoder offset, profiled out
         r = jnp.where(tr.ok, r, 1.0)  # a failed solve is a huge misfit, not a NaN
@@ -173,30 +181,71 @@ class Problem:
 # Optimisers
 
 
-def _lm_chunk(problem: Problem, u0: np.ndarray, steps: int):
-    o = problem.options
-    solver = optx.LevenbergMarquardt(rtol=o.lm_rtol, atol=o.lm_atol)
-    sol = optx.least_squares(problem.lm_fn, solver, jnp.asarray(u0), args=jnp.asarray(problem.normaliser),
-                             max_steps=steps, throw=False)
-    converged = bool(sol.result == optx.RESULTS.successful)
-    return np.asarray(sol.value), int(sol.stats["num_steps"]), converged
+class _LMRunner:
+    """optimistix Levenberg-Marquardt driven step by step, so that a fit can checkpoint.
+
+    A chunk re-initialises the solver at the last accepted point with the saved trust-region step
+    size (its damping); an uninterrupted fit runs the same chunks, so a resumed fit follows the
+    same path to the same answer.
+    """
+
+    def __init__(self, problem: Problem):
+        o = problem.options
+        self.problem = problem
+        self.solver = optx.LevenbergMarquardt(rtol=o.lm_rtol, atol=o.lm_atol)
+        fn = problem.lm_fn_aux
+        n = problem.n_residuals
+        f_struct = jax.ShapeDtypeStruct((n,), jnp.float64)
+        solver = self.solver
+        self._init = eqx.filter_jit(lambda y, a: solver.init(fn, y, a, {}, f_struct, None, frozenset()))
+        self._step = eqx.filter_jit(lambda y, st, a: solver.step(fn, y, a, {}, st, frozenset()))
+        self._term = eqx.filter_jit(lambda y, st, a: solver.terminate(fn, y, a, {}, st, frozenset()))
+
+    def chunk(self, u0: np.ndarray, step_size: float, steps: int):
+        args = jnp.asarray(self.problem.normaliser)
+        y = jnp.asarray(u0)
+        st = self._init(y, args)
+        st = eqx.tree_at(lambda s: s.search_state.step_size, st, jnp.asarray(step_size, jnp.float64))
+        done, converged = 0, False
+        for _ in range(steps):
+            y, st, _ = self._step(y, st, args)
+            done += 1
+            stop, result = self._term(y, st, args)
+            if bool(stop):
+                converged = bool(result == optx.RESULTS.successful)
+                break
+        return np.asarray(y), float(st.search_state.step_size), done, converged
 
 
-def _adam_chunk(problem: Problem, u0: np.ndarray, steps: int, opt_state=None):
-    o = problem.options
-    opt = optax.adam(o.adam_learning_rate)
-    loss = jax.jit(jax.value_and_grad(lambda u: 0.5 * jnp.sum((problem._residuals_u(u) * problem.normaliser) ** 2)))
-    u = jnp.asarray(u0)
-    state = opt.init(u) if opt_state is None else opt_state
-    last = None
-    for _ in range(steps):
-        val, g = loss(u)
-        upd, state = opt.update(g, state)
-        u = optax.apply_updates(u, upd)
-        if last is not None and abs(last - float(val)) <= o.lm_rtol * abs(float(val)):
-            return np.asarray(u), steps, True
-        last = float(val)
-    return np.asarray(u), steps, False
+class _AdamRunner:
+    """optax Adam on the same cost, with its state checkpointed as plain lists."""
+
+    def __init__(self, problem: Problem):
+        o = problem.options
+        self.problem = problem
+        self.opt = optax.adam(o.adam_learning_rate)
+        self._vg = jax.jit(jax.value_and_grad(lambda u, a: 0.5 * jnp.sum((problem._residuals_u(u) * a) ** 2)))
+        self._upd = jax.jit(lambda g, s, u: self.opt.update(g, s, u))
+
+    def chunk(self, u0: np.ndarray, saved_state, steps: int):
+        a = jnp.asarray(self.problem.normaliser)
+        u = jnp.asarray(u0)
+        state = self.opt.init(u)
+        if saved_state is not None:
+            leaves, tdef = jax.tree_util.tree_flatten(state)
+            state = jax.tree_util.tree_unflatten(tdef, [jnp.asarray(x, dtype=l.dtype) for x, l in zip(saved_state, leaves)])
+        prev = None
+        converged = False
+        for k in range(steps):
+            val, g = self._vg(u, a)
+            upd, state = self._upd(g, state, u)
+            u = optax.apply_updates(u, upd)
+            if prev is not None and abs(prev - float(val)) <= self.problem.options.lm_rtol * abs(float(val)):
+                converged = True
+                break
+            prev = float(val)
+        saved = [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(state)]
+        return np.asarray(u), saved, k + 1, converged
 
 
 # ------------------------------------------------------------------------------------------
@@ -222,10 +271,10 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
     n, p = jac.shape
     dof = max(n - p - problem.n_logs, 1)  # the profiled offsets use one degree of freedom each
     s2 = float(r @ r) / dof
-    # scale columns by the values: relative sensitivities, for conditioning and identifiability
+    # relative sensitivities dr/dln(x) = x dr/dx, for conditioning and identifiability
     colscale = np.where(np.abs(x) > 0, np.abs(x), 1.0)
     colscale[problem.n_phys:] = 1.0
-    js = jac / colscale
+    js = jac * colscale
     fisher = js.T @ js
     evals, evecs = np.linalg.eigh(fisher)
     cov_s = np.linalg.pinv(fisher, rcond=1e-14, hermitian=True) * s2
@@ -362,23 +411,23 @@ def fit(
             bar = tqdm(total=options.max_iterations, initial=iterations, desc="fit", unit="it", file=sys.stderr)
         except ImportError:
             bar = None
+    runner = _LMRunner(problem) if options.method == "lm" else _AdamRunner(problem)
+    if options.method not in ("lm", "adam"):
+        raise FitSpecError(f"unknown method {options.method!r}: use 'lm' or 'adam'")
+    solver_state = None if state is None else state.get("solver_state")
+    if solver_state is None and options.method == "lm":
+        solver_state = 1.0  # optimistix's initial trust-region step size
     while not converged and iterations < options.max_iterations:
         steps = min(options.checkpoint_every, options.max_iterations - iterations)
-        if options.method == "lm":
-            u, done, converged = _lm_chunk(problem, u, steps)
-        elif options.method == "adam":
-            u, done, converged = _adam_chunk(problem, u, steps * 20)
-            done = steps
-        else:
-            raise FitSpecError(f"unknown method {options.method!r}: use 'lm' or 'adam'")
-        iterations += max(done, 1)
+        u, solver_state, done, converged = runner.chunk(u, solver_state, steps)
+        iterations += done
         history.append(problem.cost(u))
         if bar is not None:
-            bar.update(max(done, 1))
+            bar.update(done)
             bar.set_postfix(cost=f"{history[-1]:.4g}")
         if checkpoint is not None:
             _atomic_json(checkpoint, dict(names=names, method=options.method, u=u, history=history,
-                                          normaliser=problem.normaliser,
+                                          normaliser=problem.normaliser, solver_state=solver_state,
                                           iterations=iterations, converged=converged))
     if bar is not None:
         bar.close()

@@ -62,7 +62,7 @@ def gimbal_disturbance_torque(
     ``"reaction"`` (default): the torque the bearings pass to the gimbal, T_z = -(k_phi psi + c psi').
       It is what Eq. 8 gives when applied with the same sign convention as Eq. 23 and with the
       unbalance's own angular momentum (the source of Q) counted: d/dt of the flywheel's z angular
-      momentum I_r psi' - I_p Omega phi' (Eq. 23's gyroscopic sign) minus Q_z, which by the psi row of
+      momentum I_r psi' - I_p Omega phi (Eq. 23's gyroscopic sign) minus Q_z, which by the psi row of
       Eq. 23 equals -(k_phi psi + c psi').  For k_phi -> infinity its amplitude tends to U_d Omega^2,
       the rigid-wheel jitter model, and the gimbal + flywheel angular momentum is conserved.
     ``"euler"``: the z row of Eq. 8 evaluated as printed, H = (I_r phi', I_p Omega, I_r psi'),

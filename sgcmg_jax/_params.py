@@ -212,6 +212,8 @@ def params_from_dict(values: Mapping[str, Any], base: SGCMGParams | None = None)
     """
     flat: dict[str, Any] = {}
     for k, v in values.items():
+        if k.startswith("_") or k in ("units", "comment", "description"):
+            continue
         if isinstance(v, Mapping):
             for kk, vv in v.items():
                 flat[f"{k}.{kk}"] = vv

@@ -1,6 +1,6 @@
 """Simulation of the coupled model with diffrax: outputs on a user time grid, failures surfaced.
 
-Defaults (solver, tolerances) come from the convergence study in ``benchmarks/convergence.py``,
+Defaults (solver, tolerances) come from the convergence study ``benchmarks/convergence.py``,
 recorded in ``docs/model.md`` ("Solver and convergence").
 """
 
