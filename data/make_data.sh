@@ -33,4 +33,4 @@ synth --params $P --experiment $E/constant_rate_6000.json         --out $L/const
 synth --params $P --experiment $E/speed_loop_6dps_5000.json       --out $L/speed_loop_6dps_5000       --seed 5 --overwrite
 synth --params $P --experiment $E/speed_step_4500.json            --out $L/speed_step_4500            --seed 6 --overwrite
 synth --params $P --experiment $E/reversal_4500.json              --out $L/reversal_4500              --seed 7 --overwrite
-synth --params $P --experiment $E/constant_rate_4000_mount66.json --out $L/constant_rate_4000_mount66 --seed 2 --overwrite
+synth --params $P --experiment $E/constant_rate_4000_mount66.json --out data/robustness/constant_rate_4000_mount66 --seed 2 --overwrite

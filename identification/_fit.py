@@ -36,16 +36,16 @@ DEFAULT_RANGE = 30.0
 @dataclasses.dataclass
 class FitOptions:
     """Settings of a fit.  ``method``: "lm" (optimistix Levenberg-Marquardt, forward-mode Jacobian
-    through diffrax; the default) or "adam" (optax).  ``dt``: constant step (s) of the simulations
-    inside the fit (default 2e-5 s: the Jacobian is then exactly that of the discrete map, which
-    Gauss-Newton needs in the narrow valleys of this problem; see docs/identification.md); ``None``
-    uses adaptive steps with ``rtol``/``atol``.  ``checkpoint_every``: LM iterations per chunk (a checkpoint is
+    through diffrax; the default) or "adam" (optax).  ``dt``: ``None`` (default) simulates with adaptive
+    steps at ``rtol``/``atol``; a number takes constant steps of that size (s), whose Jacobian is
+    exactly that of the discrete map, but explicit steps go unstable in fast slip (the bristle
+    relaxation rate sigma0 |v| / g reaches ~1e5 /s), so only for logs without large slip.  ``checkpoint_every``: LM iterations per chunk (a checkpoint is
     written after each chunk, so a killed fit resumes on the same path)."""
 
     method: str = "lm"
     max_iterations: int = 60
     checkpoint_every: int = 5
-    dt: float | None = 2e-5
+    dt: float | None = None
     rtol: float = 1e-8
     atol: float = 1e-8
     max_steps: int = 400_000
@@ -72,7 +72,8 @@ def _prepare(log: GimbalLog) -> _LogData:
 
     A log is taken to start with the gimbal at rest and the contact relaxed (the paper's
     experiments switch the drive on at t = 0) unless its sidecar's ``x_experiment.initial`` says
-    otherwise; the flywheel phase is always a fitted nuisance.
+    otherwise, and with the flywheel rocking on its steady unbalance orbit (it has been spinning);
+    the flywheel phase is always a fitted nuisance.
     """
     from ._experiment import experiment_from_log, initial_state_from_log
 
@@ -96,7 +97,11 @@ class Problem:
     """Logs + free parameters + base parameters: the residual function of the fit."""
 
     def __init__(self, logs: Sequence[GimbalLog], free: Sequence[str], base: sj.SGCMGParams,
-                 bounds: Mapping[str, tuple[float, float]] | None = None, options: FitOptions | None = None):
+                 bounds: Mapping[str, tuple[float, float]] | None = None, options: FitOptions | None = None,
+                 kind: str = "angle"):
+        if kind not in ("angle", "increments"):
+            raise FitSpecError(f"residual kind {kind!r}: use 'angle' or 'increments'")
+        self.kind = kind
         if not logs:
             raise FitSpecError("no logs given: pass at least one log file")
         self.options = options or FitOptions()
@@ -108,7 +113,8 @@ class Problem:
         self.groups = _group(self.datas)
         self.n_phys = len(self.transform.names)
         self.n_logs = len(self.datas)
-        self.n_residuals = sum(d.ts.size for d in self.datas)
+        self.n_per_log = [d.ts.size - (kind == "increments") for d in self.datas]
+        self.n_residuals = sum(self.n_per_log)
         # residual scale: one encoder count (or 1 urad); only conditioning depends on it
         res = [d.log.encoder_resolution_rad for d in self.datas if d.log.encoder_resolution_rad]
         self.scale = float(min(res)) if res else 1e-6
@@ -125,17 +131,42 @@ class Problem:
         self.residuals_u = jax.jit(self._residuals_u)
         self.residuals_x = jax.jit(self._residuals_x)
         # one function object for the optimiser, so that its compiled solve is reused across chunks
-        self.lm_fn_aux = lambda u, normaliser: (self._residuals_u(u) * normaliser, None)
+        # Levenberg-Marquardt linearises the residuals (jax.linearize); through diffrax's while
+        # loop that would re-run the solve once per Jacobian column.  The custom JVP computes the
+        # whole Jacobian in one batched forward-mode pass instead (jacfwd), and the linear map is a
+        # matrix product.
+        def _twice(u):
+            r = self._residuals_u(u)
+            return r, r
+
+        value_and_jac = jax.jacfwd(_twice, has_aux=True)
+
+        @jax.custom_jvp
+        def residuals(u):
+            return self._residuals_u(u)
+
+        @residuals.defjvp
+        def _residuals_jvp(primals, tangents):
+            (u,), (du,) = primals, tangents
+            jac, r = value_and_jac(u)
+            return r, jac @ du
+
+        self.lm_fn_aux = lambda u, normaliser: (residuals(u) * normaliser, None)
 
     # -- model evaluation ------------------------------------------------------------------
     def _one(self, params, inputs, ts, theta, init, phase):
         o = self.options
-        y0 = sj.initial_state(gimbal_rate=init[0], xi=init[1], theta=theta[0], spin_angle=phase)
+        # the flywheel was spinning before the log began: rocking on its steady orbit
+        y0 = sj.steady_initial_state(params, inputs, t0=ts[0], gimbal_rate=init[0], xi=init[1], theta=theta[0],
+                                     spin_angle=phase, model=o.model)
         step = dict(rtol=o.rtol, atol=o.atol) if o.dt is None else dict(adaptive=False, dt0=o.dt)
         tr = sj.simulate(params, inputs, ts, y0=y0, model=o.model, max_steps=o.max_steps,
                          adjoint=diffrax.ForwardMode(), throw=False, **step)
-        r = tr.theta - theta
-        r = r - jnp.mean(r)  # the encoder offset, profiled out
+        if self.kind == "increments":
+            r = jnp.diff(tr.theta) - jnp.diff(theta)  # the encoder offset cancels
+        else:
+            r = tr.theta - theta
+            r = r - jnp.mean(r)  # the encoder offset, profiled out
         r = jnp.where(tr.ok, r, 1.0)  # a failed solve is a huge misfit, not a NaN
         return r / self.scale, tr.ok
 
@@ -170,7 +201,7 @@ class Problem:
         for j, ph in enumerate(grid):
             u = np.concatenate([u_phys, np.full(self.n_logs, ph)])
             r = np.asarray(self.residuals_u(jnp.asarray(u)))
-            offs = np.cumsum([0] + [d.ts.size for d in self.datas])
+            offs = np.cumsum([0] + self.n_per_log)
             for i in range(self.n_logs):
                 costs[i, j] = np.sum(r[offs[i]:offs[i + 1]] ** 2)
         best = grid[np.argmin(costs, axis=1)]
@@ -380,7 +411,12 @@ def fit(
     # simulated; a result at the edge of the box is flagged.
     box = {n: (start_vals[n] / DEFAULT_RANGE, start_vals[n] * DEFAULT_RANGE) for n in names if n != "friction.F_C"}
     box.update({sj.resolve_name(k): v for k, v in (bounds or {}).items()})
-    problem = Problem(logs, names, base, box, options)
+    # Two stages (a homotopy): angle increments first -- a transient misfit early in a log then
+    # does not shift every later sample, so the start is far less rugged -- then the angle itself,
+    # whose white-noise model the covariance assumes.
+    stages = [Problem(logs, names, base, box, options, kind="increments"),
+              Problem(logs, names, base, box, options, kind="angle")]
+    problem = stages[-1]
     t_start = time.perf_counter()
     state = None
     if resume and checkpoint is not None and os.path.exists(checkpoint):
@@ -389,48 +425,59 @@ def fit(
         if state.get("names") != names or state.get("method") != options.method:
             raise FitSpecError(f"checkpoint {checkpoint} belongs to another fit (free parameters or method differ); "
                                "delete it or drop --resume")
+    if options.method not in ("lm", "adam"):
+        raise FitSpecError(f"unknown method {options.method!r}: use 'lm' or 'adam'")
     t0 = time.perf_counter()
     if state is None:
-        u_phys = problem.transform.to_unconstrained(start_vals, base)
+        u_phys = stages[0].transform.to_unconstrained(start_vals, base)
         phases = problem.initial_phases(u_phys)
-        u = np.concatenate([u_phys, phases])
-        cost0 = problem.cost(u)
-        problem.normaliser = 1.0 / math.sqrt(2 * cost0) if cost0 > 0 else 1.0
-        history = [cost0]
-        iterations, converged = 0, False
-    else:
-        u = np.asarray(state["u"], dtype=np.float64)
-        history, iterations, converged = state["history"], state["iterations"], state["converged"]
-        problem.normaliser = state["normaliser"]
+        state = dict(names=names, method=options.method, u=np.concatenate([u_phys, phases]).tolist(), stage=0,
+                     stage_iterations=0, iterations=0, history=[], normaliser=None, solver_state=None,
+                     converged=False)
     compile_time = time.perf_counter() - t0
     bar = None
     if options.progress:
         try:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=options.max_iterations, initial=iterations, desc="fit", unit="it", file=sys.stderr)
+            bar = tqdm(total=options.max_iterations, initial=state["iterations"], desc="fit", unit="it",
+                       file=sys.stderr)
         except ImportError:
             bar = None
-    runner = _LMRunner(problem) if options.method == "lm" else _AdamRunner(problem)
-    if options.method not in ("lm", "adam"):
-        raise FitSpecError(f"unknown method {options.method!r}: use 'lm' or 'adam'")
-    solver_state = None if state is None else state.get("solver_state")
-    if solver_state is None and options.method == "lm":
-        solver_state = 1.0  # optimistix's initial trust-region step size
-    while not converged and iterations < options.max_iterations:
-        steps = min(options.checkpoint_every, options.max_iterations - iterations)
-        u, solver_state, done, converged = runner.chunk(u, solver_state, steps)
-        iterations += done
-        history.append(problem.cost(u))
-        if bar is not None:
-            bar.update(done)
-            bar.set_postfix(cost=f"{history[-1]:.4g}")
+    u = np.asarray(state["u"], dtype=np.float64)
+    per_stage = [options.max_iterations // 2, options.max_iterations - options.max_iterations // 2]
+    while state["stage"] < len(stages):
+        k = state["stage"]
+        pr = stages[k]
+        if state["normaliser"] is None:
+            cost0 = pr.cost(u)
+            state["normaliser"] = 1.0 / math.sqrt(2 * cost0) if cost0 > 0 else 1.0
+            state["history"].append(cost0)
+        pr.normaliser = state["normaliser"]
+        runner = _LMRunner(pr) if options.method == "lm" else _AdamRunner(pr)
+        solver_state = state["solver_state"]
+        if solver_state is None and options.method == "lm":
+            solver_state = 1.0  # optimistix's initial trust-region step size
+        converged = False
+        while not converged and state["stage_iterations"] < per_stage[k]:
+            steps = min(options.checkpoint_every, per_stage[k] - state["stage_iterations"])
+            u, solver_state, done, converged = runner.chunk(u, solver_state, steps)
+            state["stage_iterations"] += done
+            state["iterations"] += done
+            state["history"].append(pr.cost(u))
+            state.update(u=u.tolist(), solver_state=solver_state, converged=converged)
+            if bar is not None:
+                bar.update(done)
+                bar.set_postfix(stage=pr.kind, cost=f"{state['history'][-1]:.4g}")
+            if checkpoint is not None:
+                _atomic_json(checkpoint, state)
+        state.update(stage=k + 1, stage_iterations=0, normaliser=None, solver_state=None)
         if checkpoint is not None:
-            _atomic_json(checkpoint, dict(names=names, method=options.method, u=u, history=history,
-                                          normaliser=problem.normaliser, solver_state=solver_state,
-                                          iterations=iterations, converged=converged))
+            _atomic_json(checkpoint, state)
     if bar is not None:
         bar.close()
+    history, iterations = state["history"], state["iterations"]
+    converged = bool(state["converged"])
     unc = uncertainty(problem, u)
     n_phys = problem.n_phys
     tcrit = 1.959963984540054
@@ -488,3 +535,31 @@ def write_result(res: FitResult, path, *, command: str | None = None) -> dict:
     doc = result_document(res, command=command)
     _atomic_json(path, doc)
     return doc
+
+
+def multistart(
+    logs: Sequence[GimbalLog],
+    free: Sequence[str] = DEFAULT_FREE,
+    *,
+    n_starts: int = 4,
+    spread: float = 2.0,
+    seed: int = 0,
+    start: Mapping[str, float] | None = None,
+    **kw,
+) -> tuple[FitResult, list[FitResult]]:
+    """Fits from ``n_starts`` points: the given start and log-uniform draws within a factor
+    ``spread`` of it (seeded).  Returns the lowest-cost fit and all of them."""
+    base = kw.get("base") or sj.paper_params()
+    names = [sj.resolve_name(n) for n in free]
+    centre = {n: float(sj.get_param(base, n)) for n in names}
+    centre.update({sj.resolve_name(k): float(v) for k, v in (start or {}).items()})
+    rng = np.random.default_rng(seed)
+    starts = [centre]
+    for _ in range(n_starts - 1):
+        s = {n: centre[n] * float(np.exp(rng.uniform(-np.log(spread), np.log(spread)))) for n in names}
+        if "friction.F_C" in s and "friction.F_S" in s and s["friction.F_C"] >= s["friction.F_S"]:
+            s["friction.F_C"] = 0.6 * s["friction.F_S"]
+        starts.append(s)
+    kw.pop("checkpoint", None)
+    results = [fit(logs, names, start=s, **kw) for s in starts]
+    return min(results, key=lambda r: r.cost), results

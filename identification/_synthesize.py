@@ -148,7 +148,10 @@ def synthesize(
     n = t.size
     speed = true_flywheel_speed(desc, rng)  # first draws of rng (None without ripple)
     inputs = _inputs(desc, speed)
-    y0 = experiment_initial_state(desc)
+    # The flywheel has been spinning long before the log starts: its rocking sits on the steady
+    # unbalance orbit (no artificial whirl transient); the gimbal starts as the description says.
+    y_rest = np.asarray(experiment_initial_state(desc))
+    y0 = sj.steady_initial_state(params, inputs, gimbal_rate=y_rest[5], xi=y_rest[6], spin_angle=y_rest[7])
 
     mount = meas["mount_resonance_Hz"] is not None and meas["mount_gain"] > 0.0
     if mount:

@@ -31,6 +31,7 @@ from ._flywheel import (  # noqa: E402
     gimbal_disturbance_torque,
     rocking_acceleration,
     synchronous_amplitude,
+    synchronous_state,
     unbalance_torque,
     whirl_decay_rates,
     whirl_frequencies,
@@ -89,6 +90,7 @@ from ._simulate import (  # noqa: E402
     describe_failure,
     initial_state,
     simulate,
+    steady_initial_state,
     trajectory_outputs,
 )
 from ._usm import stator_wave_speed  # noqa: E402

@@ -117,3 +117,17 @@ def whirl_decay_rates(fw: FlywheelParams, k_phi, spin_rate) -> tuple[Float[Array
     back, fwd = whirl_frequencies(fw, k_phi, spin_rate)
     root = 0.5 * (back + fwd)
     return fw.c_rock * back / (2 * fw.I_r * root), fw.c_rock * fwd / (2 * fw.I_r * root)
+
+
+def synchronous_state(fw: FlywheelParams, k_phi, spin_rate, spin_angle) -> Float[Array, " 4"]:
+    """(phi, psi, phi', psi') on the steady unbalance orbit of Eq. 4 with damping (rad, rad/s).
+
+    With z = phi + i psi, Eq. 4 reads I_r z'' + (c - i I_p Omega) z' + k_phi z = T_u exp(i spin), so
+    z = A exp(i spin), A = T_u / (k_phi + (I_p - I_r) Omega^2 + i c Omega).  This is where a flywheel
+    that has spun for a while sits: starting a simulation here avoids the artificial whirl
+    transient of a rotor released from rest at full speed.
+    """
+    a = unbalance_torque(fw, spin_rate) / (k_phi + (fw.I_p - fw.I_r) * spin_rate**2 + 1j * fw.c_rock * spin_rate)
+    z = a * jnp.exp(1j * spin_angle)
+    dz = 1j * spin_rate * z
+    return jnp.stack([z.real, z.imag, dz.real, dz.imag])

@@ -78,6 +78,31 @@ def initial_state(
     return jnp.stack([jnp.asarray(v, jnp.float64) for v in vals])
 
 
+def steady_initial_state(
+    params: SGCMGParams,
+    inputs: Inputs,
+    *,
+    t0=0.0,
+    gimbal_rate=0.0,
+    theta=0.0,
+    xi=0.0,
+    spin_angle=0.0,
+    model: SGCMGModel = SGCMGModel(),
+) -> Float[Array, " 9"]:
+    """Initial state with the flywheel rocking on its steady unbalance orbit (``synchronous_state``)
+    at the stiffness of the operating point (flywheel speed at ``t0``, ``gimbal_rate``), and the
+    gimbal as given.  Traceable: gradients flow to the parameters through the orbit."""
+    from ._flywheel import synchronous_state
+    from ._model import make_args, rotational_stiffness_at
+
+    args = make_args(model, params, inputs)
+    spin_rate = inputs.spin_rate(t0)
+    k_phi = rotational_stiffness_at(args, jnp.asarray(gimbal_rate, jnp.float64), spin_rate)
+    q = synchronous_state(params.flywheel, k_phi, spin_rate, jnp.asarray(spin_angle, jnp.float64))
+    return initial_state(gimbal_rate=gimbal_rate, theta=theta, xi=xi, phi=q[0], psi=q[1], dphi=q[2], dpsi=q[3],
+                         spin_angle=spin_angle)
+
+
 def default_solver() -> diffrax.AbstractSolver:
     return diffrax.Tsit5()
 

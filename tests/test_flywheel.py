@@ -118,3 +118,16 @@ def test_rigid_limit_torque_tends_to_unbalance_torque():
     assert errors[-1] < 1e-4
     assert errors[0] > errors[1] > errors[2]  # converges as 1/k
     assert errors[0] / errors[1] == pytest.approx(10, rel=0.05)
+
+
+def test_steady_initial_state_starts_on_the_damped_orbit():
+    """Started from steady_initial_state, the rocking shows no whirl transient: |q| is constant."""
+    k, c, rpm = 5e4, 2.0, 5000.0
+    p = sj.set_params(sj.paper_params(), {"k_phi_normal": k, "c_rock": c})
+    inp = sj.Inputs.constant(rpm, drive_voltage_V=0.0)
+    y0 = sj.steady_initial_state(p, inp, spin_angle=0.7, model=sj.normal_model())
+    ts = np.linspace(0.0, 0.02, 201)
+    tr = sj.simulate(p, inp, ts, y0=y0, model=sj.normal_model(), rtol=1e-11, atol=1e-11)
+    spin = rpm * RPM
+    amp = 2e-6 * spin**2 / abs(k + (5.46e-3 - 2.9e-3) * spin**2 + 1j * c * spin)
+    assert_close(np.hypot(np.asarray(tr.phi), np.asarray(tr.psi)), np.full(ts.size, amp), rtol=1e-7, what="|q|")

@@ -211,7 +211,7 @@ def test_mount_response_is_the_exact_second_order_response():
 
 def test_bundled_mount_log_differs_from_its_twin_by_a_66hz_resonance():
     plain = load_log(DATA / "logs" / "constant_rate_4000.csv")
-    mount = load_log(DATA / "logs" / "constant_rate_4000_mount66.csv")
+    mount = load_log(DATA / "robustness" / "constant_rate_4000_mount66.csv")
     assert plain.metadata["x_seed"] == mount.metadata["x_seed"]
     assert np.array_equal(plain.flywheel_speed_rpm, mount.flywheel_speed_rpm)  # same seed: same ripple
     d = mount.theta - plain.theta
