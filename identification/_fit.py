@@ -98,7 +98,10 @@ class Problem:
 
     def __init__(self, logs: Sequence[GimbalLog], free: Sequence[str], base: sj.SGCMGParams,
                  bounds: Mapping[str, tuple[float, float]] | None = None, options: FitOptions | None = None,
-                 kind: str = "angle"):
+                 kind: str = "angle", forward: bool = True):
+        # forward: forward-mode sensitivities (Gauss-Newton Jacobians); False: reverse mode (the
+        # gradient-based optax path), since diffrax's ForwardMode adjoint cannot be reversed.
+        self.forward = forward
         if kind not in ("angle", "increments"):
             raise FitSpecError(f"residual kind {kind!r}: use 'angle' or 'increments'")
         self.kind = kind
@@ -135,12 +138,6 @@ class Problem:
         # loop that would re-run the solve once per Jacobian column.  The custom JVP computes the
         # whole Jacobian in one batched forward-mode pass instead (jacfwd), and the linear map is a
         # matrix product.
-        def _twice(u):
-            r = self._residuals_u(u)
-            return r, r
-
-        value_and_jac = jax.jacfwd(_twice, has_aux=True)
-
         @jax.custom_jvp
         def residuals(u):
             return self._residuals_u(u)
@@ -148,7 +145,7 @@ class Problem:
         @residuals.defjvp
         def _residuals_jvp(primals, tangents):
             (u,), (du,) = primals, tangents
-            jac, r = value_and_jac(u)
+            r, jac = self._value_and_jac_u(u)
             return r, jac @ du
 
         self.lm_fn_aux = lambda u, normaliser: (residuals(u) * normaliser, None)
@@ -161,7 +158,8 @@ class Problem:
                                      spin_angle=phase, model=o.model)
         step = dict(rtol=o.rtol, atol=o.atol) if o.dt is None else dict(adaptive=False, dt0=o.dt)
         tr = sj.simulate(params, inputs, ts, y0=y0, model=o.model, max_steps=o.max_steps,
-                         adjoint=diffrax.ForwardMode(), throw=False, **step)
+                         adjoint=diffrax.ForwardMode() if self.forward else diffrax.RecursiveCheckpointAdjoint(),
+                         throw=False, **step)
         if self.kind == "increments":
             r = jnp.diff(tr.theta) - jnp.diff(theta)  # the encoder offset cancels
         else:
@@ -182,6 +180,31 @@ class Problem:
     def _residuals_u(self, u):
         params = self.transform.apply(u[: self.n_phys], self.base)
         return self._residuals_params(params, u[self.n_phys:])
+
+    def _value_and_jac_u(self, u):
+        """Residuals and their Jacobian in u, exploiting its block structure: each log depends on
+        the shared parameters and on its own phase only, so each log needs p + 1 tangents, not
+        p + (number of logs)."""
+        p = self.n_phys
+        u_phys, phases = u[:p], u[p:]
+        rows = [None] * self.n_logs
+        jac_shared = [None] * self.n_logs
+        jac_phase = [None] * self.n_logs
+
+        def one(up, ph, i, t, y, w):
+            params = self.transform.apply(up, self.base)
+            r, _ = self._one(params, i, t, y, w, ph)
+            return r, r
+
+        jac_one = jax.jacfwd(one, argnums=(0, 1), has_aux=True)
+        for g, (inp, ts, th, w0) in zip(self.groups, self._stacked):
+            (js, jp), r = jax.vmap(lambda ph, i, t, y, w: jac_one(u_phys, ph, i, t, y, w))(
+                phases[jnp.asarray(g)], inp, ts, th, w0)
+            for k, idx in enumerate(g):
+                rows[idx], jac_shared[idx], jac_phase[idx] = r[k], js[k], jp[k]
+        r = jnp.concatenate(rows)
+        phase_block = jax.scipy.linalg.block_diag(*[jp[:, None] for jp in jac_phase])
+        return r, jnp.concatenate([jnp.concatenate(jac_shared, axis=0), phase_block], axis=1)
 
     def _residuals_x(self, x):
         """Residuals as a function of the physical values (for the covariance)."""
@@ -317,13 +340,16 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
     report = []
     cond = float(evals.max() / max(evals.min(), 1e-300))
     for k in range(evals.size):
-        if evals[k] / evals.max() < 1e-8:
+        # the standard deviation of this combination of relative changes (1 = 100 %)
+        rel_sd = math.sqrt(s2 / evals[k]) if evals[k] > 0 else math.inf
+        if rel_sd > 0.5 or evals[k] / evals.max() < 1e-12:
             v = evecs[:, k]
             comp = [(names[i] if i < problem.n_phys else f"phase[{i - problem.n_phys}]", float(v[i]))
                     for i in np.argsort(-np.abs(v)) if abs(v[i]) > 0.2]
             lead = [c for c, _ in comp if c in SUGGESTIONS]
             report.append({
                 "eigenvalue_ratio": float(evals[k] / evals.max()),
+                "relative_std": rel_sd,
                 "combination": {c: round(w, 4) for c, w in comp},
                 "meaning": "the data constrain this combination of relative changes only weakly",
                 "suggested_experiment": "; ".join(SUGGESTIONS[c] for c in lead) or "more varied excitation",
@@ -414,9 +440,10 @@ def fit(
     # Two stages (a homotopy): angle increments first -- a transient misfit early in a log then
     # does not shift every later sample, so the start is far less rugged -- then the angle itself,
     # whose white-noise model the covariance assumes.
-    stages = [Problem(logs, names, base, box, options, kind="increments"),
-              Problem(logs, names, base, box, options, kind="angle")]
-    problem = stages[-1]
+    forward = options.method == "lm"
+    stages = [Problem(logs, names, base, box, options, kind="increments", forward=forward),
+              Problem(logs, names, base, box, options, kind="angle", forward=forward)]
+    problem = stages[-1] if forward else Problem(logs, names, base, box, options, kind="angle")
     t_start = time.perf_counter()
     state = None
     if resume and checkpoint is not None and os.path.exists(checkpoint):

@@ -102,22 +102,27 @@ def _plots(res, out):
     pr = res.problem
     r = np.asarray(pr.residuals_u(res.u)) * pr.scale
     offs = np.cumsum([0] + [d.ts.size for d in pr.datas])
-    fig, axes = plt.subplots(len(pr.datas), 3, figsize=(13, 2.6 * len(pr.datas)), squeeze=False)
+    fig, axes = plt.subplots(len(pr.datas), 4, figsize=(16, 2.6 * len(pr.datas)), squeeze=False)
     for i, d in enumerate(pr.datas):
         ri = r[offs[i]:offs[i + 1]]
+        fitted = d.theta + ri  # the model angle (offset-corrected) at the samples
+        name = os.path.splitext(os.path.basename(str(d.log.path)))[0]
+        dt = np.diff(d.ts)
         ax = axes[i]
         ax[0].plot(d.ts, d.theta, label="measured")
-        ax[0].plot(d.ts, d.theta + ri - np.mean(d.theta + ri - d.theta), "--", label="fitted")
-        ax[0].set_ylabel(f"{d.log.label}\nangle (rad)")
+        ax[0].plot(d.ts, fitted, "--", label="fitted")
+        ax[0].set_ylabel(f"{name}\nangle (rad)", fontsize=8)
         ax[0].legend(fontsize=7)
-        ax[1].plot(d.ts, ri * 1e6)
-        ax[1].set_ylabel("residual (urad)")
+        ax[1].plot(d.ts[1:], np.degrees(np.diff(d.theta) / dt), lw=0.6, label="measured")
+        ax[1].plot(d.ts[1:], np.degrees(np.diff(fitted) / dt), lw=0.6, label="fitted")
+        ax[1].set_ylabel("rate (deg/s)")
+        ax[2].plot(d.ts, ri * 1e6, lw=0.6)
+        ax[2].set_ylabel("residual (urad)")
         spec = np.abs(np.fft.rfft(ri)) / ri.size
-        ax[2].semilogy(np.fft.rfftfreq(ri.size, d.ts[1] - d.ts[0]), spec + 1e-18)
-        ax[2].set_ylabel("|FFT| residual")
-    axes[-1][0].set_xlabel("time (s)")
-    axes[-1][1].set_xlabel("time (s)")
-    axes[-1][2].set_xlabel("frequency (Hz)")
+        ax[3].semilogy(np.fft.rfftfreq(ri.size, d.ts[1] - d.ts[0])[1:], spec[1:])
+        ax[3].set_ylabel("|FFT| residual (rad)")
+    for j, lab in enumerate(["time (s)", "time (s)", "time (s)", "frequency (Hz)"]):
+        axes[-1][j].set_xlabel(lab)
     save(fig, "fit_logs.png")
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
     im = ax[0].imshow(res.correlation, vmin=-1, vmax=1, cmap="RdBu_r")

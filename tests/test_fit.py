@@ -35,13 +35,14 @@ def _make_logs(tmp_path, duration, *, noise=0.0, counts=None, seed=0, scenarios=
         ("rev5000", 5000.0, 41e3, duration / 2, 2.0),
     ]
     logs = []
-    for name, rpm, freq, t_rev, phase in scenarios:
+    for name, rpm, freq, t_rev, phase, *rest in scenarios:
+        volts = rest[0] if rest else 400.0
         alpha = sj.Signal.constant(math.pi / 2) if t_rev is None else sj.Signal.steps([0.0, t_rev], [math.pi / 2, -math.pi / 2])
-        inputs = sj.Inputs(sj.Signal.constant(rpm), sj.Signal.constant(freq), sj.Signal.constant(400.0), alpha)
+        inputs = sj.Inputs(sj.Signal.constant(rpm), sj.Signal.constant(freq), sj.Signal.constant(volts), alpha)
         y0 = sj.steady_initial_state(_truth_params(), inputs, spin_angle=phase)
         tr = sj.simulate(_truth_params(), inputs, ts, y0=y0, rtol=1e-10, atol=1e-10)
         theta = np.asarray(tr.theta) + noise * rng.normal(size=ts.size)
-        const = {"drive_frequency_Hz": freq, "drive_voltage_V": 400.0}
+        const = {"drive_frequency_Hz": freq, "drive_voltage_V": volts}
         kw = {}
         if t_rev is None:
             const["drive_phase_rad"] = math.pi / 2
@@ -103,10 +104,10 @@ def test_noisy_quantised_logs_truth_inside_95_percent_intervals(tmp_path):
 
 
 def test_killed_and_resumed_fit_gives_the_same_result(tmp_path, monkeypatch):
-    logs = _make_logs(tmp_path, 0.1, scenarios=[("c4000", 4000.0, 45e3, None, 0.3)])
+    logs = _make_logs(tmp_path, 0.25, scenarios=[("c4000", 4000.0, 45e3, None, 0.3)])
     free = ["sigma0", "F_S"]
     start = {"sigma0": 2.4e5, "F_S": 19.0}
-    opts = dict(max_iterations=8, checkpoint_every=2, progress=False)
+    opts = dict(max_iterations=6, checkpoint_every=1, progress=False)
     full = idn.fit(logs, free, start=start, options=idn.FitOptions(**opts), checkpoint=tmp_path / "full.json")
     full_doc = idn.result_document(full)
 
@@ -135,9 +136,12 @@ def test_killed_and_resumed_fit_gives_the_same_result(tmp_path, monkeypatch):
 
 def test_fit_json_is_complete_and_identifiability_flags_an_undetermined_parameter(tmp_path):
     # gimbal motor off: the contact never slips, so the Stribeck velocity cannot be determined
-    ts_logs = _make_logs(tmp_path, 0.1, scenarios=[("c4000", 4000.0, 45e3, None, 0.3)])
-    res = idn.fit(ts_logs, ["sigma0", "omega_s"], start={"sigma0": 1.9e5, "omega_s": 2.0},
+    logs = _make_logs(tmp_path, 0.25, scenarios=[("off4000", 4000.0, 45e3, None, 0.3, 0.0)])
+    res = idn.fit(logs, ["sigma0", "omega_s"], start={"sigma0": 1.9e5, "omega_s": 2.0},
                   options=idn.FitOptions(max_iterations=6, progress=False))
+    assert "friction.omega_s" in res.identifiability["poorly"]
+    assert any("friction.omega_s" in w["combination"] for w in res.identifiability["weak"])
+    assert "friction.sigma0" not in res.identifiability["poorly"]
     doc = idn.write_result(res, tmp_path / "fit.json", command="sgcmg fit test")
     on_disk = json.loads((tmp_path / "fit.json").read_text())
     assert on_disk["parameters"].keys() == doc["parameters"].keys()
@@ -148,3 +152,24 @@ def test_fit_json_is_complete_and_identifiability_flags_an_undetermined_paramete
     p = on_disk["parameters"]["friction.sigma0"]
     assert p["ci95"][0] < p["value"] < p["ci95"][1] and p["unit"] == "N/rad"
     assert abs(on_disk["correlation"]["matrix"][0][0] - 1) < 1e-12
+
+
+@pytest.mark.slow
+def test_monte_carlo_coverage_of_95_percent_intervals(tmp_path):
+    """Coverage over seeds (run with -m slow): the fraction of (seed, parameter) pairs whose 95 %
+    interval holds the truth.  Printed, and asserted loosely (>= 80 %) given the small sample."""
+    free = ["sigma0", "sigma1", "F_S", "F_C", "omega_s"]
+    hits, total = 0, 0
+    for seed in range(8):
+        folder = tmp_path / f"s{seed}"
+        folder.mkdir()
+        logs = _make_logs(folder, 0.3, noise=3e-6, counts=2**19, seed=100 + seed)
+        res = idn.fit(logs, free, start={k: _start()[k] for k in free},
+                      base=sj.set_params(sj.paper_params(), {"preload": 6.0}),
+                      options=idn.FitOptions(max_iterations=40, progress=False))
+        for i, n in enumerate(res.names):
+            lo, hi = res.ci95[i]
+            hits += lo < TRUTH[n.split(".")[1]] < hi
+            total += 1
+    print(f"coverage of the 95 % intervals: {hits}/{total} = {hits / total:.2f}")
+    assert hits / total >= 0.8

@@ -107,7 +107,9 @@ def test_clean_synthesis_reproduces_simulate_and_log_inputs_are_exact(tmp_path, 
     log = synthesize(params, CLEAN_REVERSAL, tmp_path / "rev")
     inputs = experiment_inputs(CLEAN_REVERSAL)
     ts = experiment_times(CLEAN_REVERSAL)
-    y0 = experiment_initial_state(CLEAN_REVERSAL)
+    y_rest = np.asarray(experiment_initial_state(CLEAN_REVERSAL))
+    # the synthesizer starts the flywheel on its steady rocking orbit
+    y0 = sj.steady_initial_state(params, inputs, gimbal_rate=y_rest[5], xi=y_rest[6], spin_angle=y_rest[7])
     traj = sj.simulate(params, inputs, ts, y0=y0)
     theta = np.asarray(traj.theta)
     res = 2 * math.pi / 2**19
@@ -127,9 +129,10 @@ def test_clean_synthesis_reproduces_simulate_and_log_inputs_are_exact(tmp_path, 
         assert sig.interpolation == other.interpolation, name
         assert np.array_equal(np.asarray(sig.ts), np.asarray(other.ts)), name
         assert np.array_equal(np.asarray(sig.values), np.asarray(other.values)), name
-    y0_log = initial_state_from_log(loaded)
-    assert np.array_equal(np.asarray(y0_log), np.asarray(y0))
-    again = sj.simulate(params, rebuilt, loaded.t, y0=y0_log)
+    y0_log = np.asarray(initial_state_from_log(loaded))
+    assert np.array_equal(y0_log, y_rest)
+    y0_again = sj.steady_initial_state(params, rebuilt, gimbal_rate=y0_log[5], xi=y0_log[6], spin_angle=y0_log[7])
+    again = sj.simulate(params, rebuilt, loaded.t, y0=y0_again)
     assert np.array_equal(np.asarray(again.ys), np.asarray(traj.ys)), "rebuilt inputs must simulate identically"
 
 
@@ -158,8 +161,8 @@ def test_log_inputs_with_ripple_and_speed_loop(tmp_path, params):
     assert np.array_equal(np.asarray(loop.reference_rad_s.ts), [0.0, 0.1])
     assert np.array_equal(np.asarray(loop.reference_rad_s.values), [0.05, 0.1])
     ts = experiment_times(desc)
-    a = sj.simulate(params, truth, ts)
-    b = sj.simulate(params, rebuilt, ts)
+    a = sj.simulate(params, truth, ts, y0=sj.steady_initial_state(params, truth))
+    b = sj.simulate(params, rebuilt, ts, y0=sj.steady_initial_state(params, rebuilt))
     # Only the 0.05 rpm hall rounding differs: far below one encoder count.
     assert_close(b.theta, a.theta, rtol=0, atol=1e-7, what="theta, rebuilt vs true inputs")
     res = 2 * math.pi / 2**19
@@ -359,7 +362,7 @@ def test_bundled_logs_load_and_match_their_experiments():
     truth = json.loads((DATA / "params_true.json").read_text())
     truth.pop("units")
     lines = _make_data_lines()
-    logs = sorted((DATA / "logs").glob("*.csv"))
+    logs = sorted((DATA / "logs").glob("*.csv")) + sorted((DATA / "robustness").glob("*.csv"))
     assert len(logs) == len(lines) == len(list((DATA / "experiments").glob("*.json"))) == 8
     for csv in logs:
         log = load_log(csv)
@@ -369,7 +372,7 @@ def test_bundled_logs_load_and_match_their_experiments():
         desc = load_experiment(DATA / "experiments" / (csv.stem + ".json"))
         desc["measurement"]["seed"] = log.metadata["x_seed"]
         assert log.metadata["x_experiment"] == desc
-        assert any(f"--out $L/{csv.stem} " in line + " " for line in lines), csv.stem
+        assert any(f"/{csv.stem} " in line + " " for line in lines), csv.stem
     for k, v in TRUTH.items():
         assert truth[k] == v and v != sj.params_to_dict(sj.paper_params())[k]
 
