@@ -355,7 +355,19 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
                 "suggested_experiment": "; ".join(SUGGESTIONS[c] for c in lead) or "more varied excitation",
             })
     poorly = [names[i] for i in range(problem.n_phys) if se[i] > 0.5 * abs(x[i])]
+    # pairs the data cannot tell apart: only a combination of the two is determined
+    correlated = []
+    for i in range(problem.n_phys):
+        for j in range(i + 1, problem.n_phys):
+            if abs(corr[i, j]) > 0.99:
+                lead = [n for n in (names[i], names[j]) if n in SUGGESTIONS]
+                correlated.append({
+                    "pair": [names[i], names[j]], "correlation": float(corr[i, j]),
+                    "meaning": "only a combination of these two is determined by the data",
+                    "suggested_experiment": "; ".join(dict.fromkeys(SUGGESTIONS[n] for n in lead)) or "more varied excitation",
+                })
     return dict(x=x, se=se, cov=cov, corr=corr, s2=s2, dof=dof, condition=cond, weak=report, poorly=poorly,
+                correlated=correlated,
                 jac_rank=int(np.sum(evals > evals.max() * 1e-12)))
 
 
@@ -403,6 +415,9 @@ class FitResult:
         lines.append(f"cost {self.cost:.6g}  iterations {self.iterations}  converged {self.converged}")
         for w in self.identifiability["weak"]:
             lines.append(f"weakly determined: {w['combination']} -> try {w['suggested_experiment']}")
+        for c in self.identifiability.get("correlated", []):
+            lines.append(f"only a combination determined: {c['pair'][0]} and {c['pair'][1]} (correlation "
+                         f"{c['correlation']:+.3f}) -> try {c['suggested_experiment']}")
         if self.identifiability["poorly"]:
             lines.append("poorly determined (std. error > 50 %): " + ", ".join(self.identifiability["poorly"]))
         return "\n".join(lines)
@@ -515,6 +530,7 @@ def fit(
         names=names, values=vals, stderr=se, ci95=ci, correlation=unc["corr"][:n_phys, :n_phys],
         phases=unc["x"][n_phys:], cost=history[-1], iterations=iterations, converged=converged,
         history=history, identifiability=dict(condition=unc["condition"], weak=unc["weak"], poorly=unc["poorly"],
+                                              correlated=unc["correlated"],
                                               residual_std_rad=math.sqrt(unc["s2"]) * problem.scale,
                                               dof=unc["dof"]),
         start=start_vals, problem=problem, u=u, wall_time_s=time.perf_counter() - t_start,

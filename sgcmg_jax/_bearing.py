@@ -19,7 +19,7 @@ Chain of the paper's equations, as implemented here::
 Deviations from the printed text (see also MODEL_NOTES.md):
 
 * Eq. 10 is printed as omega I_p Omega / l; a load is a magnitude, so |omega| |Omega| is used, with
-  |omega| smoothed (``smooth_abs``) because the gimbal rate crosses zero.
+  |omega| smoothed (``smooth_magnitude``) because the gimbal rate crosses zero.
 * Eq. 13 defines the ellipse through its eccentricity only; kappa itself is solved exactly from the
   curvature difference (``solve_ellipticity``), not from the Hamrock-Brewe fits (1-3 % off here).
 * Eq. 20 is labelled delta_i but is delta_o (outer raceway).
@@ -56,7 +56,7 @@ __all__ = [
     "gyroscopic_radial_load",
     "radial_stiffness",
     "rotational_stiffness",
-    "smooth_abs",
+    "smooth_magnitude",
     "solve_ellipticity",
 ]
 
@@ -242,11 +242,11 @@ def deflection_coefficient(b: BearingParams) -> Scalar:
 # Loads and stiffnesses (Eqs. 10, 22, 24).
 
 
-def smooth_abs(x: ArrayLike, eps: ArrayLike) -> Float[Array, "..."]:
+def smooth_magnitude(x: ArrayLike, eps: ArrayLike) -> Float[Array, "..."]:
     """Smooth |x|: x^2 / sqrt(x^2 + eps^2).
 
     Exactly 0 at x = 0 with zero slope (so a resting gimbal puts no load on the bearing), C-infinity,
-    never above |x|, and |x| - smooth_abs(x) ~ eps^2 / (2|x|) for |x| >> eps (relative eps^2/(2x^2):
+    never above |x|, and |x| - smooth_magnitude(x) ~ eps^2 / (2|x|) for |x| >> eps (relative eps^2/(2x^2):
     ~1e-7 at 120 deg/s with eps = 1e-3 rad/s).  Chosen over sqrt(x^2 + eps^2) (not 0 at 0) and
     sqrt(x^2 + eps^2) - eps (0 at 0, but off by eps everywhere: relative 5e-4 at 120 deg/s).
     """
@@ -261,13 +261,13 @@ def gyroscopic_radial_load(
 
     I_p: polar inertia, kg m^2.  gimbal_rate omega, spin_rate Omega: rad/s.  l = ``b.l``, m.
     Deviation: Eq. 10 prints omega I_p Omega / l, which goes negative for negative gimbal rate; the
-    load is its magnitude (MODEL_NOTES).  |omega| is ``smooth_abs(omega, b.eps_rate)``, because the
+    load is its magnitude (MODEL_NOTES).  |omega| is ``smooth_magnitude(omega, b.eps_rate)``, because the
     gimbal rate passes through zero in operation.  |Omega| is the exact ``jnp.abs``: the spin is held
     at a constant, non-zero speed by the BLDC loop (either direction allowed); its kink at Omega = 0
     only matters for a flywheel at rest, where the load vanishes anyway (JAX's derivative there is 0).
     """
     spin = jnp.asarray(spin_rate, dtype=jnp.result_type(float))
-    return smooth_abs(gimbal_rate, b.eps_rate) * I_p * jnp.abs(spin) / b.l
+    return smooth_magnitude(gimbal_rate, b.eps_rate) * I_p * jnp.abs(spin) / b.l
 
 
 def radial_stiffness(
