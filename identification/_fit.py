@@ -40,7 +40,9 @@ class FitOptions:
     steps at ``rtol``/``atol``; a number takes constant steps of that size (s), whose Jacobian is
     exactly that of the discrete map, but explicit steps go unstable in fast slip (the bristle
     relaxation rate sigma0 |v| / g reaches ~1e5 /s), so only for logs without large slip.  ``checkpoint_every``: LM iterations per chunk (a checkpoint is
-    written after each chunk, so a killed fit resumes on the same path)."""
+    written after each chunk, so a killed fit resumes on the same path).  ``stagnation_rtol``: a stage
+    also ends when a whole chunk lowers the cost by less than this fraction (with noisy data that is
+    far below one unit of the noise variance in the sum of squares)."""
 
     method: str = "lm"
     max_iterations: int = 60
@@ -52,6 +54,7 @@ class FitOptions:
     lm_rtol: float = 1e-7
     lm_atol: float = 1e-9
     adam_learning_rate: float = 0.05
+    stagnation_rtol: float = 1e-6
     phase_grid: int = 8
     progress: bool = True
     model: sj.SGCMGModel = dataclasses.field(default_factory=sj.SGCMGModel)
@@ -487,10 +490,12 @@ def fit(
         except ImportError:
             bar = None
     u = np.asarray(state["u"], dtype=np.float64)
-    per_stage = [options.max_iterations // 2, options.max_iterations - options.max_iterations // 2]
     while state["stage"] < len(stages):
         k = state["stage"]
         pr = stages[k]
+        # the first stage gets half the budget; the last gets whatever is left
+        budget = options.max_iterations // 2 if k < len(stages) - 1 else options.max_iterations - (
+            state["iterations"] - state["stage_iterations"])
         if state["normaliser"] is None:
             cost0 = pr.cost(u)
             state["normaliser"] = 1.0 / math.sqrt(2 * cost0) if cost0 > 0 else 1.0
@@ -501,12 +506,17 @@ def fit(
         if solver_state is None and options.method == "lm":
             solver_state = 1.0  # optimistix's initial trust-region step size
         converged = False
-        while not converged and state["stage_iterations"] < per_stage[k]:
-            steps = min(options.checkpoint_every, per_stage[k] - state["stage_iterations"])
+        while not converged and state["stage_iterations"] < budget:
+            steps = min(options.checkpoint_every, budget - state["stage_iterations"])
             u, solver_state, done, converged = runner.chunk(u, solver_state, steps)
             state["stage_iterations"] += done
             state["iterations"] += done
             state["history"].append(pr.cost(u))
+            # stagnation over a whole chunk also ends the stage (LM keeps shrinking its trust
+            # region on a flat floor without meeting its step-size test)
+            before, after = state["history"][-2], state["history"][-1]
+            if before - after <= options.stagnation_rtol * abs(after):
+                converged = True
             state.update(u=u.tolist(), solver_state=solver_state, converged=converged)
             if bar is not None:
                 bar.update(done)

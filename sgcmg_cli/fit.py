@@ -30,6 +30,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     f.add_argument("--max-iterations", type=int, default=60)
     f.add_argument("--out", default="fit_out", help="output folder (default fit_out)")
     f.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
+    f.add_argument("--multistart", type=int, default=1, metavar="N",
+                   help="N seeded starts within a factor 2 of the start; keeps the lowest cost (no checkpoints)")
+    f.add_argument("--seed", type=int, default=0, help="seed of the multistart draws")
     f.add_argument("--no-plots", action="store_true")
     f.set_defaults(func=cmd_fit)
     return f
@@ -49,7 +52,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
     import json
 
     import sgcmg_jax as sj
-    from identification import fit, load_logs, write_result
+    from identification import fit, load_logs, multistart, write_result
     from identification._fit import FitOptions
 
     base = sj.paper_params() if a.params is None else sj.load_params(a.params)
@@ -73,9 +76,14 @@ def cmd_fit(a: argparse.Namespace) -> int:
         paths.extend(sorted(os.path.join(p, f) for f in os.listdir(p) if f.endswith(".csv")) if os.path.isdir(p) else [p])
     logs = load_logs(paths)
     os.makedirs(a.out, exist_ok=True)
-    res = fit(logs, free, base=base, start=start, bounds=bounds,
-              options=FitOptions(method=a.method, max_iterations=a.max_iterations),
-              checkpoint=os.path.join(a.out, "checkpoint.json"), resume=a.resume)
+    options = FitOptions(method=a.method, max_iterations=a.max_iterations)
+    if a.multistart > 1:
+        res, all_fits = multistart(logs, free, n_starts=a.multistart, seed=a.seed, base=base, start=start,
+                                   bounds=bounds, options=options)
+        print("multistart costs: " + ", ".join(f"{r.cost:.6g}" for r in all_fits))
+    else:
+        res = fit(logs, free, base=base, start=start, bounds=bounds, options=options,
+                  checkpoint=os.path.join(a.out, "checkpoint.json"), resume=a.resume)
     command = "sgcmg " + " ".join(shlex.quote(x) for x in sys.argv[1:]) if sys.argv else None
     write_result(res, os.path.join(a.out, "fit.json"), command=command)
     print(res.table())

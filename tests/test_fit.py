@@ -173,3 +173,24 @@ def test_monte_carlo_coverage_of_95_percent_intervals(tmp_path):
             total += 1
     print(f"coverage of the 95 % intervals: {hits}/{total} = {hits / total:.2f}")
     assert hits / total >= 0.8
+
+
+def test_cli_fit_writes_fit_json_and_plots_and_rejects_a_bad_log(tmp_path, capsys):
+    from sgcmg_cli.main import main
+
+    logs = _make_logs(tmp_path, 0.25, scenarios=[("c4000", 4000.0, 45e3, None, 0.3)])
+    out = tmp_path / "out"
+    code = main(["fit", str(logs[0].path), "--free", "sigma0", "--fix", "preload=6", "--max-iterations", "4",
+                 "--out", str(out)])
+    assert code == 0
+    doc = json.loads((out / "fit.json").read_text())
+    assert list(doc["parameters"]) == ["friction.sigma0"]
+    assert doc["fixed"]["bearing.preload"] == 6.0
+    assert (out / "fit_logs.png").stat().st_size > 0 and (out / "fit_summary.png").stat().st_size > 0
+    assert "friction.sigma0" in capsys.readouterr().out
+    bad = tmp_path / "bad.csv"
+    bad.write_text(logs[0].path.read_text().replace("time_s", "time_ms"))
+    (tmp_path / "bad.json").write_text((tmp_path / "c4000.json").read_text())
+    assert main(["fit", str(bad), "--out", str(tmp_path / "o2")]) == 2
+    err = capsys.readouterr().err
+    assert "time_ms" in err and "Fix" in err

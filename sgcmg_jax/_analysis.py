@@ -1,0 +1,248 @@
+"""Signal analysis for the paper's figures: stable window, fluctuation, harmonics, spectra, transients.
+
+Every function takes one uniformly sampled 1-D signal (``ts`` in s, strictly increasing with a
+constant step; ``x`` in any unit, returned quantities are in the unit of ``x``) and is pure JAX:
+``jit``-, ``vmap``- and ``grad``-able, fixed output shapes, no Python branches on values.  Batches:
+``jax.vmap`` over the signal axis.  Selections are boolean masks of the same length as ``x``
+(``stable_window``), never slices, so a mask may be traced.  An empty mask gives NaN.
+
+Figures served (paper Sections IV-V): Figs. 13-14 (stiffness mean and fluctuation over the stable
+period), Fig. 15 (length of the unstable period), Figs. 17 and 23 (spectra and harmonics of the
+gimbal rate), Fig. 21 (fluctuation amplitude and standard deviation of the gimbal rate), Fig. 22
+(settling time after a speed step).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Bool, Float
+
+TRANSIENT_TAIL_FRACTION = 0.2
+"""Default tail of ``transient_length``: the last 20 % of the record is taken as steady."""
+
+SETTLING_TAIL_FRACTION = 0.1
+"""Default tail of ``settling_time``: the final value is the mean of the last 10 % of the record."""
+
+
+def _tail_count(n: int, fraction: float) -> int:
+    return max(1, int(round(fraction * n)))
+
+
+def _last_true(cond: Bool[Array, " n"]):
+    """(index of the last True, whether there is one), by argmax on the reversed mask."""
+    n = cond.shape[-1]
+    return n - 1 - jnp.argmax(cond[::-1]), jnp.any(cond)
+
+
+def _masked_mean(x, w):
+    return jnp.sum(w * x) / jnp.sum(w)
+
+
+def _weights(x, mask):
+    if mask is None:
+        return jnp.ones_like(x)
+    mask = jnp.asarray(mask)
+    if mask.shape != x.shape:
+        raise ValueError(f"mask must have the shape of the signal {x.shape}, got {mask.shape}")
+    return mask.astype(x.dtype)
+
+
+def stable_window(ts: Float[ArrayLike, " n"], t_stable: Float[ArrayLike, ""]) -> Bool[Array, " n"]:
+    """Boolean mask of the samples with ``t >= t_stable`` (s): the paper's "stable period".
+
+    The paper splits a run into an unstable period (start-up transient: whirl modes and gimbal-rate
+    transient decaying) and the stable period after it (Figs. 13, 15, 21); every statistic of the
+    stable period here takes this mask.  ``t_stable`` may be traced (e.g. ``transient_length``).
+    """
+    return jnp.asarray(ts) >= t_stable
+
+
+def fluctuation_amplitude(x: Float[ArrayLike, " n"], mask: Bool[ArrayLike, " n"] | None = None) -> Float[Array, ""]:
+    """Half the peak-to-peak of ``x`` over the masked samples, ``(max - min) / 2``, unit of ``x``.
+
+    Fig. 21's "fluctuation amplitude" of the gimbal rate (1.5 / 2.2 / 4.65 deg/s at 4000 / 5000 /
+    6000 rpm) and the stiffness fluctuation of Figs. 13-14.  Sample peaks: a sinusoid sampled at
+    ``fs`` is under-read by at most ``1 - cos(pi f / fs)`` (1.1e-2 at 66.7 Hz, 1 kHz).
+    NaN for an empty mask.
+    """
+    x = jnp.asarray(x)
+    w = _weights(x, mask) > 0
+    hi = jnp.max(jnp.where(w, x, -jnp.inf))
+    lo = jnp.min(jnp.where(w, x, jnp.inf))
+    return jnp.where(jnp.any(w), 0.5 * (hi - lo), jnp.nan)
+
+
+def fluctuation_std(x: Float[ArrayLike, " n"], mask: Bool[ArrayLike, " n"] | None = None) -> Float[Array, ""]:
+    """Standard deviation of ``x`` about its mean over the masked samples (population form, divisor
+    = number of masked samples), unit of ``x``.
+
+    Fig. 21's standard deviation of the gimbal rate (0.41 / 0.57 / 1.17 deg/s at 4000 / 5000 /
+    6000 rpm).  A sinusoid of amplitude A over whole periods gives A / sqrt(2).  NaN for an empty mask.
+    """
+    x = jnp.asarray(x)
+    w = _weights(x, mask)
+    m = _masked_mean(x, w)
+    return jnp.sqrt(_masked_mean(jnp.square(x - m), w))
+
+
+def stiffness_statistics(
+    k: Float[ArrayLike, " n"], mask: Bool[ArrayLike, " n"] | None = None
+) -> tuple[Float[Array, ""], Float[Array, ""]]:
+    """``(mean, fluctuation amplitude)`` of a bearing stiffness over the masked samples (stable
+    period), both in the unit of ``k`` (N/m for ``k_radial``, N m/rad for ``k_phi``).
+
+    Figs. 13-14: Fig. 14 plots the mean (red) and the fluctuation amplitude (black, half the
+    peak-to-peak as ``fluctuation_amplitude``) against the flywheel speed.
+    """
+    k = jnp.asarray(k)
+    w = _weights(k, mask)
+    return _masked_mean(k, w), fluctuation_amplitude(k, w > 0)
+
+
+def harmonic_amplitudes(
+    ts: Float[ArrayLike, " n"],
+    x: Float[ArrayLike, " n"],
+    fundamental_Hz: Float[ArrayLike, ""],
+    harmonics=(1, 2, 3),
+    mask: Bool[ArrayLike, " n"] | None = None,
+) -> Float[Array, " h"]:
+    """Single-sided amplitudes (unit of ``x``) of ``x`` at ``h * fundamental_Hz`` for ``h`` in
+    ``harmonics``, by least squares over the masked samples.
+
+    Model: ``x(t) ~ c0 + sum_h [a_h cos(2 pi h f t) + b_h sin(2 pi h f t)]``, fitted to the masked
+    samples (the mean is removed first and the constant ``c0`` is fitted jointly, so a window that is
+    not a whole number of periods does not bias the result); returns ``sqrt(a_h^2 + b_h^2)``.  Exact
+    (to rounding) for a constant plus sinusoids at those frequencies, whatever the window length:
+    there is no FFT-bin leakage or scalloping.  Other frequency content leaks in only through its
+    correlation with the fitted sinusoids over the window (small over many periods).  A frequency at
+    0 or at the Nyquist rate has no sine column; the minimum-norm solution is returned.
+
+    Figs. 17 and 23 (1x, 2x, 3x components of the gimbal rate; the flywheel speed in rev/s is the
+    fundamental: 66.7 Hz at 4000 rpm).  ``fundamental_Hz`` may be traced; ``harmonics`` fixes the
+    output length.
+    """
+    ts = jnp.asarray(ts)
+    x = jnp.asarray(x)
+    w = _weights(x, mask)
+    h = jnp.asarray(harmonics, dtype=x.dtype)
+    t = ts - ts[0]  # amplitudes do not depend on the time origin; a small t keeps the phases exact
+    phase = 2.0 * jnp.pi * fundamental_Hz * t[:, None] * h[None, :]
+    design = jnp.concatenate([jnp.ones_like(t)[:, None], jnp.cos(phase), jnp.sin(phase)], axis=1)
+    xc = x - _masked_mean(x, w)
+    coef, *_ = jnp.linalg.lstsq(design * w[:, None], xc * w)
+    nh = h.shape[0]
+    return jnp.hypot(coef[1 : 1 + nh], coef[1 + nh :])
+
+
+def amplitude_spectrum(
+    ts: Float[ArrayLike, " n"], x: Float[ArrayLike, " n"], mask: Bool[ArrayLike, " n"] | None = None
+) -> tuple[Float[Array, " m"], Float[Array, " m"]]:
+    """``(freqs, amplitude)``: the single-sided amplitude spectrum of ``x`` (Hz, unit of ``x``), for
+    plots (Figs. 17, 23).
+
+    The masked samples (meant to be one contiguous block, e.g. ``stable_window``) minus their mean are
+    multiplied by a symmetric Hann window spanning the first to the last masked sample (samples
+    outside the mask weigh 0) and transformed with an FFT over the full length ``n``
+    (``m = n // 2 + 1`` bins, spacing ``1 / (n dt)``; a mask shorter than the record is zero-padded,
+    which interpolates the spectrum).  Amplitude correction: ``2 |X_k| / sum(w)`` (coherent gain), so
+    a sinusoid of amplitude A at a bin frequency reads A; between bins the Hann scalloping reads it
+    low by up to 15 % (at half a bin of the window length); the DC and Nyquist bins are not doubled.
+    For amplitudes at known frequencies use ``harmonic_amplitudes`` (exact).
+    """
+    ts = jnp.asarray(ts)
+    x = jnp.asarray(x)
+    n = x.shape[-1]
+    w = _weights(x, mask)
+    idx = jnp.arange(n)
+    sel = w > 0
+    i0 = jnp.argmax(sel)
+    i1, _ = _last_true(sel)
+    span = jnp.maximum(i1 - i0, 1)
+    hann = jnp.square(jnp.sin(jnp.pi * (idx - i0) / span)) * w
+    hann = jnp.where(i1 == i0, w, hann)  # a single masked sample: no taper
+    spec = jnp.abs(jnp.fft.rfft(hann * (x - _masked_mean(x, w))))
+    amp = 2.0 * spec / jnp.sum(hann)
+    amp = amp.at[0].multiply(0.5)
+    if n % 2 == 0:
+        amp = amp.at[-1].multiply(0.5)
+    dt = ts[1] - ts[0]
+    freqs = jnp.arange(n // 2 + 1) / (n * dt)
+    return freqs, amp
+
+
+def transient_length(
+    ts: Float[ArrayLike, " n"],
+    x: Float[ArrayLike, " n"],
+    tol: Float[ArrayLike, ""] = 0.05,
+    window: Float[ArrayLike, ""] | None = None,
+    *,
+    atol: Float[ArrayLike, ""] = 0.0,
+) -> Float[Array, ""]:
+    """Length (s, from ``ts[0]``) of the unstable period: how long ``x`` takes to settle onto its
+    final steady oscillation (Fig. 15: 0.41 s coupled, 0.31 s normal model).
+
+    Definition.  The tail is the last ``window`` seconds of the record (default: the last 20 %,
+    ``TRANSIENT_TAIL_FRACTION``), assumed steady; it should hold a few periods of the slowest steady
+    component.  From it: the steady mean ``m`` (mean of ``x`` over the tail) and the steady peak
+    amplitude ``A_ss = max |x - m|`` over the tail.  The transient ends at
+
+        t* = the first sample time after which |x - m| <= (1 + tol) A_ss + atol for all samples,
+
+    and the result is ``t* - ts[0]`` (0 if no sample exceeds the bound).  Equivalently: the first t*
+    such that for all t >= t* a forward moving maximum of ``|x - m|`` (any window length) stays within
+    ``(1 + tol)`` of the steady peak amplitude.  ``atol`` (unit of ``x``) is a floor for signals that
+    settle to a constant (``A_ss`` near 0).
+
+    Resolution.  Only the envelope's peaks are tested, so ``t*`` is the sample after the last peak
+    above the bound: for ``x = A e^{-t/T} s1(t) + B s2(t)`` the analytic end ``t_a = T ln(A / (tol B))``
+    (where the decaying amplitude falls to ``tol`` times the steady one) satisfies
+    ``t_a - P <= t* <= t_a + dt``, with ``P`` the spacing of the envelope peaks: half the period when
+    ``s1 = s2`` is one sinusoid, the repetition (beat) period ``1 / gcd(f1, f2)`` otherwise, at worst
+    somewhat more when the two peaks never coincide exactly on the sample grid.
+    """
+    ts = jnp.asarray(ts)
+    x = jnp.asarray(x)
+    n = x.shape[-1]
+    if window is None:
+        tail = jnp.arange(n) >= n - _tail_count(n, TRANSIENT_TAIL_FRACTION)
+    else:
+        tail = ts >= ts[-1] - window
+    wt = tail.astype(x.dtype)
+    dev = jnp.abs(x - _masked_mean(x, wt))
+    a_ss = jnp.max(jnp.where(tail, dev, -jnp.inf))
+    bound = (1.0 + tol) * a_ss + atol
+    last, any_out = _last_true(dev > bound)
+    end = jnp.where(any_out, ts[jnp.minimum(last + 1, n - 1)], ts[0])
+    return end - ts[0]
+
+
+def settling_time(
+    ts: Float[ArrayLike, " n"],
+    x: Float[ArrayLike, " n"],
+    t_step: Float[ArrayLike, ""],
+    final: Float[ArrayLike, ""] | None = None,
+    band: Float[ArrayLike, ""] = 0.02,
+) -> Float[Array, ""]:
+    """Settling time (s) after a step at ``t_step``: the time from ``t_step`` to the first sample
+    after which ``x`` stays within ``band * |step|`` of its final value (Fig. 22: 12.5 / 17.5 /
+    22.5 s at 4000 / 5000 / 6000 rpm).
+
+    ``final`` defaults to the mean of the last 10 % of the record (``SETTLING_TAIL_FRACTION``); the
+    step size is ``final - x(t_step)`` with ``x(t_step)`` linearly interpolated.  Samples before
+    ``t_step`` are ignored.  Returns ``inf`` if the last sample is still outside the band (not
+    settled within the record).  Resolution: one sample (the result is a sample time minus
+    ``t_step``); for ``1 - exp(-(t - t0)/tau)`` it lies in ``[tau ln(1/band), tau ln(1/band) + dt]``.
+    """
+    ts = jnp.asarray(ts)
+    x = jnp.asarray(x)
+    n = x.shape[-1]
+    if final is None:
+        final = jnp.mean(x[n - _tail_count(n, SETTLING_TAIL_FRACTION) :])
+    initial = jnp.interp(t_step, ts, x)
+    after = ts >= t_step
+    out = after & (jnp.abs(x - final) > band * jnp.abs(final - initial))
+    last, any_out = _last_true(out)
+    first_after = jnp.argmax(after)
+    i = jnp.where(any_out, jnp.minimum(last + 1, n - 1), first_after)
+    settled = ~(any_out & (last == n - 1)) & jnp.any(after)
+    return jnp.where(settled, ts[i] - t_step, jnp.inf)
