@@ -140,8 +140,8 @@ def amplitude_spectrum(
     """``(freqs, amplitude)``: the single-sided amplitude spectrum of ``x`` (Hz, unit of ``x``), for
     plots (Figs. 17, 23).
 
-    The masked samples (meant to be one contiguous block, e.g. ``stable_window``) minus their mean are
-    multiplied by a symmetric Hann window spanning the first to the last masked sample (samples
+    The masked samples (meant to be one contiguous block, e.g. ``stable_window``) minus their
+    Hann-weighted mean (so the DC bin reads 0 however many periods the window holds) are multiplied by a symmetric Hann window spanning the first to the last masked sample (samples
     outside the mask weigh 0) and transformed with an FFT over the full length ``n``
     (``m = n // 2 + 1`` bins, spacing ``1 / (n dt)``; a mask shorter than the record is zero-padded,
     which interpolates the spectrum).  Amplitude correction: ``2 |X_k| / sum(w)`` (coherent gain), so
@@ -160,7 +160,7 @@ def amplitude_spectrum(
     span = jnp.maximum(i1 - i0, 1)
     hann = jnp.square(jnp.sin(jnp.pi * (idx - i0) / span)) * w
     hann = jnp.where(i1 == i0, w, hann)  # a single masked sample: no taper
-    spec = jnp.abs(jnp.fft.rfft(hann * (x - _masked_mean(x, w))))
+    spec = jnp.abs(jnp.fft.rfft(hann * (x - _masked_mean(x, hann))))
     amp = 2.0 * spec / jnp.sum(hann)
     amp = amp.at[0].multiply(0.5)
     if n % 2 == 0:

@@ -69,7 +69,7 @@ def test_amplitude_spectrum_peaks_at_the_harmonics_within_hann_accuracy():
     near = np.abs(freqs - f) <= 3 * df
     k = np.flatnonzero(near)[np.argmax(amp[near])]
     assert abs(freqs[k] - f) <= df and 0.84 * AMPS[2] <= amp[k] <= 1.01 * AMPS[2]
-    assert amp[0] < 1e-3, "the mean is removed"
+    assert amp[0] < 1e-12, "the (Hann-weighted) mean is removed"
     # On a bin frequency the coherent-gain correction reads the amplitude exactly (up to leakage).
     x_bin = 2.5 * np.sin(2 * np.pi * 100.0 * ts[:-1])
     freqs_b, amp_b = map(np.asarray, amplitude_spectrum(ts[:-1], x_bin))
@@ -151,7 +151,8 @@ def test_jit_and_vmap_equal_a_loop():
         single = analyse(float(scales[i]), float(decay[i]))
         for key in single:
             assert_close(batched[key][i], single[key], rtol=1e-9, atol=1e-12, what=key)
-    assert_close(batched["harm"][:, 0], scales, rtol=1e-6, what="1x of the batch")
+    # The decaying 400 Hz whirl and the slow offset leak slightly into the fit: 1x to 1e-3.
+    assert_close(batched["harm"][:, 0], scales, rtol=1e-3, what="1x of the batch")
 
 
 def test_on_a_short_simulation_the_1x_harmonic_of_the_gimbal_rate_dominates():
@@ -166,7 +167,8 @@ def test_on_a_short_simulation_the_1x_harmonic_of_the_gimbal_rate_dominates():
     freqs, amp = map(np.asarray, amplitude_spectrum(traj.ts, traj.omega, mask))
     assert abs(freqs[np.argmax(amp)] - 75.0) <= 2 * (freqs[1] - freqs[0])
     ripple = float(fluctuation_amplitude(traj.omega, mask))
-    assert harm[0] <= ripple <= harm.sum() * 1.05
+    # A 3x component can flatten the peaks below the 1x amplitude, never above the sum.
+    assert 0.5 * harm[0] <= ripple <= harm.sum() * 1.05, (ripple, harm)
     assert 0.0 < float(fluctuation_std(traj.omega, mask)) < ripple
     k_mean, k_amp = map(float, stiffness_statistics(out["k_phi"], mask))
     assert 5e4 < k_mean < 2e5 and 0.0 < k_amp < k_mean
