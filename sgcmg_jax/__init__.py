@@ -4,7 +4,8 @@ The public API is what this module re-exports; the ``_``-modules are private, on
 ``_params`` (parameter PyTrees, Tables 1-2), ``_elliptic`` and ``_bearing`` (Hertz contact,
 Eqs. 10-24), ``_flywheel`` (rocking and gyroscopic coupling, Eqs. 2-9, 23-25), ``_usm`` (stator wave
 speed, Eq. 29), ``_friction`` (LuGre, Eqs. 26-33), ``_inputs`` (signals), ``_model`` (coupled vector
-field), ``_simulate`` (diffrax), ``_campbell`` (Fig. 10-12 maps).  It knows nothing of logs or
+field), ``_simulate`` (diffrax), ``_campbell`` (Fig. 10-12 maps), ``_analysis`` (trajectory
+figures), ``_sweep`` (batched, chunked, sharded sweeps).  It knows nothing of logs or
 fitting (that is ``identification``).
 """
 
@@ -13,6 +14,16 @@ import jax as _jax
 # Micro-vibrations are ~1e-6 rad: the physics needs float64.
 _jax.config.update("jax_enable_x64", True)
 
+from ._analysis import (  # noqa: E402
+    amplitude_spectrum,
+    fluctuation_amplitude,
+    fluctuation_std,
+    harmonic_amplitudes,
+    settling_time,
+    stable_window,
+    stiffness_statistics,
+    transient_length,
+)
 from ._bearing import (  # noqa: E402
     HertzContact,
     bearing_gamma,
@@ -93,6 +104,7 @@ from ._simulate import (  # noqa: E402
     steady_initial_state,
     trajectory_outputs,
 )
+from ._sweep import SweepResult, sweep  # noqa: E402
 from ._usm import stator_wave_speed  # noqa: E402
 
 __version__ = "0.1.0"

@@ -1,0 +1,286 @@
+"""Batched sweeps (``sgcmg_jax._sweep``): equal to a loop of single simulations, independent of the
+chunking and of the device layout, failed points kept, parameter and grid sweeps, the CLI.
+
+Compiling a sweep costs several seconds on CPU and dominates this file, so the sweeps that share a
+structure are module fixtures and the CLI test reuses the grid's compiled function (same names,
+output times, model and solver settings).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import sgcmg_jax as sj
+from helpers import assert_close
+from sgcmg_jax import _analysis as an
+from sgcmg_jax._sweep import FIGURE_COLUMNS, SweepResult, _batched_inputs, sweep, unit_suffix, value_column
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TS = np.linspace(0.0, 0.2, 201)  # 0.2 s, outputs at 1 kHz
+T_STABLE = 0.1
+RPMS = np.array([3000.0, 4500.0, 6000.0])
+TIGHT = dict(rtol=1e-10, atol=1e-10)
+# 0.2 s take ~4.9e3 accepted steps at 3000 rpm and ~7.3e3 at 6000 rpm (default tolerances):
+# with this limit the 6000 rpm points of the grid fail and the 3000 rpm points succeed.
+FAIL_MAX_STEPS = 5600
+GRID = {"flywheel_speed_rpm": np.array([3000.0, 6000.0]), "sigma0": np.array([1e5, 2e5])}
+
+STATUS = ["ok", "result", "num_steps", "num_rejected_steps"]
+
+
+def _read_csv(path) -> dict[str, np.ndarray]:
+    with open(path, encoding="utf-8") as fh:
+        header = fh.readline().rstrip("\n").split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    assert data.shape[1] == len(header), f"{path}: {data.shape[1]} columns, header has {len(header)}"
+    return {name: data[:, i] for i, name in enumerate(header)}
+
+
+@pytest.fixture(scope="module")
+def speed_sweep() -> SweepResult:
+    return sweep(sj.paper_params(), None, RPMS, ts=TS, t_stable=T_STABLE, chunk_size=8, progress=False, **TIGHT)
+
+
+@pytest.fixture(scope="module")
+def grid_sweep() -> SweepResult:
+    return sweep(sj.paper_params(), None, GRID, ts=TS, t_stable=T_STABLE, max_steps=FAIL_MAX_STEPS, progress=False)
+
+
+@eqx.filter_jit
+def _reference_figures(traj, inputs, rpm):
+    """The _analysis calls on one trajectory, jitted (op by op they would be slower to dispatch)."""
+    w = jnp.degrees(traj.omega)
+    mask = an.stable_window(TS, T_STABLE)
+    harm = an.harmonic_amplitudes(TS, w, rpm / 60.0, harmonics=(1, 2, 3), mask=mask)
+    k = sj.trajectory_outputs(traj, sj.paper_params(), inputs)["k_phi"]
+    k_mean, k_amp = an.stiffness_statistics(k, mask)
+    return {
+        "gimbal_rate_scale": jnp.max(jnp.abs(w)),
+        "fluctuation_amplitude_deg_s": an.fluctuation_amplitude(w, mask),
+        "fluctuation_std_deg_s": an.fluctuation_std(w, mask),
+        "harmonic_1x_deg_s": harm[0],
+        "harmonic_2x_deg_s": harm[1],
+        "harmonic_3x_deg_s": harm[2],
+        "k_phi_mean_N_m_per_rad": k_mean,
+        "k_phi_amplitude_N_m_per_rad": k_amp,
+        "phi_transient_length_s": an.transient_length(TS, traj.phi),
+    }
+
+
+def _reference(rpm: float) -> dict[str, float]:
+    """One point by hand: a single simulate, then the same _analysis calls."""
+    p = sj.paper_params()
+    inputs = sj.Inputs.constant(rpm)
+    traj = sj.simulate(p, inputs, TS, y0=sj.steady_initial_state(p, inputs), **TIGHT)
+    out = {k: float(v) for k, v in _reference_figures(traj, inputs, jnp.asarray(rpm)).items()}
+    out["num_steps"] = int(traj.num_steps)
+    return out
+
+
+def test_speed_sweep_equals_a_loop_of_single_simulations(speed_sweep):
+    """Tolerance: solver level.  A batched solve rounds differently from a single one in the last
+    bit, which can flip a step acceptance (6000 rpm: 18352 vs 18354 steps); at rtol = atol = 1e-10
+    both trajectories sit on the true solution to ~1e-8 relative, so each figure is allowed 1e-8
+    of its signal's scale (the gimbal-rate figures are small differences of a ~40 deg/s signal:
+    scale = max |rate|; k_phi: its mean).  Measured: <= 4e-12 of the scale.  The transient length
+    is a sample time and may move by one sample (1 ms) when a peak sits on the bound; the step
+    count by a few steps."""
+    t = speed_sweep.table
+    assert list(t["flywheel_speed_rpm"]) == list(RPMS)
+    assert t["ok"].all() and speed_sweep.failed.size == 0
+    assert_close(t["flywheel_frequency_Hz"], RPMS / 60.0, rtol=1e-15, what="flywheel_frequency_Hz")
+    for i, rpm in enumerate(RPMS):
+        ref = _reference(float(rpm))
+        assert abs(int(t["num_steps"][i]) - ref["num_steps"]) <= max(5, ref["num_steps"] // 1000), (
+            f"rpm={rpm}: {t['num_steps'][i]} steps batched, {ref['num_steps']} single")
+        w_scale = ref["gimbal_rate_scale"]
+        for col in ("fluctuation_amplitude_deg_s", "fluctuation_std_deg_s",
+                    "harmonic_1x_deg_s", "harmonic_2x_deg_s", "harmonic_3x_deg_s"):
+            assert_close(t[col][i], ref[col], rtol=0, atol=1e-8 * w_scale, what=f"{col} at {rpm} rpm")
+        k_scale = ref["k_phi_mean_N_m_per_rad"]
+        for col in ("k_phi_mean_N_m_per_rad", "k_phi_amplitude_N_m_per_rad"):
+            assert_close(t[col][i], ref[col], rtol=0, atol=1e-8 * k_scale, what=f"{col} at {rpm} rpm")
+        assert_close(t["phi_transient_length_s"][i], ref["phi_transient_length_s"], rtol=0,
+                     atol=1.5e-3, what=f"phi transient length at {rpm} rpm")
+    # The physics trend of Fig. 21: the fluctuation grows with the flywheel speed.
+    assert np.all(np.diff(t["fluctuation_amplitude_deg_s"]) > 0)
+
+
+def test_chunking_does_not_change_the_result(speed_sweep):
+    """chunk_size=2 over 3 points: two chunks, the second padded with the last point; the padding
+    is dropped.  Every point runs the same per-point program, so the figures agree to rounding
+    (bitwise on CPU in practice)."""
+    small = sweep(sj.paper_params(), None, RPMS, ts=TS, t_stable=T_STABLE, chunk_size=2, progress=False, **TIGHT)
+    assert small.info["chunk_size"] == 2 and speed_sweep.info["chunk_size"] == 3
+    assert list(small.table) == list(speed_sweep.table)
+    for col in ["point", "flywheel_speed_rpm", *STATUS]:
+        np.testing.assert_array_equal(small.table[col], speed_sweep.table[col], err_msg=col)
+    for col in FIGURE_COLUMNS:
+        assert_close(small.table[col], speed_sweep.table[col], rtol=1e-12, what=col)
+
+
+def test_parameter_sweep_over_sigma0_has_its_column_and_matches_the_grid(grid_sweep):
+    """Fixed inputs (3000 rpm), four values of sigma0.  Same structure as the grid (one swept
+    parameter, four points, same solver settings), so it reuses the grid's compiled function."""
+    p = sj.paper_params()
+    sigma0 = np.array([1e5, 2e5, 3e5, 4e5])
+    res = sweep(p, sj.Inputs.constant(3000.0), sigma0, name="sigma0", ts=TS, t_stable=T_STABLE,
+                max_steps=FAIL_MAX_STEPS, progress=False)
+    assert res.names == ("friction.sigma0",)
+    assert list(res.table) == ["point", "friction.sigma0_N_per_rad", *STATUS, *FIGURE_COLUMNS]
+    assert list(res.table["friction.sigma0_N_per_rad"]) == list(sigma0)
+    assert res.table["ok"].all(), res.describe_failures()
+    assert_close(res.table["flywheel_frequency_Hz"], 50.0, rtol=1e-15, what="fixed 3000 rpm")
+    for col in FIGURE_COLUMNS:
+        assert np.all(np.isfinite(res.table[col])), col
+    # A stiffer contact (larger sigma0) damps the gimbal-rate fluctuation.
+    assert np.all(np.diff(res.table["fluctuation_amplitude_deg_s"]) < 0)
+    # sigma0 = 1e5 and 2e5 are the grid's 3000 rpm rows: the same solves.
+    g = grid_sweep.table
+    rows = np.flatnonzero(g["flywheel_speed_rpm"] == 3000.0)
+    np.testing.assert_array_equal(g["num_steps"][rows], res.table["num_steps"][:2])
+    for col in FIGURE_COLUMNS:
+        assert_close(g[col][rows], res.table[col][:2], rtol=1e-12, what=col)
+
+
+def test_grid_is_the_outer_product_with_both_columns(grid_sweep):
+    t = grid_sweep.table
+    assert grid_sweep.names == ("flywheel_speed_rpm", "friction.sigma0")
+    assert grid_sweep.value_columns == ("flywheel_speed_rpm", "friction.sigma0_N_per_rad")
+    assert list(t) == ["point", "flywheel_speed_rpm", "friction.sigma0_N_per_rad", *STATUS, *FIGURE_COLUMNS]
+    assert list(t["point"]) == [0, 1, 2, 3]
+    assert list(t["flywheel_speed_rpm"]) == [3000.0, 3000.0, 6000.0, 6000.0]  # first name slowest
+    assert list(t["friction.sigma0_N_per_rad"]) == [1e5, 2e5, 1e5, 2e5]
+    assert_close(t["flywheel_frequency_Hz"], np.array([50.0, 50.0, 100.0, 100.0]), rtol=1e-15, what="f0")
+
+
+def test_failed_points_are_kept_with_their_status(grid_sweep):
+    t = grid_sweep.table
+    assert len(grid_sweep) == 4, "failed points must not be dropped"
+    assert list(t["ok"]) == [True, True, False, False]
+    assert list(grid_sweep.failed) == [2, 3]
+    assert np.all(t["result"][:2] == 0) and np.all(t["result"][2:] != 0)
+    # max_steps counts accepted and rejected steps
+    assert np.all(t["num_steps"][2:] + t["num_rejected_steps"][2:] == FAIL_MAX_STEPS)
+    for col in FIGURE_COLUMNS[1:]:
+        assert np.all(np.isnan(t[col][2:])), f"{col}: a failed point must have NaN figures"
+        assert np.all(np.isfinite(t[col][:2])), f"{col}: the successful points keep their figures"
+    assert "max_steps" in grid_sweep.message(2)
+    text = grid_sweep.describe_failures()
+    assert text.startswith("2 of 4 points failed") and "point 2" in text and "point 3" in text
+
+
+def test_csv_round_trip_and_parquet(grid_sweep, tmp_path):
+    path = tmp_path / "sub" / "grid.csv"
+    grid_sweep.to_csv(path)
+    cols = _read_csv(path)
+    assert list(cols) == list(grid_sweep.table)
+    for k, v in grid_sweep.table.items():
+        np.testing.assert_array_equal(cols[k], np.asarray(v, dtype=np.float64), err_msg=k)  # NaN == NaN here
+    assert not [f for f in os.listdir(path.parent) if f.startswith(".tmp-")], "temporary file left behind"
+    try:
+        import pandas  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError:
+        with pytest.raises(ImportError, match="pandas and pyarrow"):
+            grid_sweep.to_parquet(tmp_path / "grid.parquet")
+    else:
+        grid_sweep.to_parquet(tmp_path / "grid.parquet")
+        df = pandas.read_parquet(tmp_path / "grid.parquet")
+        assert list(df.columns) == list(grid_sweep.table)
+
+
+def test_bad_sweeps_fail_before_any_solve():
+    p = sj.paper_params()
+    with pytest.raises(KeyError, match="flywheel_speed_rpm"):
+        sweep(p, None, [1.0], name="sigma_zero", ts=TS, t_stable=T_STABLE)
+    with pytest.raises(sj.ParameterError, match=r"sweep point 1 \(friction.sigma0=-1\)"):
+        sweep(p, None, [1e5, -1.0], name="sigma0", ts=TS, t_stable=T_STABLE)
+    with pytest.raises(sj.InputError, match="sweep point 1"):
+        sweep(p, None, [3000.0, -5.0], ts=TS, t_stable=T_STABLE)
+    with pytest.raises(ValueError, match="t_stable"):
+        sweep(p, None, [3000.0], ts=TS, t_stable=0.2)
+    with pytest.raises(TypeError, match="fixed sgcmg_jax.Inputs"):
+        sweep(p, lambda v: sj.Inputs.constant(), [1e5], name="sigma0", ts=TS, t_stable=T_STABLE)
+    assert unit_suffix("N m s/rad") == "N_m_s_per_rad" and unit_suffix("rad/s") == "rad_s"
+    assert unit_suffix("kg m^2") == "kg_m2" and unit_suffix("1") == ""
+    assert value_column("bearing.preload") == "bearing.preload_N" and value_column("bearing.Z") == "bearing.Z"
+
+
+def test_make_inputs_need_not_be_traceable():
+    """A make_inputs that calls float() on its value is called point by point and stacked."""
+    speeds = np.array([3000.0, 4500.0])
+    traced = _batched_inputs(lambda rpm: sj.Inputs.constant(rpm), speeds)
+    by_point = _batched_inputs(lambda rpm: sj.Inputs.constant(float(rpm)), speeds)
+    for x, y in zip(jax.tree_util.tree_leaves(traced), jax.tree_util.tree_leaves(by_point)):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(traced.flywheel_speed_rpm.values[:, 0], speeds)
+
+
+def test_sharded_sweep_equals_unsharded_on_two_devices(tmp_path):
+    """Two virtual CPU devices in a fresh process (the device count is fixed at JAX start-up).
+    chunk_size=3: the sharded chunk is padded to 4 (a multiple of the devices), the unsharded sweep
+    runs 3 + 1 padded.  The integration is identical (equal step counts, bitwise equal extrema);
+    the per-device batch makes XLA round the analysis' sums differently (~1e-16 relative), so
+    floats are compared at 1e-12."""
+    a, b = tmp_path / "sharded.csv", tmp_path / "plain.csv"
+    code = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {REPO!r})
+        import jax, numpy as np
+        import sgcmg_jax as sj
+        from sgcmg_jax._sweep import sweep
+        assert len(jax.devices()) == 2, jax.devices()
+        p, ts, rpm = sj.paper_params(), np.linspace(0.0, 0.1, 101), np.array([3000.0, 4000.0, 5000.0, 6000.0])
+        for shard, path in ((True, {str(a)!r}), (False, {str(b)!r})):
+            res = sweep(p, None, rpm, ts=ts, t_stable=0.05, chunk_size=3, shard=shard, progress=False)
+            assert res.info["devices"] == (2 if shard else 1) and res.info["chunk_size"] == (4 if shard else 3)
+            res.to_csv(path)
+    """)
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    sa, sb = _read_csv(a), _read_csv(b)
+    assert list(sa) == list(sb)
+    assert sa["ok"].all() and len(sa["ok"]) == 4
+    for col in sa:
+        if col in ("point", "flywheel_speed_rpm", *STATUS):
+            np.testing.assert_array_equal(sa[col], sb[col], err_msg=col)
+        else:
+            assert_close(sa[col], sb[col], rtol=1e-12, what=f"sharded vs unsharded {col}")
+
+
+def test_cli_writes_csv_with_units_and_reports_failures(grid_sweep, tmp_path, capsys):
+    from sgcmg_cli.sweep import main
+
+    out = tmp_path / "cli.csv"
+    argv = ["sweep", "--rpm-min", "3000", "--rpm-max", "6000", "--n", "2", "--param", "sigma0", "--values", "1e5,2e5",
+            "--duration", "0.2", "--t-stable", "0.1", "--max-steps", str(FAIL_MAX_STEPS), "--no-progress",
+            "--out", str(out)]
+    assert main(argv) == 0
+    stdout = capsys.readouterr().out
+    assert f"wrote {out} (4 rows" in stdout
+    assert "2 of 4 points failed" in stdout and "point 2 (flywheel_speed_rpm=6000" in stdout
+    with open(out, encoding="utf-8") as fh:
+        header = fh.readline().rstrip("\n").split(",")
+    assert header == [
+        "point", "flywheel_speed_rpm", "friction.sigma0_N_per_rad", "ok", "result", "num_steps",
+        "num_rejected_steps", "flywheel_frequency_Hz", "fluctuation_amplitude_deg_s", "fluctuation_std_deg_s",
+        "harmonic_1x_deg_s", "harmonic_2x_deg_s", "harmonic_3x_deg_s", "k_phi_mean_N_m_per_rad",
+        "k_phi_amplitude_N_m_per_rad", "phi_transient_length_s",
+    ]
+    cols = _read_csv(out)
+    for k, v in grid_sweep.table.items():
+        np.testing.assert_array_equal(cols[k], np.asarray(v, dtype=np.float64), err_msg=k)
+    # Argument errors are reported, not raised.
+    assert main(["sweep", "--values", "1,2", "--out", str(out)]) == 2
+    assert "need --param" in capsys.readouterr().err
