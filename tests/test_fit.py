@@ -116,7 +116,7 @@ def test_killed_and_resumed_fit_gives_the_same_result(tmp_path, monkeypatch):
 
     def dying_chunk(self, *a, **kw):
         calls["n"] += 1
-        if calls["n"] == 3:
+        if calls["n"] == 2:
             raise KeyboardInterrupt("killed")
         return original(self, *a, **kw)
 
