@@ -581,6 +581,8 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
                       python=sys.version.split()[0]),
         command=command,
         wall_time_s=res.wall_time_s,
+        # the start: phase grid (8 residual evaluations) including the first compile of the model
+        setup_time_s=res.compile_time_s,
     )
 
 
