@@ -2,7 +2,7 @@
 # Regenerate the bundled SYNTHETIC data set bit for bit: data/params_true.json and data/logs/*.
 # Run from anywhere with the project's Python environment active (or PYTHON=/path/to/python).
 # Uses `sgcmg synthesize` when the installed `sgcmg` has that sub-command, otherwise the same code
-# through `python -m sgcmg_cli.synthesize` (identical arguments, identical bytes).
+# through `python -m sgcmg_cli synthesize` (identical arguments, identical bytes).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-python}"
@@ -10,7 +10,7 @@ PY="${PYTHON:-python}"
 if command -v sgcmg >/dev/null 2>&1 && sgcmg synthesize --help >/dev/null 2>&1; then
     synth() { sgcmg synthesize "$@"; }
 else
-    synth() { "$PY" -m sgcmg_cli.synthesize "$@"; }
+    synth() { "$PY" -m sgcmg_cli synthesize "$@"; }
 fi
 
 # The "unknown truth": the paper's defaults with the friction parameters and the preload moved.

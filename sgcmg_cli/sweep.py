@@ -9,14 +9,13 @@ A parameter together with an explicit ``--rpm-min/--rpm-max`` range gives the gr
 speed varying slowest).  Columns and units: ``sgcmg_jax._sweep.SweepResult``.  Failed points
 (solver status) are listed on stdout and kept in the CSV with ok=0 and NaN figures.
 
-Wire it into the main parser with ``add_parser(subparsers)``; it also runs on its own as
-``python -m sgcmg_cli.sweep ...``.
+Wire it into the main parser with ``add_parser(subparsers)``; it also runs as
+``python -m sgcmg_cli sweep ...``.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 import numpy as np
@@ -140,25 +139,3 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     else:
         print("all points succeeded")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m sgcmg_cli.sweep ...``: the sub-command on its own."""
-    p = argparse.ArgumentParser(prog="sgcmg")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    add_parser(sub)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] != "sweep":
-        argv = ["sweep", *argv]
-    a = p.parse_args(argv)
-    from sgcmg_jax import InputError, ParameterError, SimulationError
-
-    try:
-        return int(a.func(a) or 0)
-    except (ParameterError, InputError, SimulationError, OSError, KeyError, ValueError, TypeError) as exc:
-        print(f"sgcmg sweep: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -2,8 +2,8 @@
 
     sgcmg synthesize [--params FILE] --experiment FILE --out STEM [--seed N] [--overwrite]
 
-Wire it into the main parser with ``add_parser(subparsers)``; it also runs on its own as
-``python -m sgcmg_cli.synthesize ...`` (same arguments, same bytes written).
+Wire it into the main parser with ``add_parser(subparsers)``; it also runs as
+``python -m sgcmg_cli synthesize ...`` (same arguments, same bytes written).
 """
 
 from __future__ import annotations
@@ -31,34 +31,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return s
 
 
-def _load_params(path):
-    """``sgcmg_jax.load_params``, also for files whose ``"units"`` table it does not skip.
-
-    ``save_params`` writes a ``"units"`` object next to the values; a ``load_params`` that reads the
-    nested object as a parameter group rejects its own output.  Then the table is dropped and the
-    values are read with ``params_from_dict`` (same validation).
-    """
-    import json
-
-    import sgcmg_jax as sj
-
-    try:
-        return sj.load_params(path)
-    except sj.ParameterError:
-        try:
-            with open(path, encoding="utf-8") as fh:
-                doc = json.load(fh)
-        except (OSError, ValueError):
-            raise
-        if not (isinstance(doc, dict) and isinstance(doc.get("units"), dict)):
-            raise
-        doc = {k: v for k, v in doc.items() if k != "units"}
-        try:
-            return sj.params_from_dict(doc)
-        except (KeyError, sj.ParameterError) as exc:
-            raise sj.ParameterError(f"{path}: {exc.args[0]}") from None
-
-
 def cmd_synthesize(a: argparse.Namespace) -> int:
     """Run ``sgcmg synthesize`` for parsed arguments; prints what it wrote.  Returns the exit code."""
     import sgcmg_jax as sj
@@ -70,7 +42,7 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
         return 2
     try:
         desc = load_experiment(a.experiment)
-        params = sj.paper_params() if a.params is None else _load_params(a.params)
+        params = sj.paper_params() if a.params is None else sj.load_params(a.params)
         t0 = time.perf_counter()
         log = synthesize(params, desc, a.out, overwrite=a.overwrite, seed=a.seed)
         elapsed = time.perf_counter() - t0
@@ -84,25 +56,3 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
           f"sha256 {log.sidecar_sha256})")
     print(f"simulated and measured in {elapsed:.2f} s")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m sgcmg_cli.synthesize ...``: the sub-command on its own."""
-    p = argparse.ArgumentParser(prog="sgcmg")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    add_parser(sub)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    if not argv or argv[0] != "synthesize":
-        argv = ["synthesize", *argv]
-    a = p.parse_args(argv)
-    from sgcmg_jax import InputError, ParameterError, SimulationError
-
-    try:
-        return int(a.func(a) or 0)
-    except (ParameterError, InputError, SimulationError, FileExistsError, FileNotFoundError, ValueError) as exc:
-        print(f"sgcmg synthesize: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -24,3 +24,12 @@ def assert_close(actual, expected, *, rtol: float = 1e-10, atol: float = 0.0, wh
             f"actual={np.broadcast_to(a, bad.shape)[i]!r} expected={np.broadcast_to(e, bad.shape)[i]!r} "
             f"(rtol={rtol}, atol={atol})"
         )
+
+
+def read_csv(path) -> dict[str, np.ndarray]:
+    """A CSV written by the CLI: header of column names, then numbers."""
+    with open(path, encoding="utf-8") as fh:
+        header = fh.readline().rstrip("\n").split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    assert data.shape[1] == len(header), f"{path}: {data.shape[1]} columns, header has {len(header)}"
+    return {name: data[:, i] for i, name in enumerate(header)}

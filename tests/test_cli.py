@@ -10,17 +10,10 @@ import pytest
 
 import sgcmg_jax as sj
 from helpers import assert_close
+from helpers import read_csv as _read_csv
 from sgcmg_cli.main import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-def _read_csv(path) -> dict[str, np.ndarray]:
-    with open(path, encoding="utf-8") as fh:
-        header = fh.readline().rstrip("\n").split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    assert data.shape[1] == len(header), f"{path}: {data.shape[1]} columns, header has {len(header)}"
-    return {name: data[:, i] for i, name in enumerate(header)}
 
 
 def _header(path) -> list[str]:

@@ -21,6 +21,7 @@ import pytest
 
 import sgcmg_jax as sj
 from helpers import assert_close
+from helpers import read_csv as _read_csv
 from sgcmg_jax import _analysis as an
 from sgcmg_jax._sweep import FIGURE_COLUMNS, SweepResult, _batched_inputs, sweep, unit_suffix, value_column
 
@@ -35,14 +36,6 @@ FAIL_MAX_STEPS = 5600
 GRID = {"flywheel_speed_rpm": np.array([3000.0, 6000.0]), "sigma0": np.array([1e5, 2e5])}
 
 STATUS = ["ok", "result", "num_steps", "num_rejected_steps"]
-
-
-def _read_csv(path) -> dict[str, np.ndarray]:
-    with open(path, encoding="utf-8") as fh:
-        header = fh.readline().rstrip("\n").split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    assert data.shape[1] == len(header), f"{path}: {data.shape[1]} columns, header has {len(header)}"
-    return {name: data[:, i] for i, name in enumerate(header)}
 
 
 @pytest.fixture(scope="module")
@@ -260,7 +253,7 @@ def test_sharded_sweep_equals_unsharded_on_two_devices(tmp_path):
 
 
 def test_cli_writes_csv_with_units_and_reports_failures(grid_sweep, tmp_path, capsys):
-    from sgcmg_cli.sweep import main
+    from sgcmg_cli.main import main
 
     out = tmp_path / "cli.csv"
     argv = ["sweep", "--rpm-min", "3000", "--rpm-max", "6000", "--n", "2", "--param", "sigma0", "--values", "1e5,2e5",
