@@ -229,6 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     a = parser.parse_args(argv)
+    from ._cache import enable_compilation_cache
+
+    enable_compilation_cache()  # before the first compile; SGCMG_NO_CACHE=1 turns it off
     from sgcmg_jax import InputError, ParameterError, SimulationError
 
     from identification import ExperimentError, FitSpecError, LogError
