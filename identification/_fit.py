@@ -26,10 +26,10 @@ import optimistix as optx
 
 import sgcmg_jax as sj
 
-from ._logs import GimbalLog
 from ._transform import FitSpecError, ParameterTransform
+from .models import FitModel, LogData, model_for_logs
 
-DEFAULT_FREE = ("sigma0", "sigma1", "F_S", "F_C", "omega_s", "preload")
+DEFAULT_FREE = ("sigma0", "sigma1", "F_S", "F_C", "omega_s", "preload")  # the gimbal model's
 DEFAULT_RANGE = 30.0
 
 
@@ -42,7 +42,8 @@ class FitOptions:
     relaxation rate sigma0 |v| / g reaches ~1e5 /s), so only for logs without large slip.  ``checkpoint_every``: LM iterations per chunk (a checkpoint is
     written after each chunk, so a killed fit resumes on the same path).  ``stagnation_rtol``: a stage
     also ends when a whole chunk lowers the cost by less than this fraction (with noisy data that is
-    far below one unit of the noise variance in the sum of squares)."""
+    far below one unit of the noise variance in the sum of squares).  ``coloured_residuals``: widen the
+    error bars by the residuals' autocorrelation time (see ``uncertainty``)."""
 
     method: str = "lm"
     max_iterations: int = 60
@@ -57,36 +58,10 @@ class FitOptions:
     stagnation_rtol: float = 1e-6
     phase_grid: int = 8
     progress: bool = True
-    model: sj.SGCMGModel = dataclasses.field(default_factory=sj.SGCMGModel)
+    coloured_residuals: bool = True
 
 
-@dataclasses.dataclass
-class _LogData:
-    log: GimbalLog
-    inputs: sj.Inputs
-    ts: np.ndarray
-    theta: np.ndarray
-    omega0: float
-    xi0: float
-
-
-def _prepare(log: GimbalLog) -> _LogData:
-    """Model inputs and initial gimbal state of a log.
-
-    A log is taken to start with the gimbal at rest and the contact relaxed (the paper's
-    experiments switch the drive on at t = 0) unless its sidecar's ``x_experiment.initial`` says
-    otherwise, and with the flywheel rocking on its steady unbalance orbit (it has been spinning);
-    the flywheel phase is always a fitted nuisance.
-    """
-    from ._experiment import experiment_from_log, initial_state_from_log
-
-    ts = np.asarray(log.t, dtype=np.float64)
-    th = np.asarray(log.theta, dtype=np.float64)
-    y0 = np.asarray(initial_state_from_log(log))
-    return _LogData(log, experiment_from_log(log), ts, th, float(y0[5]), float(y0[6]))
-
-
-def _group(datas: Sequence[_LogData]) -> list[list[int]]:
+def _group(datas: Sequence[LogData]) -> list[list[int]]:
     """Indices of logs whose inputs (and lengths) share one PyTree structure: they can be vmapped."""
     groups: dict[tuple, list[int]] = {}
     for i, d in enumerate(datas):
@@ -96,46 +71,62 @@ def _group(datas: Sequence[_LogData]) -> list[list[int]]:
     return list(groups.values())
 
 
-class Problem:
-    """Logs + free parameters + base parameters: the residual function of the fit."""
+KINDS = ("levels", "increments")
 
-    def __init__(self, logs: Sequence[GimbalLog], free: Sequence[str], base: sj.SGCMGParams,
+
+class Problem:
+    """Logs + free parameters + base parameters + a model plug-in: the residual function of the fit.
+
+    ``kind``: "levels" (the samples; "angle" is accepted for gimbal logs) or "increments"
+    (sample-to-sample differences).  ``model``: a ``identification.models.FitModel`` (default:
+    the plug-in the logs call for).  ``scales``: typical magnitudes of signed parameters.
+    """
+
+    def __init__(self, logs: Sequence, free: Sequence[str], base,
                  bounds: Mapping[str, tuple[float, float]] | None = None, options: FitOptions | None = None,
-                 kind: str = "angle", forward: bool = True):
+                 kind: str = "levels", forward: bool = True, *, model: FitModel | None = None,
+                 scales: Mapping[str, float] | None = None):
         # forward: forward-mode sensitivities (Gauss-Newton Jacobians); False: reverse mode (the
         # gradient-based optax path), since diffrax's ForwardMode adjoint cannot be reversed.
         self.forward = forward
-        if kind not in ("angle", "increments"):
-            raise FitSpecError(f"residual kind {kind!r}: use 'angle' or 'increments'")
+        kind = {"angle": "levels"}.get(kind, kind)
+        if kind not in KINDS:
+            raise FitSpecError(f"residual kind {kind!r}: use one of {KINDS}")
         self.kind = kind
         if not logs:
             raise FitSpecError("no logs given: pass at least one log file")
+        self.model = model_for_logs(logs) if model is None else model
         self.options = options or FitOptions()
-        self.transform = ParameterTransform(free, bounds)
-        self.base = sj.check_params(base)
-        self.datas = [_prepare(lg) for lg in logs]
+        self.transform = ParameterTransform(free, bounds, model=self.model, scales=scales)
+        self.base = self.model.check_params(base)
+        self.datas = [self.model.prepare(lg, self.options) for lg in logs]
         for d in self.datas:
-            sj.check_inputs(d.inputs, base)
+            self.model.check_data(d, base)
+        self.channels = self.model.channels(kind)
+        # one residual unit per channel across logs (the finest), so that one variance serves all
+        self.scales = {c: float(min(d.scales[c] for d in self.datas)) for c, _ in self.channels}
+        self.scale = self.scales[self.channels[0][0]]
         self.groups = _group(self.datas)
         self.n_phys = len(self.transform.names)
         self.n_logs = len(self.datas)
-        self.n_per_log = [d.ts.size - (kind == "increments") for d in self.datas]
+        self.n_nuis = self.model.n_nuisance
+        self.n_per_log = [len(self.channels) * (d.ts.size - (kind == "increments")) for d in self.datas]
         self.n_residuals = sum(self.n_per_log)
-        # residual scale: one encoder count (or 1 urad); only conditioning depends on it
-        res = [d.log.encoder_resolution_rad for d in self.datas if d.log.encoder_resolution_rad]
-        self.scale = float(min(res)) if res else 1e-6
+        self.n_profiled = sum(1 for _, prof in self.channels if prof and kind == "levels")
         self._stacked = []
         for g in self.groups:
-            inp = jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *[self.datas[i].inputs for i in g])
+            stack = lambda *xs: jnp.stack(xs)  # noqa: E731
+            inp = jax.tree_util.tree_map(stack, *[self.datas[i].inputs for i in g])
             ts = jnp.asarray(np.stack([self.datas[i].ts for i in g]))
-            th = jnp.asarray(np.stack([self.datas[i].theta for i in g]))
-            w0 = jnp.asarray([[self.datas[i].omega0, self.datas[i].xi0] for i in g])
-            self._stacked.append((inp, ts, th, w0))
+            tg = {c: jnp.asarray(np.stack([self.datas[i].targets[c] for i in g])) for c, _ in self.channels}
+            init = jnp.asarray(np.stack([self.datas[i].init for i in g]))
+            self._stacked.append((inp, ts, tg, init))
         # Multiplies the residuals in the optimiser only: set so that the start cost is O(1), which
         # makes Levenberg-Marquardt's initial damping (lambda = 1) meaningful.
         self.normaliser = 1.0
         self.residuals_u = jax.jit(self._residuals_u)
         self.residuals_x = jax.jit(self._residuals_x)
+        self._predict_u = jax.jit(self._predictions_u)
         # one function object for the optimiser, so that its compiled solve is reused across chunks
         # Levenberg-Marquardt linearises the residuals (jax.linearize); through diffrax's while
         # loop that would re-run the solve once per Jacobian column.  The custom JVP computes the
@@ -154,84 +145,109 @@ class Problem:
         self.lm_fn_aux = lambda u, normaliser: (residuals(u) * normaliser, None)
 
     # -- model evaluation ------------------------------------------------------------------
-    def _one(self, params, inputs, ts, theta, init, phase):
-        o = self.options
-        # the flywheel was spinning before the log began: rocking on its steady orbit
-        y0 = sj.steady_initial_state(params, inputs, t0=ts[0], gimbal_rate=init[0], xi=init[1], theta=theta[0],
-                                     spin_angle=phase, model=o.model)
-        step = dict(rtol=o.rtol, atol=o.atol) if o.dt is None else dict(adaptive=False, dt0=o.dt)
-        tr = sj.simulate(params, inputs, ts, y0=y0, model=o.model, max_steps=o.max_steps,
-                         adjoint=diffrax.ForwardMode() if self.forward else diffrax.RecursiveCheckpointAdjoint(),
-                         throw=False, **step)
-        if self.kind == "increments":
-            r = jnp.diff(tr.theta) - jnp.diff(theta)  # the encoder offset cancels
-        else:
-            r = tr.theta - theta
-            r = r - jnp.mean(r)  # the encoder offset, profiled out
-        r = jnp.where(tr.ok, r, 1.0)  # a failed solve is a huge misfit, not a NaN
-        return r / self.scale, tr.ok
+    def _one(self, params, inputs, ts, targets, init, nuis):
+        pred, ok = self.model.predict(params, inputs, ts, init, nuis, options=self.options, forward=self.forward)
+        rs = []
+        for c, profile in self.channels:
+            if self.kind == "increments":
+                r = jnp.diff(pred[c]) - jnp.diff(targets[c])  # an offset cancels
+            else:
+                r = pred[c] - targets[c]
+                if profile:
+                    r = r - jnp.mean(r)  # e.g. the encoder offset, profiled out
+            # a failed solve is a huge misfit, not a NaN
+            rs.append(jnp.where(ok, r / self.scales[c], self.model.failed_residual))
+        return jnp.concatenate(rs), ok
 
-    def _residuals_params(self, params, phases):
+    def _nuis(self, flat):
+        return jnp.reshape(flat, (self.n_logs, self.n_nuis))
+
+    def _per_group(self, fn, nuis):
         out = [None] * self.n_logs
-        for g, (inp, ts, th, w0) in zip(self.groups, self._stacked):
-            ph = phases[jnp.asarray(g)]
-            r, _ = jax.vmap(lambda i, t, y, w, p: self._one(params, i, t, y, w, p))(inp, ts, th, w0, ph)
+        for g, (inp, ts, tg, init) in zip(self.groups, self._stacked):
+            r = jax.vmap(fn)(inp, ts, tg, init, nuis[jnp.asarray(g)])
             for k, idx in enumerate(g):
-                out[idx] = r[k]
+                out[idx] = jax.tree_util.tree_map(lambda x: x[k], r)
+        return out
+
+    def _residuals_params(self, params, nuis_flat):
+        out = self._per_group(lambda i, t, y, w, n: self._one(params, i, t, y, w, n)[0], self._nuis(nuis_flat))
         return jnp.concatenate(out)
 
     def _residuals_u(self, u):
         params = self.transform.apply(u[: self.n_phys], self.base)
         return self._residuals_params(params, u[self.n_phys:])
 
+    def _predictions_u(self, u):
+        params = self.transform.apply(u[: self.n_phys], self.base)
+        return self._per_group(
+            lambda i, t, y, w, n: self.model.predict(params, i, t, w, n, options=self.options, forward=self.forward),
+            self._nuis(u[self.n_phys:]))
+
     def _value_and_jac_u(self, u):
         """Residuals and their Jacobian in u, exploiting its block structure: each log depends on
-        the shared parameters and on its own phase only, so each log needs p + 1 tangents, not
-        p + (number of logs)."""
-        p = self.n_phys
-        u_phys, phases = u[:p], u[p:]
-        rows = [None] * self.n_logs
-        jac_shared = [None] * self.n_logs
-        jac_phase = [None] * self.n_logs
+        the shared parameters and on its own nuisances only, so each log needs p + k tangents, not
+        p + k (number of logs)."""
+        p, k = self.n_phys, self.n_nuis
+        u_phys, nuis = u[:p], self._nuis(u[p:])
 
-        def one(up, ph, i, t, y, w):
+        def one(up, nu, i, t, y, w):
             params = self.transform.apply(up, self.base)
-            r, _ = self._one(params, i, t, y, w, ph)
+            r, _ = self._one(params, i, t, y, w, nu)
             return r, r
 
         jac_one = jax.jacfwd(one, argnums=(0, 1), has_aux=True)
-        for g, (inp, ts, th, w0) in zip(self.groups, self._stacked):
-            (js, jp), r = jax.vmap(lambda ph, i, t, y, w: jac_one(u_phys, ph, i, t, y, w))(
-                phases[jnp.asarray(g)], inp, ts, th, w0)
-            for k, idx in enumerate(g):
-                rows[idx], jac_shared[idx], jac_phase[idx] = r[k], js[k], jp[k]
-        r = jnp.concatenate(rows)
-        phase_block = jax.scipy.linalg.block_diag(*[jp[:, None] for jp in jac_phase])
-        return r, jnp.concatenate([jnp.concatenate(jac_shared, axis=0), phase_block], axis=1)
+        res = self._per_group(lambda i, t, y, w, n: jac_one(u_phys, n, i, t, y, w), nuis)
+        r = jnp.concatenate([x[1] for x in res])
+        shared = jnp.concatenate([x[0][0] for x in res], axis=0)
+        if k == 0:
+            return r, shared
+        block = jax.scipy.linalg.block_diag(*[x[0][1] for x in res])
+        return r, jnp.concatenate([shared, block], axis=1)
 
     def _residuals_x(self, x):
         """Residuals as a function of the physical values (for the covariance)."""
         vals = {n: x[i] for i, n in enumerate(self.transform.names)}
-        params = sj.set_params(self.base, vals)
+        params = self.model.set_params(self.base, vals)
         return self._residuals_params(params, x[self.n_phys:])
 
     def cost(self, u) -> float:
         r = self.residuals_u(jnp.asarray(u))
         return 0.5 * float(jnp.sum(r**2))
 
-    def initial_phases(self, u_phys) -> np.ndarray:
-        """Per-log flywheel phase at the first sample by a coarse grid (the fit refines it)."""
-        grid = np.linspace(0, 2 * np.pi, self.options.phase_grid, endpoint=False)
-        best = np.zeros(self.n_logs)
+    def initial_nuisance(self, u_phys) -> np.ndarray:
+        """Start values of the per-log nuisances: a coarse grid, log by log (the fit refines them),
+        where the model offers one; zeros otherwise."""
+        grid = self.model.nuisance_grid(self.options)
+        if self.n_nuis == 0:
+            return np.zeros(0)
+        if grid is None or self.n_nuis != 1:
+            return np.zeros(self.n_logs * self.n_nuis)
         costs = np.full((self.n_logs, grid.size), np.inf)
+        offs = np.cumsum([0] + self.n_per_log)
         for j, ph in enumerate(grid):
-            u = np.concatenate([u_phys, np.full(self.n_logs, ph)])
-            r = np.asarray(self.residuals_u(jnp.asarray(u)))
-            offs = np.cumsum([0] + self.n_per_log)
+            r = np.asarray(self.residuals_u(jnp.asarray(np.concatenate([u_phys, np.full(self.n_logs, ph)]))))
             for i in range(self.n_logs):
                 costs[i, j] = np.sum(r[offs[i]:offs[i + 1]] ** 2)
-        best = grid[np.argmin(costs, axis=1)]
-        return best
+        return grid[np.argmin(costs, axis=1)]
+
+    initial_phases = initial_nuisance  # the gimbal model's nuisance is the flywheel phase
+
+    def channel_results(self, u) -> list[dict[str, dict[str, np.ndarray]]]:
+        """Per log, per channel: measured, fitted (offset-corrected where the offset is profiled)
+        and residual = fitted - measured, in the channel's physical unit."""
+        preds = self._predict_u(jnp.asarray(u))
+        out = []
+        for d, (pred, _ok) in zip(self.datas, preds):
+            chans = {}
+            for c, profile in self.model.channels("levels"):
+                m = np.asarray(d.targets[c])
+                f = np.asarray(pred[c])
+                if profile:
+                    f = f - np.mean(f - m)
+                chans[c] = dict(measured=m, fitted=f, residual=f - m)
+            out.append(chans)
+        return out
 
 
 # ------------------------------------------------------------------------------------------
@@ -309,67 +325,99 @@ class _AdamRunner:
 # Uncertainty and identifiability
 
 
-SUGGESTIONS = {
-    "friction.F_S": "slip transients: speed steps and reversals (the stick-slip start), sampled faster than 1 kHz",
-    "friction.F_C": "slip transients: reversals and steps to low drive voltage, sampled faster than 1 kHz",
-    "friction.omega_s": "slip transients at several drive voltages (slip speeds across omega_s)",
-    "friction.sigma0": "motor-off or constant-rate logs at several flywheel speeds (the stuck-contact resonance)",
-    "friction.sigma1": "constant-rate logs near the contact resonance (flywheel speed sweep)",
-    "bearing.preload": "logs at several flywheel speeds and gimbal rates (the stiffness depends on the load)",
-}
+def _integrated_autocorrelation_time(segments, max_lag: int = 2000) -> float:
+    """tau = 1 + 2 sum_k rho_k of residual segments (the initial positive sequence: the sum stops at
+    the first non-positive autocorrelation), averaged over segments weighted by length.  White
+    residuals give ~1; a Gauss-Newton variance that assumes white residuals is too small by tau."""
+    num, den = 0.0, 0
+    for r in segments:
+        r = np.asarray(r, np.float64) - np.mean(r)
+        n = r.size
+        if n < 8 or not np.any(r):
+            continue
+        f = np.fft.rfft(r, 2 * n)
+        acf = np.fft.irfft(f * np.conj(f))[: min(n // 4, max_lag)]
+        acf = acf / acf[0]
+        stop = np.flatnonzero(acf[1:] <= 0)
+        k = int(stop[0]) + 1 if stop.size else acf.size
+        num += n * (1.0 + 2.0 * float(np.sum(acf[1:k])))
+        den += n
+    return num / den if den else 1.0
 
 
 def uncertainty(problem: Problem, u: np.ndarray) -> dict:
-    """Gauss-Newton covariance in physical units, scaled by the residual variance."""
+    """Gauss-Newton covariance in physical units, scaled by the residual variance.
+
+    With ``FitOptions.coloured_residuals`` (the default) the covariance is further multiplied by the
+    residuals' integrated autocorrelation time tau (n / tau effectively independent samples): real
+    data carry model error, which is never white, and white-noise error bars would then be too
+    narrow by sqrt(tau).  Both are reported (``se`` and ``se_white``)."""
     x_phys = problem.transform.to_physical(jnp.asarray(u[: problem.n_phys]), problem.base)
     x = np.concatenate([[float(x_phys[n]) for n in problem.transform.names], u[problem.n_phys:]])
     jac = np.asarray(jax.jacfwd(problem.residuals_x)(jnp.asarray(x)))
     r = np.asarray(problem.residuals_x(jnp.asarray(x)))
     n, p = jac.shape
-    dof = max(n - p - problem.n_logs, 1)  # the profiled offsets use one degree of freedom each
+    dof = max(n - p - problem.n_logs * problem.n_profiled, 1)  # a profiled offset uses one each
     s2 = float(r @ r) / dof
+    offs = np.cumsum([0] + problem.n_per_log)
+    segments = []
+    for i in range(problem.n_logs):
+        ri = r[offs[i]:offs[i + 1]].reshape(len(problem.channels), -1)
+        segments.extend(list(ri))
+    tau = _integrated_autocorrelation_time(segments)
+    inflate = max(tau, 1.0) if problem.options.coloured_residuals else 1.0
     # relative sensitivities dr/dln(x) = x dr/dx, for conditioning and identifiability
     colscale = np.where(np.abs(x) > 0, np.abs(x), 1.0)
+    names = problem.transform.names
+    signed = problem.model.signed
+    for i, nm in enumerate(names):
+        if nm in signed:  # an offset near 0 has no relative scale: its typical magnitude instead
+            colscale[i] = max(abs(x[i]), problem.transform.scales.get(nm, 1.0))
     colscale[problem.n_phys:] = 1.0
     js = jac * colscale
     fisher = js.T @ js
     evals, evecs = np.linalg.eigh(fisher)
     cov_s = np.linalg.pinv(fisher, rcond=1e-14, hermitian=True) * s2
-    cov = cov_s * np.outer(colscale, colscale)
-    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    cov_white = cov_s * np.outer(colscale, colscale)
+    se_white = np.sqrt(np.clip(np.diag(cov_white), 0, None))
+    cov = cov_white * inflate
+    se = se_white * math.sqrt(inflate)
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(se, se)
-    names = problem.transform.names
     report = []
+    suggestions = problem.model.suggestions
+    nuis_names = problem.model.nuisance_names(problem.datas)
     cond = float(evals.max() / max(evals.min(), 1e-300))
     for k in range(evals.size):
         # the standard deviation of this combination of relative changes (1 = 100 %)
-        rel_sd = math.sqrt(s2 / evals[k]) if evals[k] > 0 else math.inf
+        rel_sd = math.sqrt(s2 * inflate / evals[k]) if evals[k] > 0 else math.inf
         if rel_sd > 0.5 or evals[k] / evals.max() < 1e-12:
             v = evecs[:, k]
-            comp = [(names[i] if i < problem.n_phys else f"phase[{i - problem.n_phys}]", float(v[i]))
+            comp = [(names[i] if i < problem.n_phys else nuis_names[i - problem.n_phys], float(v[i]))
                     for i in np.argsort(-np.abs(v)) if abs(v[i]) > 0.2]
-            lead = [c for c, _ in comp if c in SUGGESTIONS]
+            lead = [c for c, _ in comp if c in suggestions]
             report.append({
                 "eigenvalue_ratio": float(evals[k] / evals.max()),
                 "relative_std": rel_sd,
                 "combination": {c: round(w, 4) for c, w in comp},
                 "meaning": "the data constrain this combination of relative changes only weakly",
-                "suggested_experiment": "; ".join(SUGGESTIONS[c] for c in lead) or "more varied excitation",
+                "suggested_experiment": "; ".join(suggestions[c] for c in lead) or "more varied excitation",
             })
-    poorly = [names[i] for i in range(problem.n_phys) if se[i] > 0.5 * abs(x[i])]
+    # relative to the value, except for signed ones (an offset consistent with 0 is determined)
+    poorly = [names[i] for i in range(problem.n_phys) if names[i] not in signed and se[i] > 0.5 * abs(x[i])]
     # pairs the data cannot tell apart: only a combination of the two is determined
     correlated = []
     for i in range(problem.n_phys):
         for j in range(i + 1, problem.n_phys):
             if abs(corr[i, j]) > 0.99:
-                lead = [n for n in (names[i], names[j]) if n in SUGGESTIONS]
+                lead = [n for n in (names[i], names[j]) if n in suggestions]
                 correlated.append({
                     "pair": [names[i], names[j]], "correlation": float(corr[i, j]),
                     "meaning": "only a combination of these two is determined by the data",
-                    "suggested_experiment": "; ".join(dict.fromkeys(SUGGESTIONS[n] for n in lead)) or "more varied excitation",
+                    "suggested_experiment": "; ".join(dict.fromkeys(suggestions[n] for n in lead)) or "more varied excitation",
                 })
-    return dict(x=x, se=se, cov=cov, corr=corr, s2=s2, dof=dof, condition=cond, weak=report, poorly=poorly,
+    return dict(x=x, se=se, se_white=se_white, cov=cov, corr=corr, s2=s2, dof=dof, tau=tau, inflation=inflate,
+                condition=cond, weak=report, poorly=poorly,
                 correlated=correlated,
                 jac_rank=int(np.sum(evals > evals.max() * 1e-12)))
 
@@ -427,41 +475,52 @@ class FitResult:
 
 
 def fit(
-    logs: Sequence[GimbalLog],
-    free: Sequence[str] = DEFAULT_FREE,
+    logs: Sequence,
+    free: Sequence[str] | None = None,
     *,
-    base: sj.SGCMGParams | None = None,
+    base=None,
     start: Mapping[str, float] | None = None,
     bounds: Mapping[str, tuple[float, float]] | None = None,
     options: FitOptions | None = None,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = False,
+    model: FitModel | None = None,
 ) -> FitResult:
     """Fit ``free`` parameters to ``logs``.
 
-    base: parameters for everything not free (default: the paper's set; ``--fix`` values go here).
-    start: start values of free parameters (default: their values in ``base``).
+    model: the model plug-in (``identification.models``); default: the one the logs call for
+    (``SGCMGFitModel`` for gimbal logs, ``AxisFitModel("coulomb")`` for axis logs).
+    free: parameter names (default: the model's ``default_free``).
+    base: parameters for everything not free (default: the paper's set for the gimbal; for an axis
+    the model's ``initial_guess`` from the logs).  start: start values of free parameters
+    (default: their values in ``base``).
     checkpoint: a JSON file written atomically after every chunk of iterations; with
     ``resume=True`` an existing checkpoint is continued (same chunking, so the same answer).
     """
-    base = sj.paper_params() if base is None else base
+    model = model_for_logs(logs) if model is None else model
     options = options or FitOptions()
-    names = [sj.resolve_name(n) for n in free]
-    start_vals = {n: float(sj.get_param(base, n)) for n in names}
+    if base is None:
+        guess = getattr(model, "initial_guess", None)
+        base = guess([model.prepare(lg, options) for lg in logs]) if guess is not None else model.default_base()
+    names = [model.resolve_name(n) for n in (model.default_free if free is None else free)]
+    start_vals = {n: float(model.get_param(base, n)) for n in names}
     for k, v in (start or {}).items():
-        start_vals[sj.resolve_name(k)] = float(v)
-    # Default search box: a factor DEFAULT_RANGE either side of the start (F_C is a ratio to F_S
-    # and needs none).  It keeps a wild Gauss-Newton step from producing a machine that cannot be
-    # simulated; a result at the edge of the box is flagged.
-    box = {n: (start_vals[n] / DEFAULT_RANGE, start_vals[n] * DEFAULT_RANGE) for n in names if n != "friction.F_C"}
-    box.update({sj.resolve_name(k): v for k, v in (bounds or {}).items()})
-    # Two stages (a homotopy): angle increments first -- a transient misfit early in a log then
-    # does not shift every later sample, so the start is far less rugged -- then the angle itself,
-    # whose white-noise model the covariance assumes.
+        start_vals[model.resolve_name(k)] = float(v)
+    # Default search box: a factor DEFAULT_RANGE either side of the start (a ratio parameter such
+    # as F_C / F_S and a signed one need none).  It keeps a wild Gauss-Newton step from producing
+    # a machine that cannot be simulated; a result at the edge of the box is flagged.
+    box = {n: (start_vals[n] / DEFAULT_RANGE, start_vals[n] * DEFAULT_RANGE) for n in names
+           if n not in model.ratio_pairs and n not in model.signed}
+    box.update({model.resolve_name(k): v for k, v in (bounds or {}).items()})
+    scales = {n: abs(start_vals[n]) or 1.0 for n in names if n in model.signed}
+    # Stages (a homotopy, as the model lists them): for the gimbal, angle increments first -- a
+    # transient misfit early in a log then does not shift every later sample, so the start is far
+    # less rugged -- then the angle itself, whose white-noise model the covariance assumes.
     forward = options.method == "lm"
-    stages = [Problem(logs, names, base, box, options, kind="increments", forward=forward),
-              Problem(logs, names, base, box, options, kind="angle", forward=forward)]
-    problem = stages[-1] if forward else Problem(logs, names, base, box, options, kind="angle")
+    stages = [Problem(logs, names, base, box, options, kind=kd, forward=forward, model=model, scales=scales)
+              for kd in model.stages]
+    problem = stages[-1] if forward else Problem(logs, names, base, box, options, kind=model.stages[-1],
+                                                 model=model, scales=scales)
     t_start = time.perf_counter()
     state = None
     if resume and checkpoint is not None and os.path.exists(checkpoint):
@@ -475,7 +534,7 @@ def fit(
     t0 = time.perf_counter()
     if state is None:
         u_phys = stages[0].transform.to_unconstrained(start_vals, base)
-        phases = problem.initial_phases(u_phys)
+        phases = problem.initial_nuisance(u_phys)
         state = dict(names=names, method=options.method, u=np.concatenate([u_phys, phases]).tolist(), stage=0,
                      stage_iterations=0, iterations=0, history=[], normaliser=None, solver_state=None,
                      converged=False)
@@ -535,17 +594,30 @@ def fit(
     tcrit = 1.959963984540054
     vals = unc["x"][:n_phys]
     se = unc["se"][:n_phys]
+    # rms of the fitted residuals (of the samples or of their increments), per channel, in its unit
+    r_all = np.asarray(problem.residuals_u(jnp.asarray(u)))
+    offs = np.cumsum([0] + problem.n_per_log)
+    per = [r_all[offs[i]:offs[i + 1]].reshape(len(problem.channels), -1) for i in range(problem.n_logs)]
+    rms = {c: float(np.sqrt(np.mean(np.square(np.concatenate([p_[j] for p_ in per])))) * problem.scales[c])
+           for j, (c, _) in enumerate(problem.channels)}
     ci = np.stack([vals - tcrit * se, vals + tcrit * se], axis=1)
-    return FitResult(
+    res = FitResult(
         names=names, values=vals, stderr=se, ci95=ci, correlation=unc["corr"][:n_phys, :n_phys],
         phases=unc["x"][n_phys:], cost=history[-1], iterations=iterations, converged=converged,
         history=history, identifiability=dict(condition=unc["condition"], weak=unc["weak"], poorly=unc["poorly"],
                                               correlated=unc["correlated"],
-                                              residual_std_rad=math.sqrt(unc["s2"]) * problem.scale,
+                                              residual_std=math.sqrt(unc["s2"]),
+                                              residual_rms=rms,
+                                              autocorrelation_time=unc["tau"],
+                                              error_bar_inflation=math.sqrt(unc["inflation"]),
+                                              stderr_white=dict(zip(names, unc["se_white"][:n_phys].tolist())),
                                               dof=unc["dof"]),
         start=start_vals, problem=problem, u=u, wall_time_s=time.perf_counter() - t_start,
         compile_time_s=compile_time,
     )
+    if model.name == "sgcmg":  # its one channel is the angle: the residual SD in rad
+        res.identifiability["residual_std_rad"] = math.sqrt(unc["s2"]) * problem.scale
+    return res
 
 
 def result_document(res: FitResult, *, command: str | None = None) -> dict:
@@ -556,7 +628,8 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
     for i, n in enumerate(res.names):
         params[n] = dict(value=float(res.values[i]), stderr=float(res.stderr[i]),
                          ci95=[float(res.ci95[i, 0]), float(res.ci95[i, 1])],
-                         unit=sj.PARAMETER_UNITS[n], start=res.start[n])
+                         stderr_white=float(res.identifiability["stderr_white"][n]),
+                         unit=res.problem.model.unit(n), start=res.start[n])
     truth = {}
     for d in res.problem.datas:
         tp = d.log.metadata.get("true_params") if isinstance(d.log.metadata, dict) else None
@@ -566,8 +639,8 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
         format="sgcmg-fit/1",
         parameters=params,
         correlation=dict(names=res.names, matrix=res.correlation.tolist()),
-        nuisances={d.log.label or str(d.log.path): dict(flywheel_phase_rad=float(res.phases[i] % (2 * np.pi)))
-                   for i, d in enumerate(res.problem.datas)},
+        model=res.problem.model.name,
+        nuisances=_nuisance_doc(res),
         cost=res.cost, cost_history=res.history, iterations=res.iterations,
         status="converged" if res.converged else "not converged (max iterations reached)",
         method=res.problem.options.method,
@@ -575,7 +648,7 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
         true_params_in_logs=truth or None,
         data=[dict(path=str(d.log.path), sha256=d.log.sha256, sidecar_sha256=d.log.sidecar_sha256)
               for d in res.problem.datas],
-        fixed={n: v for n, v in sj.params_to_dict(res.problem.base).items() if n not in res.names},
+        fixed={n: v for n, v in res.problem.model.params_to_dict(res.problem.base).items() if n not in res.names},
         software=dict(sgcmg_jax=sgcmg_jax.__version__, jax=jax.__version__, diffrax=diffrax.__version__,
                       optimistix=optx.__version__ if hasattr(optx, "__version__") else "?",
                       python=sys.version.split()[0]),
@@ -586,15 +659,26 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
     )
 
 
-def write_result(res: FitResult, path, *, command: str | None = None) -> dict:
+def _nuisance_doc(res: FitResult) -> dict:
+    pr = res.problem
+    if pr.model.name == "sgcmg":
+        return {d.log.label or str(d.log.path): dict(flywheel_phase_rad=float(res.phases[i] % (2 * np.pi)))
+                for i, d in enumerate(pr.datas)}
+    names = pr.model.nuisance_names(pr.datas)
+    return {n: float(v) for n, v in zip(names, res.phases)}
+
+
+def write_result(res: FitResult, path, *, command: str | None = None, extra: Mapping | None = None) -> dict:
+    """Write fit.json atomically; ``extra``: further top-level entries (None values are dropped)."""
     doc = result_document(res, command=command)
+    doc.update({k: v for k, v in (extra or {}).items() if v is not None})
     _atomic_json(path, doc)
     return doc
 
 
 def multistart(
-    logs: Sequence[GimbalLog],
-    free: Sequence[str] = DEFAULT_FREE,
+    logs: Sequence,
+    free: Sequence[str] | None = None,
     *,
     n_starts: int = 4,
     spread: float = 2.0,
@@ -604,16 +688,23 @@ def multistart(
 ) -> tuple[FitResult, list[FitResult]]:
     """Fits from ``n_starts`` points: the given start and log-uniform draws within a factor
     ``spread`` of it (seeded).  Returns the lowest-cost fit and all of them."""
-    base = kw.get("base") or sj.paper_params()
-    names = [sj.resolve_name(n) for n in free]
-    centre = {n: float(sj.get_param(base, n)) for n in names}
-    centre.update({sj.resolve_name(k): float(v) for k, v in (start or {}).items()})
+    model = kw.get("model") or model_for_logs(logs)
+    kw["model"] = model
+    base = kw.get("base")
+    if base is None:
+        guess = getattr(model, "initial_guess", None)
+        base = guess([model.prepare(lg, kw.get("options") or FitOptions()) for lg in logs]) if guess else model.default_base()
+        kw["base"] = base
+    names = [model.resolve_name(n) for n in (model.default_free if free is None else free)]
+    centre = {n: float(model.get_param(base, n)) for n in names}
+    centre.update({model.resolve_name(k): float(v) for k, v in (start or {}).items()})
     rng = np.random.default_rng(seed)
     starts = [centre]
     for _ in range(n_starts - 1):
         s = {n: centre[n] * float(np.exp(rng.uniform(-np.log(spread), np.log(spread)))) for n in names}
-        if "friction.F_C" in s and "friction.F_S" in s and s["friction.F_C"] >= s["friction.F_S"]:
-            s["friction.F_C"] = 0.6 * s["friction.F_S"]
+        for lo, up in model.ratio_pairs.items():
+            if lo in s and s[lo] >= s.get(up, float(model.get_param(base, up))):
+                s[lo] = 0.6 * s.get(up, float(model.get_param(base, up)))
         starts.append(s)
     kw.pop("checkpoint", None)
     results = [fit(logs, names, start=s, **kw) for s in starts]

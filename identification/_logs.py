@@ -903,10 +903,11 @@ def load_log(path, *, min_samples: int = 200, max_rate_rad_s: float = 100.0) -> 
     return _parse(cpath, cdata, jpath, jdata, min_samples=min_samples, max_rate_rad_s=max_rate_rad_s)
 
 
-def load_logs(paths, **kwargs) -> list[GimbalLog]:
+def load_logs(paths, **kwargs) -> list:
     """Load several logs (keyword arguments as for :func:`load_log`).
 
     ``paths``: an iterable of paths, a single path, or a folder (then every ``*.csv`` in it, sorted).
+    A log whose sidecar declares "axis-log/1" is loaded with ``load_axis_log`` (an ``AxisLog``).
     """
     if isinstance(paths, (str, os.PathLike)):
         p = Path(os.fspath(paths))
@@ -918,7 +919,9 @@ def load_logs(paths, **kwargs) -> list[GimbalLog]:
             paths = found
         else:
             paths = [p]
-    return [load_log(p, **kwargs) for p in paths]
+    from ._axislog import is_axis_log, load_axis_log
+
+    return [load_axis_log(p) if is_axis_log(p) else load_log(p, **kwargs) for p in paths]
 
 
 _DRIVE_ALIASES = {

@@ -1,8 +1,11 @@
 """The one constraint layer: unconstrained fit variables <-> physical parameters.
 
-Every free physical parameter is positive; it is fitted as u = log(x) (or, with bounds (lo, hi), as
-log x = log lo + (log hi - log lo) sigmoid(u)).  When the Coulomb friction F_C is free, it is fitted
-as the ratio F_C / F_S = sigmoid(u), so F_C < F_S holds by construction whatever the optimiser does.
+Every free physical parameter is positive unless the model lists it as signed; a positive one is
+fitted as u = log(x) (or, with bounds (lo, hi), as log x = log lo + (log hi - log lo) sigmoid(u)); a
+signed one (an offset) as u = x / s, s a fixed typical magnitude.  A parameter the model pairs with
+an upper one (Coulomb below static friction, F_C < F_S) is fitted as the ratio x / upper =
+sigmoid(u), so the constraint holds whatever the optimiser does.  Which names exist and how they
+map onto a parameter PyTree is the model plug-in's business (``identification.models``).
 """
 
 from __future__ import annotations
@@ -13,40 +16,47 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import sgcmg_jax as sj
-
-RATIO_NAME = "friction.F_C"
-STATIC_NAME = "friction.F_S"
-
 
 class FitSpecError(ValueError):
     """A free/fixed/bounds specification cannot be used; the message says how to fix it."""
 
 
 class ParameterTransform:
-    """Maps a vector u (unconstrained, float64) to {dotted name: physical value} and back."""
+    """Maps a vector u (unconstrained, float64) to {name: physical value} and back.
 
-    def __init__(self, free: Sequence[str], bounds: Mapping[str, tuple[float, float]] | None = None):
-        self.names = [sj.resolve_name(n) for n in free]
+    ``model``: the fit plug-in whose names these are (default: the SGCMG model).  ``scales``:
+    typical magnitudes of signed parameters (default 1).
+    """
+
+    def __init__(self, free: Sequence[str], bounds: Mapping[str, tuple[float, float]] | None = None, *,
+                 model=None, scales: Mapping[str, float] | None = None):
+        if model is None:
+            from .models import SGCMGFitModel
+
+            model = SGCMGFitModel()
+        self.model = model
+        self.names = [model.resolve_name(n) for n in free]  # KeyError naming the known ones
         if len(set(self.names)) != len(self.names):
             raise FitSpecError(f"a parameter is freed twice: {self.names}")
-        self.bounds = {sj.resolve_name(k): (float(v[0]), float(v[1])) for k, v in (bounds or {}).items()}
+        self.bounds = {model.resolve_name(k): (float(v[0]), float(v[1])) for k, v in (bounds or {}).items()}
         for n, (lo, hi) in self.bounds.items():
             if not (0 < lo < hi):
                 raise FitSpecError(f"bounds for {n} must satisfy 0 < lo < hi, got ({lo}, {hi})")
-        nonpositive_ok = {"flywheel.c_rock", "bearing.preload", "gimbal.C_R", "friction.sigma1", "flywheel.U_d"}
-        self._allow_zero = nonpositive_ok
+            if n in model.signed:
+                raise FitSpecError(f"{n} is signed and fitted without bounds; drop its bounds")
+        self.scales = {n: float((scales or {}).get(n) or 1.0) for n in self.names if n in model.signed}
+        self.ratios = {n: up for n, up in model.ratio_pairs.items() if n in self.names}
 
-    def to_physical(self, u, base: sj.SGCMGParams) -> dict[str, jax.Array]:
+    def to_physical(self, u, base) -> dict[str, jax.Array]:
         out: dict[str, jax.Array] = {}
         for i, n in enumerate(self.names):
-            if n == RATIO_NAME:
+            if n in self.ratios:
                 continue
-            out[n] = self._pos(n, u[i])
-        if RATIO_NAME in self.names:
-            i = self.names.index(RATIO_NAME)
-            f_s = out.get(STATIC_NAME, sj.get_param(base, STATIC_NAME))
-            out[RATIO_NAME] = f_s * jax.nn.sigmoid(u[i])
+            out[n] = u[i] * self.scales[n] if n in self.scales else self._pos(n, u[i])
+        for n, up in self.ratios.items():
+            i = self.names.index(n)
+            upper = out.get(up, self.model.get_param(base, up))
+            out[n] = upper * jax.nn.sigmoid(u[i])
         return out
 
     def _pos(self, n, ui):
@@ -55,16 +65,20 @@ class ParameterTransform:
             return jnp.exp(jnp.log(lo) + (jnp.log(hi) - jnp.log(lo)) * jax.nn.sigmoid(ui))
         return jnp.exp(ui)
 
-    def to_unconstrained(self, values: Mapping[str, float], base: sj.SGCMGParams) -> np.ndarray:
+    def to_unconstrained(self, values: Mapping[str, float], base) -> np.ndarray:
         u = np.zeros(len(self.names))
         for i, n in enumerate(self.names):
             x = float(values[n])
-            if n == RATIO_NAME:
-                f_s = float(values.get(STATIC_NAME, sj.get_param(base, STATIC_NAME)))
-                r = x / f_s
+            if n in self.ratios:
+                up = self.ratios[n]
+                upper = float(values.get(up, self.model.get_param(base, up)))
+                r = x / upper
                 if not 0 < r < 1:
-                    raise FitSpecError(f"start F_C = {x} must lie in (0, F_S = {f_s})")
+                    raise FitSpecError(f"start {n} = {x} must lie in (0, {up} = {upper})")
                 u[i] = np.log(r / (1 - r))
+                continue
+            if n in self.scales:
+                u[i] = x / self.scales[n]
                 continue
             if x <= 0:
                 raise FitSpecError(
@@ -81,5 +95,5 @@ class ParameterTransform:
                 u[i] = np.log(x)
         return u
 
-    def apply(self, u, base: sj.SGCMGParams) -> sj.SGCMGParams:
-        return sj.set_params(base, self.to_physical(u, base))
+    def apply(self, u, base):
+        return self.model.set_params(base, self.to_physical(u, base))

@@ -15,13 +15,21 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     f = subparsers.add_parser(
         "fit",
         help="fit friction/stiffness parameters to encoder logs (fit.json with errors bars, plots)",
-        description="Fit the coupled SGCMG model to one or more sgcmg-log/1 logs (docs/log_format.md). "
-        "Free parameters are fitted in log space (F_C as a ratio to F_S); per-log nuisances (encoder "
-        "offset, flywheel phase) are estimated. Results go to OUT/fit.json (atomically) and OUT/*.png.",
+        description="Fit the coupled SGCMG model to sgcmg-log/1 logs, or a 1-DOF friction axis to "
+        "axis-log/1 logs (docs/log_format.md; `sgcmg import` makes them from EMPS and HSM150). "
+        "Positive parameters are fitted in log space, F_C as a ratio to F_S, offsets linearly; per-log "
+        "nuisances (encoder offset, flywheel phase) are estimated. Results go to OUT/fit.json (atomically) "
+        "and OUT/*.png.",
     )
     f.add_argument("logs", nargs="+", metavar="LOG", help="log CSV files (or their stems, or a folder)")
-    f.add_argument("--free", default="sigma0,sigma1,F_S,F_C,omega_s,preload",
-                   help="comma-separated free parameters (dotted or short names)")
+    f.add_argument("--free", default=None,
+                   help="comma-separated free parameters (gimbal: dotted or short names, default "
+                   "sigma0,sigma1,F_S,F_C,omega_s,preload; axis: default by --friction)")
+    f.add_argument("--friction", choices=["none", "coulomb", "stribeck", "lugre"], default=None,
+                   help="axis logs only: the friction law (default coulomb; none = the no-friction baseline)")
+    f.add_argument("--validate", nargs="+", default=[], metavar="LOG",
+                   help="axis logs only: held-out logs to simulate with the fitted parameters; their errors "
+                   "go to fit.json under 'validation'")
     f.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE", help="fix a parameter (SI units)")
     f.add_argument("--params", help="base parameter file (JSON); default: the paper's Table 1")
     f.add_argument("--start", help="JSON file of start values for free parameters")
@@ -52,17 +60,30 @@ def cmd_fit(a: argparse.Namespace) -> int:
     import json
 
     import sgcmg_jax as sj
-    from identification import fit, load_logs, multistart, write_result
+    from identification import fit, load_logs, model_for_logs, multistart, write_result
     from identification._fit import FitOptions
 
-    base = sj.paper_params() if a.params is None else sj.load_params(a.params)
+    paths = []
+    for p in a.logs:
+        paths.extend(sorted(os.path.join(p, f) for f in os.listdir(p) if f.endswith(".csv")) if os.path.isdir(p) else [p])
+    logs = load_logs(paths)
+    model = model_for_logs(logs, friction=a.friction)
     fixed = {k: float(v) for k, v in _parse_assignments(a.fix, "--fix").items()}
+    if model.name == "sgcmg":
+        base = sj.paper_params() if a.params is None else sj.load_params(a.params)
+    elif a.params is not None:
+        with open(a.params, encoding="utf-8") as fh:
+            base = sj.axis_params_from_dict(json.load(fh))
+    else:
+        base = model.initial_guess([model.prepare(lg, FitOptions()) for lg in logs])
     if fixed:
-        base = sj.check_params(sj.set_params(base, fixed))
-    free = [s for s in a.free.split(",") if s]
-    clash = {sj.resolve_name(n) for n in free} & {sj.resolve_name(n) for n in fixed}
+        base = model.check_params(model.set_params(base, {model.resolve_name(k): v for k, v in fixed.items()}))
+    free = [s for s in a.free.split(",") if s] if a.free else list(model.default_free)
+    clash = {model.resolve_name(n) for n in free} & {model.resolve_name(n) for n in fixed}
     if clash:
         raise ValueError(f"{sorted(clash)} both free and fixed: drop it from --free or from --fix")
+    if a.validate and model.name != "axis":
+        raise ValueError("--validate applies to axis logs; for gimbal logs compare fits on held-out logs by hand")
     start = None
     if a.start:
         with open(a.start, encoding="utf-8") as fh:
@@ -71,26 +92,42 @@ def cmd_fit(a: argparse.Namespace) -> int:
     for k, v in _parse_assignments(a.bounds, "--bounds").items():
         lo, hi = v.split(":")
         bounds[k] = (float(lo), float(hi))
-    paths = []
-    for p in a.logs:
-        paths.extend(sorted(os.path.join(p, f) for f in os.listdir(p) if f.endswith(".csv")) if os.path.isdir(p) else [p])
-    logs = load_logs(paths)
     os.makedirs(a.out, exist_ok=True)
     options = FitOptions(method=a.method, max_iterations=a.max_iterations)
     if a.multistart > 1:
         res, all_fits = multistart(logs, free, n_starts=a.multistart, seed=a.seed, base=base, start=start,
-                                   bounds=bounds, options=options)
+                                   bounds=bounds, options=options, model=model)
         print("multistart costs: " + ", ".join(f"{r.cost:.6g}" for r in all_fits))
     else:
-        res = fit(logs, free, base=base, start=start, bounds=bounds, options=options,
+        res = fit(logs, free, base=base, start=start, bounds=bounds, options=options, model=model,
                   checkpoint=os.path.join(a.out, "checkpoint.json"), resume=a.resume)
     command = "sgcmg " + " ".join(shlex.quote(x) for x in sys.argv[1:]) if sys.argv else None
-    write_result(res, os.path.join(a.out, "fit.json"), command=command)
+    validation = _validate(res, model, a.validate) if a.validate else None
+    doc = write_result(res, os.path.join(a.out, "fit.json"), command=command, extra=dict(validation=validation))
     print(res.table())
+    if validation:
+        for v in validation:
+            print(f"validation {v['label']}: " + ", ".join(f"{k} {v[k]:.4g}" for k in v if k != "label"))
+    del doc
     print(f"wrote {os.path.join(a.out, 'fit.json')}  (wall {res.wall_time_s:.1f} s)")
     if not a.no_plots:
         _plots(res, a.out)
     return 0
+
+
+def _validate(res, model, paths):
+    from identification import load_logs, validate_axis
+
+    params = model.set_params(res.problem.base, dict(zip(res.names, res.values)))
+    out = []
+    for lg in load_logs(paths):
+        v = validate_axis(model, params, lg)
+        row = dict(label=lg.label, position_rms=v["position_rms"], position_rel=v["position_rel"],
+                   velocity_rel=v["velocity_rel"])
+        if "force_rel" in v:
+            row["force_rel"] = v["force_rel"]
+        out.append(row)
+    return out
 
 
 def _plots(res, out):
@@ -108,34 +145,33 @@ def _plots(res, out):
         plt.close(fig)
 
     pr = res.problem
-    r = np.asarray(pr.residuals_u(res.u)) * pr.scale
-    offs = np.cumsum([0] + [d.ts.size for d in pr.datas])
-    fig, axes = plt.subplots(len(pr.datas), 4, figsize=(16, 2.6 * len(pr.datas)), squeeze=False)
-    for i, d in enumerate(pr.datas):
-        ri = r[offs[i]:offs[i + 1]]
-        fitted = d.theta + ri  # the model angle (offset-corrected) at the samples
+    chans = pr.channel_results(res.u)
+    rows = [(d, c, ch[c]) for d, ch in zip(pr.datas, chans) for c in ch]
+    fig, axes = plt.subplots(len(rows), 4, figsize=(16, 2.6 * len(rows)), squeeze=False)
+    for ax, (d, c, ch) in zip(axes, rows):
         name = os.path.splitext(os.path.basename(str(d.log.path)))[0]
         dt = np.diff(d.ts)
-        ax = axes[i]
-        ax[0].plot(d.ts, d.theta, label="measured")
-        ax[0].plot(d.ts, fitted, "--", label="fitted")
-        ax[0].set_ylabel(f"{name}\nangle (rad)", fontsize=8)
+        ax[0].plot(d.ts, ch["measured"], label="measured")
+        ax[0].plot(d.ts, ch["fitted"], "--", label="fitted")
+        ax[0].set_ylabel(f"{name}\n{c}", fontsize=8)
         ax[0].legend(fontsize=7)
-        ax[1].plot(d.ts[1:], np.degrees(np.diff(d.theta) / dt), lw=0.6, label="measured")
-        ax[1].plot(d.ts[1:], np.degrees(np.diff(fitted) / dt), lw=0.6, label="fitted")
-        ax[1].set_ylabel("rate (deg/s)")
-        ax[2].plot(d.ts, ri * 1e6, lw=0.6)
-        ax[2].set_ylabel("residual (urad)")
-        spec = np.abs(np.fft.rfft(ri)) / ri.size
+        ax[1].plot(d.ts[1:], np.diff(ch["measured"]) / dt, lw=0.6, label="measured")
+        ax[1].plot(d.ts[1:], np.diff(ch["fitted"]) / dt, lw=0.6, label="fitted")
+        ax[1].set_ylabel(f"d{c}/dt")
+        ri = ch["residual"]
+        ax[2].plot(d.ts, ri, lw=0.6)
+        ax[2].set_ylabel("residual")
+        spec = np.abs(np.fft.rfft(ri - ri.mean())) / ri.size
         ax[3].semilogy(np.fft.rfftfreq(ri.size, d.ts[1] - d.ts[0])[1:], spec[1:])
-        ax[3].set_ylabel("|FFT| residual (rad)")
+        ax[3].set_ylabel("|FFT| residual")
     for j, lab in enumerate(["time (s)", "time (s)", "time (s)", "frequency (Hz)"]):
         axes[-1][j].set_xlabel(lab)
     save(fig, "fit_logs.png")
     fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
     im = ax[0].imshow(res.correlation, vmin=-1, vmax=1, cmap="RdBu_r")
-    ax[0].set_xticks(range(len(res.names)), [n.split(".")[1] for n in res.names], rotation=45)
-    ax[0].set_yticks(range(len(res.names)), [n.split(".")[1] for n in res.names])
+    short = [n.split(".")[-1] for n in res.names]
+    ax[0].set_xticks(range(len(res.names)), short, rotation=45)
+    ax[0].set_yticks(range(len(res.names)), short)
     fig.colorbar(im, ax=ax[0])
     ax[0].set_title("correlation")
     ax[1].semilogy(res.history, "o-")

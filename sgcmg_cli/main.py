@@ -216,12 +216,14 @@ def build_parser() -> argparse.ArgumentParser:
     k.set_defaults(func=cmd_stiffness)
 
     from . import fit as fit_cmd
+    from . import importdata as import_cmd
     from . import sweep as sweep_cmd
     from . import synthesize as synth_cmd
 
     sweep_cmd.add_parser(sub)
     synth_cmd.add_parser(sub)
     fit_cmd.add_parser(sub)
+    import_cmd.add_parser(sub)
 
     return p
 

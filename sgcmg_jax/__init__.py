@@ -5,7 +5,8 @@ The public API is what this module re-exports; the ``_``-modules are private, on
 Eqs. 10-24), ``_flywheel`` (rocking and gyroscopic coupling, Eqs. 2-9, 23-25), ``_usm`` (stator wave
 speed, Eq. 29), ``_friction`` (LuGre, Eqs. 26-33), ``_inputs`` (signals), ``_model`` (coupled vector
 field), ``_simulate`` (diffrax), ``_campbell`` (Fig. 10-12 maps), ``_analysis`` (trajectory
-figures), ``_sweep`` (batched, chunked, sharded sweeps).  It knows nothing of logs or
+figures), ``_sweep`` (batched, chunked, sharded sweeps), ``_axis`` (a 1-DOF friction axis built
+from the same LuGre element, for measured drives such as EMPS and HSM150).  It knows nothing of logs or
 fitting (that is ``identification``).
 """
 
@@ -23,6 +24,25 @@ from ._analysis import (  # noqa: E402
     stable_window,
     stiffness_statistics,
     transient_length,
+)
+from ._axis import (  # noqa: E402
+    AXIS_FRICTION,
+    AXIS_PARAMETER_UNITS,
+    AXIS_STATE_NAMES,
+    AxisInputs,
+    AxisModel,
+    AxisParams,
+    AxisTrajectory,
+    PDLoop,
+    axis_friction,
+    axis_input_force,
+    axis_params_from_dict,
+    axis_params_ok,
+    axis_params_to_dict,
+    axis_vector_field,
+    check_axis_params,
+    set_axis_params,
+    simulate_axis,
 )
 from ._bearing import (  # noqa: E402
     HertzContact,

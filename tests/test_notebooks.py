@@ -30,11 +30,20 @@ EXPECTED_FIGURES = {
     "03_speed_sweep.ipynb": [
         "sweep_fluctuation", "sweep_harmonics", "sweep_stiffness", "sweep_solver_steps", "grid_speed_sigma0",
     ],
+    "05_real_data.ipynb": [
+        "emps_validation", "emps_residual_spectra", "hsm_validation", "hsm_residual_spectra", "real_data_intervals",
+    ],
 }
+NEEDS_REAL_DATA = {"05_real_data.ipynb"}
 
 
 @pytest.mark.parametrize("name", sorted(EXPECTED_FIGURES))
 def test_notebook_runs_and_writes_its_figures(name, tmp_path, monkeypatch):
+    if name in NEEDS_REAL_DATA:
+        from conftest import REAL_DATA
+
+        if not (REAL_DATA / "emps").is_dir() or not (REAL_DATA / "hsm150").is_dir():
+            pytest.skip(f"{name} needs the measured data in {REAL_DATA} (absent here)")
     monkeypatch.setenv("SGCMG_NOTEBOOK_SMALL", "1")
     monkeypatch.setenv("SGCMG_NOTEBOOK_OUT", str(tmp_path))
     monkeypatch.setenv("MPLBACKEND", "Agg")

@@ -1,0 +1,176 @@
+"""The one-degree-of-freedom friction axis (``sgcmg_jax.simulate_axis``) as a fit plug-in.
+
+Two ways to fit an axis log, chosen by the log itself:
+
+* **open loop** (a force/torque input was logged, e.g. HSM150's torque steps): the axis is simulated
+  from the logged input and the residuals are the position *increments* (sample-to-sample
+  differences, i.e. velocity times the period).  The velocity dynamics are asymptotically stable
+  (viscous friction), so the simulated increments do not drift even where the integrated
+  position would.
+* **closed loop** (a position loop drove the axis, e.g. EMPS): the known loop is simulated with the
+  axis (``sgcmg_jax.PDLoop``), driven by the logged reference (and, where the sidecar says
+  ``"disturbance": "reconstructed"``, by the part of the logged command the loop law does not
+  explain: EMPS's test pulses).  The loop holds the simulated position on the reference, so
+  nothing drifts, and the simulated command is compared with the logged one: residuals are the
+  force (gain x command) and the position, the position weighted by the loop's stiffness
+  kp kv gain so that a position misfit counts as the force it would command.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import jax.numpy as jnp
+import numpy as np
+
+import sgcmg_jax as sj
+
+from ._base import FitModel, LogData
+
+FREE = {
+    "none": ("inertia", "offset"),
+    "coulomb": ("inertia", "viscous", "F_C", "offset"),
+    "stribeck": ("inertia", "viscous", "F_C", "F_S", "v_s", "offset"),
+    "lugre": ("inertia", "viscous", "F_C", "F_S", "v_s", "sigma0", "sigma1", "offset"),
+}
+# the force/command quantum in which residuals are counted: 0.01 of the loop's command unit
+COMMAND_SCALE = 0.01
+
+
+class AxisFitModel(FitModel):
+    """Fits ``sgcmg_jax.AxisParams`` (names: inertia, viscous, F_C, F_S, v_s, sigma0, sigma1, offset)
+    to "axis-log/1" logs.  ``friction``: "none" (the no-friction baseline), "coulomb" (the EMPS
+    benchmark's class), "stribeck" or "lugre"."""
+
+    name = "axis"
+    signed = frozenset({"offset"})
+    suggestions = {
+        "inertia": "accelerations: steps or reversals of the input with fast transients",
+        "viscous": "runs at several constant speeds (the steady force-speed line)",
+        "F_C": "runs at several speeds in both directions (the line's intercept and its jump at v = 0)",
+        "offset": "runs in both directions (Coulomb friction is odd in v, the offset is not)",
+        "F_S": "starts from rest and slow reversals (breakaway)",
+        "v_s": "slow motion across the Stribeck range, |v| ~ v_s",
+        "sigma0": "presliding: small oscillations below breakaway, sampled fast",
+        "sigma1": "presliding damping: small oscillations below breakaway",
+    }
+
+    def __init__(self, friction: str = "coulomb", closed_loop: bool = False, rtol: float = 1e-7,
+                 atol: float = 1e-9, max_steps: int = 1_000_000):
+        if friction not in sj.AXIS_FRICTION + ("none",):
+            raise ValueError(f"friction={friction!r}: use none, coulomb, stribeck or lugre")
+        self.friction = friction
+        self.closed_loop = closed_loop
+        self.model = sj.AxisModel("coulomb" if friction == "none" else friction)
+        self.default_free = FREE[friction]
+        self.stages = ("levels",) if closed_loop else ("increments",)
+        self.ratio_pairs = {"F_C": "F_S"} if friction in ("stribeck", "lugre") else {}
+        self.rtol, self.atol, self.max_steps = rtol, atol, max_steps
+
+    # -- parameters ------------------------------------------------------------------------
+    def default_base(self):
+        return sj.AxisParams()
+
+    def resolve_name(self, name):
+        if name not in sj.AXIS_PARAMETER_UNITS:
+            raise KeyError(f"unknown axis parameter {name!r}; known: {', '.join(sj.AXIS_PARAMETER_UNITS)}")
+        return name
+
+    def get_param(self, base, name):
+        return getattr(base, self.resolve_name(name))
+
+    def set_params(self, base, values):
+        return sj.set_axis_params(base, values)
+
+    def check_params(self, base):
+        return sj.check_axis_params(base, self.model.friction)
+
+    def params_to_dict(self, base):
+        return sj.axis_params_to_dict(base)
+
+    def unit(self, name):
+        return sj.AXIS_PARAMETER_UNITS[name]
+
+    def initial_guess(self, datas) -> sj.AxisParams:
+        """A start from linear least squares on the inverse model (the EMPS benchmark's IDIM):
+        F = M a + F_v v + F_C sgn(v) + F_0 with v and a from central differences of the position,
+        smoothed over 5 samples; F the logged input (or gain x command).  Only the start: the fit
+        proper is output error, which needs no derivative of noisy data."""
+        rows, rhs, vmax = [], [], 0.0
+        for d in datas:
+            lg = d.log
+            q, t = np.asarray(lg.position), np.asarray(lg.t)
+            k = np.ones(5) / 5
+            v = np.convolve(np.gradient(q, t), k, "same")
+            a = np.convolve(np.gradient(v, t), k, "same")
+            f = np.asarray(lg.force) if lg.loop is None else lg.loop["gain"] * np.asarray(lg.command)
+            sl = slice(5, -5)
+            rows.append(np.column_stack([a[sl], v[sl], np.sign(v[sl]), np.ones_like(v[sl])]))
+            rhs.append(f[sl])
+            vmax = max(vmax, float(np.max(np.abs(v))))
+        A, b = np.concatenate(rows), np.concatenate(rhs)
+        m, fv, fc, f0 = np.linalg.lstsq(A, b, rcond=None)[0]
+        m = abs(m) if abs(m) > 0 else 1.0
+        fc = max(abs(fc), 1e-3 * np.max(np.abs(b)))
+        fv = max(fv, 1e-6 * np.max(np.abs(b)) / max(vmax, 1e-12))
+        # presliding deflection of the bristles: ~10 um on a linear axis, ~1 mrad on a rotary one
+        defl = 1e-5 if datas[0].log.axis == "linear" else 1e-3
+        sigma0 = 1.2 * fc / defl
+        return sj.AxisParams(inertia=m, viscous=fv, F_C=fc, F_S=1.2 * fc, v_s=0.05 * vmax, sigma0=sigma0,
+                             sigma1=0.2 * np.sqrt(sigma0 * m), offset=f0, eps_v=1e-3 * vmax)
+
+    # -- data and simulation ---------------------------------------------------------------
+    def prepare(self, log, options) -> LogData:
+        t = np.asarray(log.t, np.float64)
+        q = np.asarray(log.position, np.float64)
+        init = (log.metadata.get("initial") or {}).get("velocity")
+        v0 = float(init) if init is not None else (float(log.velocity[0]) if log.velocity is not None else 0.0)
+        res = float(log.encoder_resolution) if log.encoder_resolution else 1e-6
+        if log.loop is None:
+            inputs = sj.AxisInputs.open_loop(t, np.asarray(log.force))
+            targets, scales = {"position": q}, {"position": res}
+        else:
+            lp = log.loop
+            loop = sj.PDLoop(kp=lp["kp"], kv=lp["kv"], gain=lp["gain"], saturation=lp.get("saturation") or np.inf)
+            r, u = np.asarray(log.reference), np.asarray(log.command)
+            d = None
+            if log.metadata.get("disturbance") == "reconstructed":
+                d = reconstructed_disturbance(log)
+            inputs = sj.AxisInputs.closed_loop(t, r, loop, d)
+            f_scale = COMMAND_SCALE * lp["gain"]
+            targets = {"position": q, "force": lp["gain"] * u}
+            scales = {"position": f_scale / (lp["kp"] * lp["kv"] * lp["gain"]), "force": f_scale}
+        return LogData(log=log, inputs=inputs, ts=t, targets=targets, scales=scales, init=np.array([q[0], v0]),
+                       label=log.label)
+
+    def check_data(self, data, base):
+        if data.log.closed_loop != self.closed_loop:
+            raise ValueError(f"{data.log.path}: {'closed' if data.log.closed_loop else 'open'}-loop log in a "
+                             f"{'closed' if self.closed_loop else 'open'}-loop fit. Fix: fit open-loop and "
+                             "closed-loop logs separately")
+
+    def channels(self, kind):
+        return [("position", False), ("force", False)] if self.closed_loop else [("position", False)]
+
+    def predict(self, params, inputs, ts, init, nuisance, *, options, forward):
+        if self.friction == "none":
+            params = sj.set_axis_params(params, {"F_C": 1e-12 * params.inertia, "viscous": 0.0})
+        v0 = init[1]
+        z0 = jnp.where(v0 == 0, 0.0, sj.stribeck_curve(v0, params.F_C, params.F_S, params.v_s) * jnp.sign(v0)
+                       / params.sigma0)
+        y0 = jnp.stack([init[0], v0, z0])
+        tr = sj.simulate_axis(params, inputs, ts, y0=y0, model=self.model, rtol=self.rtol, atol=self.atol,
+                              max_steps=self.max_steps,
+                              adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
+                              throw=False)
+        return {"position": tr.q, "force": tr.force}, tr.ok
+
+
+def reconstructed_disturbance(log) -> np.ndarray:
+    """The part of the logged command that the loop law does not explain, d = u - kv (kp (r - q) - v),
+    with v the backward difference of the logged position (what a sampled controller computes).
+    On EMPS's estimation record it is +-0.13 V of noise (1 and 99 % quantiles); on the validation
+    record it is the applied train of ~5 V test pulses."""
+    lp = log.loop
+    q, t = np.asarray(log.position), np.asarray(log.t)
+    v = np.concatenate([[0.0], np.diff(q) / np.diff(t)])
+    return np.asarray(log.command) - lp["kv"] * (lp["kp"] * (np.asarray(log.reference) - q) - v)

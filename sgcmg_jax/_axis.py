@@ -1,0 +1,300 @@
+"""A one-degree-of-freedom friction axis: inertia, viscous + Coulomb (+ Stribeck, + LuGre) friction.
+
+This is the model class of friction-dominated drives such as the EMPS benchmark (Janot, Gautier and
+Brunot 2019) and the HSM150 servo: the measurable cousin of the USM gimbal, built from the same
+LuGre element (``_friction``).  The coordinate q is generic: metres for a linear axis (force in N,
+inertia in kg), radians for a rotary one (torque in N m, inertia in kg m^2).
+
+Equation of motion (the EMPS benchmark's model class, with its friction generalised)::
+
+    M q'' = F_in(t) - F_f(q', z) - F_0
+
+    friction="coulomb":   F_f = F_C sgn(v) + F_v v
+    friction="stribeck":  F_f = g(v) sgn(v) + F_v v,          g = F_C + (F_S - F_C) exp(-(v/v_s)^2)
+    friction="lugre":     F_f = sigma0 z + sigma1 z' + F_v v,  z' = v - sigma0 |v| z / g(v)
+
+(Canudas de Wit et al. 1995, Eqs. 3-5; the Stribeck curve is Eq. 28 of Pan et al.).  sgn and |.| are
+smoothed with width ``eps_v`` (``smooth_sign``, ``smooth_abs``).  The input force F_in is either a
+recorded signal (open loop) or the output of a known controller (``PDLoop``) acting on the
+simulated state, which is how a closed-loop log is simulated without drift.
+
+State y = (q, v, z): position (m | rad), velocity (m/s | rad/s), bristle deflection (m | rad; only
+"lugre" moves it).
+"""
+
+from __future__ import annotations
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from ._friction import lugre_force, lugre_state_rate, smooth_sign, stribeck_curve
+from ._params import ParameterError
+
+AXIS_STATE_NAMES = ("q", "v", "z")
+AXIS_FRICTION = ("coulomb", "stribeck", "lugre")
+
+AXIS_PARAMETER_UNITS = {
+    "inertia": "kg | kg m^2",
+    "viscous": "N s/m | N m s/rad",
+    "F_C": "N | N m",
+    "F_S": "N | N m",
+    "v_s": "m/s | rad/s",
+    "sigma0": "N/m | N m/rad",
+    "sigma1": "N s/m | N m s/rad",
+    "offset": "N | N m",
+    "eps_v": "m/s | rad/s",
+}
+
+
+def _f64(x):
+    return jnp.asarray(x, jnp.float64)
+
+
+class AxisParams(eqx.Module):
+    """Parameters of the friction axis (linear unit | rotary unit).
+
+    inertia: moving mass M (kg) | moment of inertia J (kg m^2), > 0.
+    viscous: viscous coefficient F_v (N s/m | N m s/rad), >= 0.
+    F_C: Coulomb friction level (N | N m), > 0.
+    F_S: static friction level (N | N m), >= F_C; used by "stribeck" and "lugre".
+    v_s: Stribeck velocity (m/s | rad/s), > 0.
+    sigma0: LuGre bristle stiffness (N/m | N m/rad), > 0; "lugre" only.
+    sigma1: LuGre bristle damping (N s/m | N m s/rad), >= 0; "lugre" only.
+    offset: constant force F_0 opposing positive motion (N | N m), any sign (gravity, cable, bias).
+    eps_v: smoothing width of sgn and |.| (m/s | rad/s), a numerical parameter: it must be small
+        compared with the velocities that matter (halving it must not move the result).
+    """
+
+    inertia: Float[Array, ""] = eqx.field(converter=_f64, default=1.0)
+    viscous: Float[Array, ""] = eqx.field(converter=_f64, default=0.0)
+    F_C: Float[Array, ""] = eqx.field(converter=_f64, default=1.0)
+    F_S: Float[Array, ""] = eqx.field(converter=_f64, default=1.5)
+    v_s: Float[Array, ""] = eqx.field(converter=_f64, default=0.01)
+    sigma0: Float[Array, ""] = eqx.field(converter=_f64, default=1e5)
+    sigma1: Float[Array, ""] = eqx.field(converter=_f64, default=0.0)
+    offset: Float[Array, ""] = eqx.field(converter=_f64, default=0.0)
+    eps_v: Float[Array, ""] = eqx.field(converter=_f64, default=1e-4)
+
+
+def axis_params_to_dict(p: AxisParams) -> dict[str, float]:
+    return {n: float(getattr(p, n)) for n in AXIS_PARAMETER_UNITS}
+
+
+def axis_params_from_dict(d) -> AxisParams:
+    unknown = set(d) - set(AXIS_PARAMETER_UNITS)
+    if unknown:
+        raise KeyError(f"unknown axis parameter(s) {sorted(unknown)}; known: {', '.join(AXIS_PARAMETER_UNITS)}")
+    return AxisParams(**{k: float(v) for k, v in d.items()})
+
+
+def set_axis_params(p: AxisParams, values) -> AxisParams:
+    """Copy of ``p`` with the named leaves replaced (values may be traced)."""
+    for k in values:
+        if k not in AXIS_PARAMETER_UNITS:
+            raise KeyError(f"unknown axis parameter {k!r}; known: {', '.join(AXIS_PARAMETER_UNITS)}")
+    names = list(values)
+    return eqx.tree_at(lambda q: [getattr(q, n) for n in names], p, [_f64(values[n]) for n in names])
+
+
+def check_axis_params(p: AxisParams, friction: str = "lugre") -> AxisParams:
+    """Raise ``ParameterError`` naming every out-of-range value (concrete values only)."""
+    leaves = jax.tree_util.tree_leaves(p)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return p
+    v = {n: float(np.asarray(getattr(p, n))) for n in AXIS_PARAMETER_UNITS}
+    bad = [f"  {n} = {x!r}: not finite" for n, x in v.items() if not np.isfinite(x)]
+    for n in ("inertia", "F_C", "v_s", "sigma0", "eps_v"):
+        if v[n] <= 0:
+            bad.append(f"  {n} = {v[n]!r}: must be > 0 ({AXIS_PARAMETER_UNITS[n]})")
+    for n in ("viscous", "sigma1"):
+        if v[n] < 0:
+            bad.append(f"  {n} = {v[n]!r}: must be >= 0 ({AXIS_PARAMETER_UNITS[n]})")
+    if friction != "coulomb" and v["F_S"] < v["F_C"]:
+        bad.append(f"  F_S = {v['F_S']!r} < F_C = {v['F_C']!r}: static friction must be >= Coulomb friction")
+    if bad:
+        raise ParameterError("axis parameters out of their physical range:\n" + "\n".join(bad))
+    return p
+
+
+def axis_params_ok(p: AxisParams) -> Array:
+    """Traced boolean version of the main constraints (for ``eqx.error_if``)."""
+    ok = (p.inertia > 0) & (p.F_C > 0) & (p.v_s > 0) & (p.sigma0 > 0) & (p.viscous >= 0) & (p.sigma1 >= 0)
+    return ok & jnp.all(jnp.stack([jnp.isfinite(x) for x in jax.tree_util.tree_leaves(p)]))
+
+
+class PDLoop(eqx.Module):
+    """The cascade position/velocity loop of the EMPS benchmark, in controller units.
+
+    command u = kv (kp (r - q) - q') + d(t), force F_in = gain * clip(u, -saturation, saturation).
+    kp: position gain (1/s); kv: velocity gain (controller unit s/m | s/rad); gain: drive gain
+    (N per controller unit, the EMPS ``gtau`` in N/V); saturation: command limit (controller unit);
+    d(t): an exogenous command added to the loop's (test pulses; ``AxisInputs.disturbance``).
+    """
+
+    kp: Float[Array, ""] = eqx.field(converter=_f64)
+    kv: Float[Array, ""] = eqx.field(converter=_f64)
+    gain: Float[Array, ""] = eqx.field(converter=_f64)
+    saturation: Float[Array, ""] = eqx.field(converter=_f64, default=np.inf)
+
+
+class AxisInputs(eqx.Module):
+    """Recorded signals on a sample grid, linearly interpolated in time.
+
+    ts: sample times (s), increasing.  force: applied force/torque (N | N m) for an open-loop axis.
+    reference, disturbance: loop reference position (m | rad) and exogenous command (controller
+    unit) for a closed-loop axis (``loop`` set).  Unused signals are zeros.
+    """
+
+    ts: Float[Array, " n"]
+    force: Float[Array, " n"]
+    reference: Float[Array, " n"]
+    disturbance: Float[Array, " n"]
+    loop: PDLoop | None = None
+
+    @staticmethod
+    def open_loop(ts, force) -> "AxisInputs":
+        ts = _f64(ts)
+        return AxisInputs(ts, _f64(force), jnp.zeros_like(ts), jnp.zeros_like(ts), None)
+
+    @staticmethod
+    def closed_loop(ts, reference, loop: PDLoop, disturbance=None) -> "AxisInputs":
+        ts = _f64(ts)
+        d = jnp.zeros_like(ts) if disturbance is None else _f64(disturbance)
+        return AxisInputs(ts, jnp.zeros_like(ts), _f64(reference), d, loop)
+
+
+class AxisModel(eqx.Module):
+    """Structural choice: ``friction`` in "coulomb" | "stribeck" | "lugre" (static: changes the code)."""
+
+    friction: str = eqx.field(static=True, default="lugre")
+
+    def __check_init__(self):
+        if self.friction not in AXIS_FRICTION:
+            raise ValueError(f"friction={self.friction!r}: use one of {AXIS_FRICTION}")
+
+
+def axis_friction(v, z, p: AxisParams, model: AxisModel):
+    """(friction force F_f, bristle rate z') at velocity v and bristle state z."""
+    if model.friction == "coulomb":
+        return p.F_C * smooth_sign(v, p.eps_v) + p.viscous * v, jnp.zeros_like(z)
+    if model.friction == "stribeck":
+        return stribeck_curve(v, p.F_C, p.F_S, p.v_s) * smooth_sign(v, p.eps_v) + p.viscous * v, jnp.zeros_like(z)
+    zdot = lugre_state_rate(v, z, p.sigma0, p.F_C, p.F_S, p.v_s, p.eps_v)
+    return lugre_force(v, z, zdot, p.sigma0, p.sigma1, p.viscous), zdot
+
+
+def axis_input_force(t, q, v, inputs: AxisInputs):
+    """F_in at time t and state (q, v): the recorded force, or the loop's output."""
+    if inputs.loop is None:
+        return jnp.interp(t, inputs.ts, inputs.force)
+    lp = inputs.loop
+    u = lp.kv * (lp.kp * (jnp.interp(t, inputs.ts, inputs.reference) - q) - v) + jnp.interp(t, inputs.ts, inputs.disturbance)
+    return lp.gain * jnp.clip(u, -lp.saturation, lp.saturation)
+
+
+def axis_vector_field(t, y: Float[Array, " 3"], args) -> Float[Array, " 3"]:
+    """dy/dt of y = (q, v, z); args = (AxisParams, AxisInputs, AxisModel)."""
+    p, inputs, model = args
+    q, v, z = y[0], y[1], y[2]
+    f_f, zdot = axis_friction(v, z, p, model)
+    a = (axis_input_force(t, q, v, inputs) - f_f - p.offset) / p.inertia
+    return jnp.stack([v, a, zdot])
+
+
+class AxisTrajectory(eqx.Module):
+    """Solved axis trajectory at ``ts``: ys[:, (q, v, z)], the input force, and solver status."""
+
+    ts: Float[Array, " n"]
+    ys: Float[Array, "n 3"]
+    force: Float[Array, " n"]
+    result: diffrax.RESULTS
+    num_steps: Int[Array, ""]
+    finite: Array
+
+    @property
+    def q(self):
+        return self.ys[..., 0]
+
+    @property
+    def v(self):
+        return self.ys[..., 1]
+
+    @property
+    def z(self):
+        return self.ys[..., 2]
+
+    @property
+    def ok(self):
+        return (self.result == diffrax.RESULTS.successful) & self.finite
+
+
+def axis_default_solver(model: AxisModel) -> diffrax.AbstractSolver:
+    """Tsit5.  With LuGre the bristle relaxes at sigma0 |v| / g(v) (1e4 /s on EMPS), which bounds an
+    explicit method's step; an implicit solver (``diffrax.Kvaerno5()``, pass it as ``solver``) takes
+    fewer steps there, but forward-mode sensitivities through its Newton iterations failed with a
+    singular linear solve (NaN) when a step was rejected, so the fits use Tsit5."""
+    return diffrax.Tsit5()
+
+
+@eqx.filter_jit
+def _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, adjoint):
+    from ._simulate import _frozen_norm
+
+    args = (params, inputs, model)
+    # velocity and position scales differ by orders of magnitude: tolerances on a scaled state
+    scale = jnp.stack([jnp.asarray(1.0), jnp.asarray(1.0), jax.lax.stop_gradient(params.F_S / params.sigma0)])
+
+    def field(t, x, a):
+        return axis_vector_field(t, x * scale, a) / scale
+
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(field), solver, t0=ts[0], t1=ts[-1], dt0=None, y0=y0 / scale, args=args,
+        saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_frozen_norm),
+        max_steps=max_steps, adjoint=adjoint, throw=False,
+    )
+    ys = sol.ys * scale
+    force = jax.vmap(lambda t, y: axis_input_force(t, y[0], y[1], inputs))(ts, ys)
+    return AxisTrajectory(ts, ys, force, sol.result, sol.stats["num_accepted_steps"], jnp.all(jnp.isfinite(ys)))
+
+
+def simulate_axis(
+    params: AxisParams,
+    inputs: AxisInputs,
+    ts: Float[Array, " n"],
+    *,
+    y0: Float[Array, " 3"] | None = None,
+    model: AxisModel = AxisModel(),
+    solver: diffrax.AbstractSolver | None = None,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+    max_steps: int = 1_000_000,
+    adjoint: diffrax.AbstractAdjoint | None = None,
+    throw: bool = True,
+) -> AxisTrajectory:
+    """Integrate the friction axis from ``y0`` = (q, v, z) at ``ts[0]`` and return it at ``ts``.
+
+    The tolerances apply to (q, v) in SI units and to z in units of F_S / sigma0 (the bristle's
+    presliding deflection).  ``throw=False`` returns failures in ``AxisTrajectory.ok`` (batched
+    use); otherwise a failed solve raises ``SimulationError``.  Works under jit/vmap/grad/jacfwd
+    (``adjoint=diffrax.ForwardMode()`` for jacfwd).
+    """
+    from ._simulate import SimulationError
+
+    check_axis_params(params, model.friction)
+    ts = jnp.asarray(ts, jnp.float64)
+    if ts.ndim != 1 or ts.shape[0] < 2:
+        raise ValueError(f"ts must be a 1-D array of at least 2 output times, got shape {ts.shape}")
+    y0 = jnp.zeros(3) if y0 is None else jnp.asarray(y0, jnp.float64)
+    solver = axis_default_solver(model) if solver is None else solver
+    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    tr = _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, adjoint)
+    if throw and not isinstance(tr.ys, jax.core.Tracer) and not bool(tr.ok):
+        raise SimulationError(
+            f"simulate_axis: the solver failed ({tr.result}) or the state became non-finite. "
+            "Raise max_steps, loosen rtol, or check the parameters (check_axis_params).")
+    return tr

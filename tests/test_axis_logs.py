@@ -1,0 +1,131 @@
+"""The axis-log/1 format: round trip, and one clear error per malformed case (never a deep traceback)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import identification as idn
+
+
+def _write(tmp_path, name="a", **kw):
+    t = np.arange(0.0, 0.5, 1e-3)
+    args = dict(t=t, axis="linear", position=0.01 * np.sin(3 * t), force=np.cos(3 * t), sample_period_s=1e-3)
+    args.update(kw)
+    return idn.write_axis_log(tmp_path / name, **args)
+
+
+def test_round_trip_keeps_every_value_exactly(tmp_path):
+    t = np.arange(0.0, 0.5, 1e-3)
+    lg = _write(tmp_path, velocity=0.03 * np.cos(3 * t), extras={"x_current_A": np.sin(t)},
+                sidecar={"label": "demo", "catalogue": {"M": 1.0}})
+    back = idn.load_axis_log(tmp_path / "a.json")
+    assert back.label == "demo" and back.axis == "linear" and not back.closed_loop
+    np.testing.assert_array_equal(back.position, lg.position)
+    np.testing.assert_array_equal(back.force, np.cos(3 * t))
+    np.testing.assert_array_equal(back.extras["x_current_A"], np.sin(t))
+    assert idn.load_logs([tmp_path / "a.csv"])[0].metadata["catalogue"] == {"M": 1.0}
+    assert idn.is_axis_log(tmp_path / "a") and len(back.sha256) == 64
+
+
+def test_writer_never_replaces_an_existing_log(tmp_path):
+    _write(tmp_path)
+    before = (tmp_path / "a.csv").read_bytes()
+    with pytest.raises(FileExistsError):
+        _write(tmp_path, force=np.zeros(500))
+    assert (tmp_path / "a.csv").read_bytes() == before
+
+
+def _corrupt(tmp_path, edit_csv=None, edit_json=None):
+    _write(tmp_path)
+    c, j = tmp_path / "a.csv", tmp_path / "a.json"
+    if edit_csv:
+        c.write_text(edit_csv(c.read_text()))
+    if edit_json:
+        doc = json.loads(j.read_text())
+        edit_json(doc)
+        j.write_text(json.dumps(doc))
+    with pytest.raises(idn.LogError) as e:
+        idn.load_axis_log(c)
+    assert "Fix:" in str(e.value)
+    return str(e.value)
+
+
+def _replace_line(k, new):
+    def f(text):
+        lines = text.splitlines()
+        lines[k] = new(lines[k])
+        return "\n".join(lines) + "\n"
+    return f
+
+
+def test_nan_cell_names_line_and_column(tmp_path):
+    msg = _corrupt(tmp_path, _replace_line(5, lambda s: s.split(",")[0] + ",nan," + s.split(",")[2]))
+    assert "line 6" in msg and "position_m" in msg and "NaN" in msg
+
+
+def test_time_going_backwards_is_reported_with_its_line(tmp_path):
+    def swap(text):
+        lines = text.splitlines()
+        lines[10], lines[11] = lines[11], lines[10]
+        return "\n".join(lines) + "\n"
+    msg = _corrupt(tmp_path, swap)
+    assert "time does not increase" in msg and "line" in msg
+
+
+def test_position_in_millimetres_labelled_metres_is_caught(tmp_path):
+    def to_mm(text):
+        lines = text.splitlines()
+        out = [lines[0]]
+        for ln in lines[1:]:
+            t, q, f = ln.split(",")
+            out.append(f"{t},{float(q) * 1e5},{f}")
+        return "\n".join(out) + "\n"
+    msg = _corrupt(tmp_path, to_mm)
+    assert "unit cannot be right" in msg and "mm" in msg
+
+
+def test_unknown_column_with_a_unit_suffix_is_explained(tmp_path):
+    msg = _corrupt(tmp_path, lambda s: s.replace("position_m", "position_mm", 1))
+    assert "position_mm" in msg and "did you mean 'position_m'" in msg
+
+
+def test_rotary_column_in_a_linear_log(tmp_path):
+    msg = _corrupt(tmp_path, lambda s: s.replace("force_N", "torque_Nm", 1))
+    assert "rotary" in msg and "force_N" in msg
+
+
+def test_open_loop_log_without_an_input(tmp_path):
+    msg = _corrupt(tmp_path, lambda s: "\n".join(",".join(r.split(",")[:2]) for r in s.splitlines()) + "\n")
+    assert "needs the input column 'force_N'" in msg
+
+
+def test_loop_without_reference_or_gain(tmp_path):
+    msg = _corrupt(tmp_path, edit_json=lambda d: d.update(loop={"kp": 1.0, "kv": 2.0, "gain": 3.0}))
+    assert "reference_m" in msg
+    tmp2 = tmp_path / "b"
+    tmp2.mkdir()
+    msg = _corrupt(tmp2, edit_json=lambda d: d.update(loop={"kp": 1.0, "kv": 2.0}))
+    assert "loop.gain" in msg
+
+
+def test_sample_period_that_disagrees_with_the_time_column(tmp_path):
+    msg = _corrupt(tmp_path, edit_json=lambda d: d.update(sample_period_s=0.01))
+    assert "sample_period_s" in msg and "median time step" in msg
+
+
+def test_unknown_sidecar_key_and_wrong_format(tmp_path):
+    assert "did you mean 'label'" in _corrupt(tmp_path, edit_json=lambda d: d.update(lable="x"))
+    tmp2 = tmp_path / "b"
+    tmp2.mkdir()
+    assert "axis-log/1" in _corrupt(tmp2, edit_json=lambda d: d.update(format="sgcmg-log/1"))
+
+
+def test_a_gap_in_time(tmp_path):
+    def drop(text):
+        lines = text.splitlines()
+        del lines[100:110]
+        return "\n".join(lines) + "\n"
+    assert "gap" in _corrupt(tmp_path, drop)
