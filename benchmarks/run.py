@@ -137,6 +137,20 @@ def case_forward(a) -> dict:
                (int(tr.num_steps) + int(tr.num_rejected_steps)) * 1e6)
     out["ours"] = rec
     ours_err = err["gimbal_rate_err_rad_s"]
+
+    # profile: the same solve saving only the end point (what the 1 kHz output grid costs)
+    ts2 = np.array([0.0, duration])
+
+    def ours_end():
+        tr = sj.simulate(params, inputs, ts2, throw=False)
+        jax_ready(tr.ys)
+        return tr
+
+    tr_e, t_e = C.timed(ours_end, reps)
+    out["profile_end_point_only"] = dict(label="ours, same solve, outputs at t0 and t1 only", run_s=t_e["run_s"],
+                                         accepted_steps=int(tr_e.num_steps),
+                                         time_per_step_us=t_e["run_s"]["median"] /
+                                         (int(tr_e.num_steps) + int(tr_e.num_rejected_steps)) * 1e6)
     print(f"  ours: {rec['run_s']['median'] * 1e3:.1f} ms run, compile {rec['compile_s']:.2f} s, "
           f"{rec['accepted_steps']} steps, rate err {ours_err:.2e} rad/s", flush=True)
 
@@ -274,12 +288,23 @@ def worker(name: str, cfg: dict) -> dict:
 
         import identification as idn
         import sgcmg_jax as sj
-        from test_fit import TRUTH, _make_logs
+        from test_fit import TRUTH
 
+        # one constant-drive log at 4500 rpm (synthesised at rtol 1e-9: 1e-10 needs > 500k steps for 10 s)
+        truth = sj.set_params(sj.paper_params(), TRUTH)
+        ts = np.round(np.arange(0.0, cfg["duration"], 1e-3), 9)
+        inputs = sj.Inputs.constant(4500.0)
+        tr = sj.simulate(truth, inputs, ts, y0=sj.steady_initial_state(truth, inputs, spin_angle=0.3), rtol=1e-9,
+                         atol=1e-9, max_steps=2_000_000)
         with tempfile.TemporaryDirectory() as d:
-            logs = _make_logs(pathlib.Path(d), cfg["duration"], scenarios=[("c4500", 4500.0, 45e3, None, 0.3)])
+            lg = idn.write_log(pathlib.Path(d) / "c4500", t=ts, theta=np.asarray(tr.theta), flywheel_speed_rpm=4500.0,
+                               constant_inputs={"drive_frequency_Hz": 45e3, "drive_voltage_V": 400.0,
+                                                "drive_phase_rad": math.pi / 2},
+                               sample_period_s=1e-3, label="c4500", experiment="custom", synthetic=True)
+            logs = [idn.load_log(lg.path)]
         base = sj.set_params(sj.paper_params(), FIXED)
-        pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="angle", forward=False)
+        pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False, max_steps=1_000_000), kind="angle",
+                         forward=False)
         x = jnp.asarray([TRUTH[k] * 1.1 for k in FREE] + [0.3])
         loss = jax.jit(lambda v: 0.5 * jnp.sum(pr._residuals_x(jnp.concatenate([v, x[5:]])) ** 2))
         g = jax.jit(jax.grad(lambda v: 0.5 * jnp.sum(pr._residuals_x(jnp.concatenate([v, x[5:]])) ** 2)))
@@ -379,7 +404,7 @@ def case_sweep(a) -> dict:
     # batched NumPy RK4: choose the largest dt (dividing 1 ms) whose subset error matches ours
     print("[sweep] batched NumPy RK4: dt scan on the subset", flush=True)
     rk_scan = []
-    dts = (1e-5, 5e-6, 4e-6, 2.5e-6, 2e-6, 1e-6)
+    dts = (2e-5, 1e-5, 5e-6, 4e-6, 2.5e-6, 2e-6, 1.25e-6, 1e-6)  # divisors of 1 ms, loosest first
     for dt in dts:
         rhs = B.coupled_rhs_batched(p, coef, speeds[sub], *C.DRIVE)
         y0 = np.stack([B.steady_state(p, coef, float(r)) for r in speeds[sub]])
