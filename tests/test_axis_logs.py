@@ -129,3 +129,29 @@ def test_a_gap_in_time(tmp_path):
         del lines[100:110]
         return "\n".join(lines) + "\n"
     assert "gap" in _corrupt(tmp_path, drop)
+
+
+def test_cut_window_restarts_time_and_records_the_velocity_at_the_cut(tmp_path):
+    t = np.arange(0.0, 0.5, 1e-3)
+    lg = _write(tmp_path)
+    win = idn.cut_axis_log(lg, tmp_path / "w", t_start=0.1, t_end=0.3)
+    k = int(np.searchsorted(t, 0.1))
+    assert win.t[0] == 0.0 and win.n_samples == int(np.searchsorted(t, 0.3, side="right")) - k
+    np.testing.assert_array_equal(win.position, lg.position[k:k + win.n_samples])
+    v_cut = (lg.position[k] - lg.position[k - 1]) / (t[k] - t[k - 1])
+    assert win.metadata["initial"]["velocity"] == pytest.approx(v_cut, rel=1e-12)
+    assert (tmp_path / "a.csv").exists()  # the original is untouched
+
+
+def test_reader_rejects_a_file_that_is_not_the_data_set(tmp_path):
+    bad = tmp_path / "x.mat"
+    bad.write_bytes(b"not a mat file")
+    with pytest.raises(idn.LogError, match="Fix:"):
+        idn.emps_to_log(bad, tmp_path / "out")
+    from scipy.io import savemat
+
+    savemat(tmp_path / "y.mat", {"t": np.zeros(3)})
+    with pytest.raises(idn.LogError, match="lacks the variable"):
+        idn.emps_to_log(tmp_path / "y.mat", tmp_path / "out")
+    with pytest.raises(idn.LogError, match="'data'"):
+        idn.hsm150_to_log(tmp_path / "y.mat", tmp_path / "out")
