@@ -172,5 +172,6 @@ def reconstructed_disturbance(log) -> np.ndarray:
     record it is the applied train of ~5 V test pulses."""
     lp = log.loop
     q, t = np.asarray(log.position), np.asarray(log.t)
-    v = np.concatenate([[0.0], np.diff(q) / np.diff(t)])
+    v0 = float((log.metadata.get("initial") or {}).get("velocity", 0.0))  # a window cut mid-motion
+    v = np.concatenate([[v0], np.diff(q) / np.diff(t)])
     return np.asarray(log.command) - lp["kv"] * (lp["kp"] * (np.asarray(log.reference) - q) - v)
