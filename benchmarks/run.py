@@ -290,25 +290,15 @@ def worker(name: str, cfg: dict) -> dict:
         import sgcmg_jax as sj
         from test_fit import TRUTH
 
-        # one constant-drive log at 4500 rpm (synthesised at rtol 1e-9: 1e-10 needs > 500k steps for 10 s)
-        truth = sj.set_params(sj.paper_params(), TRUTH)
-        ts = np.round(np.arange(0.0, cfg["duration"], 1e-3), 9)
-        inputs = sj.Inputs.constant(4500.0)
-        tr = sj.simulate(truth, inputs, ts, y0=sj.steady_initial_state(truth, inputs, spin_angle=0.3), rtol=1e-9,
-                         atol=1e-9, max_steps=2_000_000)
-        with tempfile.TemporaryDirectory() as d:
-            lg = idn.write_log(pathlib.Path(d) / "c4500", t=ts, theta=np.asarray(tr.theta), flywheel_speed_rpm=4500.0,
-                               constant_inputs={"drive_frequency_Hz": 45e3, "drive_voltage_V": 400.0,
-                                                "drive_phase_rad": math.pi / 2},
-                               sample_period_s=1e-3, label="c4500", experiment="custom", synthetic=True)
-            logs = [idn.load_log(lg.path)]
+        logs = [idn.load_log(cfg["log"])]  # synthesised by the parent: this process's peak is the loss's
+        rec0 = dict(peak_rss_after_load_MiB=C.peak_rss_mib())
         base = sj.set_params(sj.paper_params(), FIXED)
         pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False, max_steps=1_000_000), kind="angle",
                          forward=False)
         x = jnp.asarray([TRUTH[k] * 1.1 for k in FREE] + [0.3])
         loss = jax.jit(lambda v: 0.5 * jnp.sum(pr._residuals_x(jnp.concatenate([v, x[5:]])) ** 2))
         g = jax.jit(jax.grad(lambda v: 0.5 * jnp.sum(pr._residuals_x(jnp.concatenate([v, x[5:]])) ** 2)))
-        rec = dict(rss_after_setup_MiB=C.current_rss_mib())
+        rec = dict(rec0, rss_after_setup_MiB=C.current_rss_mib())
         _, tl = C.timed(lambda: jax_ready(loss(x[:5])), 1)
         rec["peak_rss_after_forward_MiB"] = C.peak_rss_mib()
         with C_measure(rec):
@@ -370,6 +360,16 @@ def case_sweep(a) -> dict:
     ours["label"] = "ours: sj.sweep (vmap, chunks of 64, Tsit5 1e-8, figures included)"
     out["ours"] = ours
     ours_err = ours["gimbal_rate_err_rad_s_max_on_subset"]
+    if not a.quick:
+        # profile: the same sweep in chunks of 1024 (all points in one vmap): per-op overhead vs lockstep
+        cfg2 = dict(cfg, chunk=1024, repeats=1, ys_path=f"{tmp}/ours1024.npy")
+        big = run_worker("sweep_ours", cfg2)
+        out["profile_chunk_1024"] = dict(label="ours: sj.sweep chunk_size=1024", run_s=big["run_s"],
+                                         compile_s=big["compile_s"], peak_rss_MiB=big["peak_rss_MiB"],
+                                         lockstep_efficiency=big["lockstep_efficiency"],
+                                         points_per_s=n / big["run_s"]["median"])
+        print(f"  ours, chunk 1024: {big['run_s']['median']:.1f} s run, peak RSS {big['peak_rss_MiB']:.0f} MiB",
+              flush=True)
     print(f"  ours: {ours['run_s']['median']:.1f} s run ({ours['points_per_s']:.1f} points/s), compile "
           f"{ours['compile_s']:.1f} s, peak RSS {ours['peak_rss_MiB']:.0f} MiB, err {ours_err:.2e}", flush=True)
 
@@ -491,6 +491,23 @@ def _matched_rtol(a) -> float:
     return 1e-9
 
 
+def _long_log(duration, tmpdir) -> str:
+    """One constant-drive log at 4500 rpm, synthesised at rtol 1e-9 (1e-10 needs > 500k steps for 10 s)."""
+    import identification as idn
+    import sgcmg_jax as sj
+    from test_fit import TRUTH
+
+    truth = sj.set_params(sj.paper_params(), TRUTH)
+    ts = np.round(np.arange(0.0, duration, 1e-3), 9)
+    inputs = sj.Inputs.constant(4500.0)
+    tr = sj.simulate(truth, inputs, ts, y0=sj.steady_initial_state(truth, inputs, spin_angle=0.3), rtol=1e-9, atol=1e-9,
+                     max_steps=2_000_000)
+    lg = idn.write_log(pathlib.Path(tmpdir) / "c4500_long", t=ts, theta=np.asarray(tr.theta), flywheel_speed_rpm=4500.0,
+                       constant_inputs={"drive_frequency_Hz": 45e3, "drive_voltage_V": 400.0, "drive_phase_rad": math.pi / 2},
+                       sample_period_s=1e-3, label="c4500_long", experiment="custom", synthetic=True)
+    return str(lg.path)
+
+
 def case_gradient(a) -> dict:
     import jax
     import jax.numpy as jnp
@@ -559,13 +576,16 @@ def case_gradient(a) -> dict:
                          scipy_fd_over_scipy_forward=C.ratio(tg["run_s"]["median"], tf["run_s"]["median"]),
                          scipy_fd_over_reverse=C.ratio(tg["run_s"]["median"], out["reverse"]["run_s"]["median"]))
     print("[gradient] reverse gradient through one 10 s log (subprocess, peak RSS)", flush=True)
-    g10 = run_worker("grad10", dict(duration=2.0 if a.quick else 10.0))
+    g10 = run_worker("grad10", dict(duration=2.0 if a.quick else 10.0, log=_long_log(2.0 if a.quick else 10.0, tmp)))
+    g10["peak_increment_MiB"] = g10["peak_rss_MiB"] - g10["peak_rss_after_load_MiB"]
     out["grad_10s_log"] = g10
     out["targets"] = dict(
         reverse_3x=dict(target="reverse gradient <= 3x a forward solve", value=out["ratios"]["reverse_over_forward"],
                         met=bool(out["ratios"]["reverse_over_forward"] <= 3)),
         memory_1GiB=dict(target="peak memory of a gradient through a 10 s log <= 1 GiB (process peak RSS)",
-                         value_MiB=g10["peak_rss_MiB"], met=bool(g10["peak_rss_MiB"] <= 1024) and not a.quick))
+                         value_MiB=g10["peak_rss_MiB"], met=bool(g10["peak_rss_MiB"] <= 1024) and not a.quick,
+                        note="whole process (python + jax + XLA compile + the solve); increment over the loaded "
+                             f"log: {g10['peak_increment_MiB']:.0f} MiB"))
     return out
 
 
@@ -680,17 +700,23 @@ def case_cold(a) -> dict:
     out: dict = dict(command="sgcmg fit LOG " + " ".join(cmd[3:]) + " --out DIR",
                      log="one synthetic 0.3 s log (c4000)", cache_dir="fresh temporary SGCMG_CACHE_DIR")
     runs = {}
+    # EQX_ON_ERROR=nan: equinox's runtime checks (eqx.error_if, inside diffrax's solve even with
+    # throw=False) become NaNs instead of jax.pure_callback host callbacks; jax does not write
+    # programs with host callbacks to the persistent cache, so only this variant caches the big ones.
+    nan_cache = tmp / "cache_nan"
     for label, extra in (("first_run_empty_cache", {"SGCMG_CACHE_DIR": str(cache)}),
                          ("second_run_warm_cache", {"SGCMG_CACHE_DIR": str(cache)}),
-                         ("cache_disabled", {"SGCMG_NO_CACHE": "1"})):
+                         ("cache_disabled", {"SGCMG_NO_CACHE": "1"}),
+                         ("eqx_on_error_nan_first_run", {"SGCMG_CACHE_DIR": str(nan_cache), "EQX_ON_ERROR": "nan"}),
+                         ("eqx_on_error_nan_second_run", {"SGCMG_CACHE_DIR": str(nan_cache), "EQX_ON_ERROR": "nan"})):
         t0 = time.perf_counter()
         r = subprocess.run(cmd + ["--out", str(tmp / label)], env={**env, **extra}, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         if r.returncode != 0:
             raise RuntimeError(f"sgcmg fit failed ({label}): {r.stderr[-2000:]}")
         runs[label] = dict(wall_s=wall, load=C.load())
-        if label == "first_run_empty_cache":
-            files = list(cache.rglob("*"))
+        if label in ("first_run_empty_cache", "eqx_on_error_nan_first_run"):
+            files = list((cache if label == "first_run_empty_cache" else nan_cache).rglob("*"))
             runs[label]["cache_entries"] = sum(1 for f in files if f.is_file())
             runs[label]["cache_MiB"] = sum(f.stat().st_size for f in files if f.is_file()) / 2**20
         print(f"  {label}: {wall:.1f} s", flush=True)
@@ -740,6 +766,10 @@ def table(record: dict) -> list[list[str]]:
         b = c["rk4_paper_diffrax"]
         rows.append(["", b["label"], f"{_f(b['run_s']['median'] * 1e3)} ms", _f(b["compile_s"], ".2f") + " s",
                      f"rate err {_f(b['gimbal_rate_err_rad_s'], '.2e')} rad/s", "(for comparison)"])
+        if "profile_end_point_only" in c:
+            b = c["profile_end_point_only"]
+            rows.append(["", b["label"] + " (profile)", f"{_f(b['run_s']['median'] * 1e3)} ms", "-",
+                         f"{_f(b['time_per_step_us'])} us per step (1 kHz grid: {_f(o['time_per_step_us'])})", ""])
     if "sweep" in cs:
         c = cs["sweep"]
         o = c["ours"]
@@ -747,6 +777,11 @@ def table(record: dict) -> list[list[str]]:
                      f"{_f(o['run_s']['median'])} s = {_f(o['points_per_s'])} points/s", _f(o["compile_s"], ".1f") + " s",
                      f"peak RSS {o['peak_rss_MiB']:.0f} MiB; err {_f(o['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}; "
                      f"lockstep eff. {o['lockstep_efficiency']:.2f}", "1"])
+        if "profile_chunk_1024" in c:
+            b = c["profile_chunk_1024"]
+            rows.append(["", b["label"] + " (profile)", f"{_f(b['run_s']['median'])} s = {_f(b['points_per_s'])} points/s",
+                         _f(b["compile_s"], ".1f") + " s",
+                         f"peak RSS {b['peak_rss_MiB']:.0f} MiB; lockstep eff. {b['lockstep_efficiency']:.2f}", ""])
         b = c["scipy_loop"]
         rows.append(["", f"{b['label']} rtol {b['rtol']:g}", f"{_f(b['points_per_s'])} points/s", "-",
                      f"err {_f(b['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}; full sweep ~{b['extrapolated_full_sweep_s']:.0f} s",
@@ -762,7 +797,9 @@ def table(record: dict) -> list[list[str]]:
                      f"{_f(c['forward']['run_s']['median'])} s", _f(c["forward"]["compile_s"], ".1f") + " s", "", "1"])
         rows.append(["", "ours: jax.grad (reverse, RecursiveCheckpointAdjoint)", f"{_f(c['reverse']['run_s']['median'])} s",
                      _f(c["reverse"]["compile_s"], ".1f") + " s",
-                     f"10 s log: peak RSS {c['grad_10s_log']['peak_rss_MiB']:.0f} MiB", f"{_f(r['reverse_over_forward'])}x forward"])
+                     f"10 s log: peak RSS {c['grad_10s_log']['peak_rss_MiB']:.0f} MiB"
+                     + (f" (+{c['grad_10s_log']['peak_increment_MiB']:.0f} over the loaded log)"
+                        if "peak_increment_MiB" in c["grad_10s_log"] else ""), f"{_f(r['reverse_over_forward'])}x forward"])
         rows.append(["", "ours: jax.jacfwd (diffrax ForwardMode)", f"{_f(c['forward_mode']['run_s']['median'])} s",
                      _f(c["forward_mode"]["compile_s"], ".1f") + " s",
                      f"vs reverse {_f(c['agreement']['forward_mode_vs_reverse_rel'], '.1e')} rel",
@@ -786,6 +823,13 @@ def table(record: dict) -> list[list[str]]:
                      "first run, empty persistent cache", ""])
         rows.append(["", "", f"{_f(c['second_run_warm_cache']['wall_s'])} s", "-", "second run, warm cache", ""])
         rows.append(["", "", f"{_f(c['cache_disabled']['wall_s'])} s", "-", "SGCMG_NO_CACHE=1", ""])
+        if "eqx_on_error_nan_first_run" in c:
+            for k, lab in (("eqx_on_error_nan_first_run", "EQX_ON_ERROR=nan, empty cache"),
+                           ("eqx_on_error_nan_second_run", "EQX_ON_ERROR=nan, warm cache")):
+                rows.append(["", "(profile)", f"{_f(c[k]['wall_s'])} s", "-",
+                             lab + (f" ({c[k]['cache_entries']} entries written)" if "cache_entries" in c[k] else ""), ""])
+        rows[-3 if "eqx_on_error_nan_first_run" not in c else -5][4] += (
+            f" ({c['first_run_empty_cache'].get('cache_entries')} entries written)")
         rows.append(["", "python -c 'import sgcmg_jax, identification, sgcmg_cli.main'", f"{_f(c['import_only_s'])} s",
                      "-", "imports only", ""])
     return rows
@@ -800,7 +844,7 @@ def markdown(record: dict) -> str:
              f"{m['cpu_count']} CPU(s) ({m.get('cpu_model')}), jax {m['jax']}, diffrax {m['diffrax']}, scipy "
              f"{m['scipy']}, numpy {m['numpy']}; commit {str(m.get('git_commit'))[:10]}; {record['date']}.", ""]
     for name, c in record["cases"].items():
-        lines.append(f"- {name}: run {c.get('date', '')}, load average before {c.get('load_before')} after "
+        lines.append(f"- {name}: run {c.get('date', '')} at commit {str(c.get('git_commit'))[:10]}, load average before {c.get('load_before')} after "
                      f"{c.get('load_after')}, {c.get('elapsed_s', 0):.0f} s")
     lines += ["", "| " + " | ".join(HEADER) + " |", "|" + "|".join("---" for _ in HEADER) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in table(record)]
