@@ -1,9 +1,11 @@
-"""Fitting the SGCMG model to encoder logs: residuals, Levenberg-Marquardt / optax, uncertainty.
+"""Fitting a model plug-in to logs: residuals, Levenberg-Marquardt / optax, uncertainty.
 
-The fit works in the unconstrained space of ``_transform.ParameterTransform``.  Residuals are the
-encoder angle misfit, with the encoder offset of each log profiled out (its least-squares value is
-the mean misfit) and the flywheel phase at the first sample fitted as a per-log nuisance.  Logs
-whose inputs share a structure are batched with ``jax.vmap``.
+The fit works in the unconstrained space of ``_transform.ParameterTransform``.  The model plug-in
+(``identification.models``) simulates each log's measured channels; residuals are their misfits
+(samples or sample-to-sample increments), each channel in its own residual unit, with a channel's
+offset profiled out where the plug-in asks (the gimbal's encoder offset: its least-squares value is
+the mean misfit) and per-log nuisances fitted (the gimbal's flywheel phase).  Logs whose inputs
+share a structure are batched with ``jax.vmap``.
 """
 
 from __future__ import annotations
