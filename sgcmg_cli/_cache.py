@@ -1,8 +1,11 @@
 """JAX's persistent compilation cache for the ``sgcmg`` command line (on by default).
 
-A first ``sgcmg fit`` spends most of its start-up compiling the diffrax solves (forward-mode
-Jacobian, residuals, the Levenberg-Marquardt step); with the cache a later run with the same
-shapes loads the compiled programs from disk instead.
+A later run with the same shapes loads compiled programs from disk instead of compiling them.
+Caveat, measured (benchmarks/results/benchmarks.json, "cold"): jax does not cache programs that
+contain host callbacks, and equinox's runtime checks inside diffrax are host callbacks, so the big
+programs of ``sgcmg fit`` are not stored (a cold fit wrote 0 entries; warm 23.5 s vs cold 20.5 s).
+With ``EQX_ON_ERROR=nan`` they are (warm 10.4 s), but runtime errors then become NaN instead of
+being raised, so that is left to the user, not made the default.
 
 Where: ``$SGCMG_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/sgcmg-jax/jax``, else
 ``~/.cache/sgcmg-jax/jax``.  Off: ``SGCMG_NO_CACHE=1``.  A ``JAX_COMPILATION_CACHE_DIR`` set by the

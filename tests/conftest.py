@@ -30,3 +30,6 @@ def real_data_dir():
 
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The CLI turns on JAX's persistent compilation cache in the user's cache folder; tests that call
+# main() in-process must not write there (tests/test_cache.py sets and clears this itself).
+os.environ.setdefault("SGCMG_NO_CACHE", "1")
