@@ -21,9 +21,7 @@ def validate_axis(model: AxisFitModel | FitModel, params, log) -> dict:
     The simulation is the fit's own (``model.predict``): the loop simulated for a closed-loop log,
     the logged input for an open-loop one.
     """
-    from .models import AxisFitModel as _A
-
-    if not isinstance(model, _A):
+    if not isinstance(model, AxisFitModel):
         raise TypeError("validate_axis needs an AxisFitModel")
     from ._fit import FitOptions
 
