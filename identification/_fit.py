@@ -494,7 +494,7 @@ def fit(
     (``SGCMGFitModel`` for gimbal logs, ``AxisFitModel("coulomb")`` for axis logs).
     free: parameter names (default: the model's ``default_free``).
     base: parameters for everything not free (default: the paper's set for the gimbal; for an axis
-    the model's ``initial_guess`` from the logs).  start: start values of free parameters
+    ``model.start_params``: for an axis an inverse-model guess from the logs).  start: start values of free parameters
     (default: their values in ``base``).
     checkpoint: a JSON file written atomically after every chunk of iterations; with
     ``resume=True`` an existing checkpoint is continued (same chunking, so the same answer).
@@ -502,8 +502,7 @@ def fit(
     model = model_for_logs(logs) if model is None else model
     options = options or FitOptions()
     if base is None:
-        guess = getattr(model, "initial_guess", None)
-        base = guess([model.prepare(lg, options) for lg in logs]) if guess is not None else model.default_base()
+        base = model.start_params(logs, options)
     names = [model.resolve_name(n) for n in (model.default_free if free is None else free)]
     start_vals = {n: float(model.get_param(base, n)) for n in names}
     for k, v in (start or {}).items():
@@ -694,9 +693,7 @@ def multistart(
     kw["model"] = model
     base = kw.get("base")
     if base is None:
-        guess = getattr(model, "initial_guess", None)
-        base = guess([model.prepare(lg, kw.get("options") or FitOptions()) for lg in logs]) if guess else model.default_base()
-        kw["base"] = base
+        base = kw["base"] = model.start_params(logs, kw.get("options") or FitOptions())
     names = [model.resolve_name(n) for n in (model.default_free if free is None else free)]
     centre = {n: float(model.get_param(base, n)) for n in names}
     centre.update({model.resolve_name(k): float(v) for k, v in (start or {}).items()})

@@ -75,7 +75,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
         with open(a.params, encoding="utf-8") as fh:
             base = sj.axis_params_from_dict(json.load(fh))
     else:
-        base = model.initial_guess([model.prepare(lg, FitOptions()) for lg in logs])
+        base = model.start_params(logs, FitOptions())
     if fixed:
         base = model.check_params(model.set_params(base, {model.resolve_name(k): v for k, v in fixed.items()}))
     free = [s for s in a.free.split(",") if s] if a.free else list(model.default_free)

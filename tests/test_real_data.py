@@ -20,7 +20,7 @@ OPTS = dict(max_iterations=30, progress=False)
 
 def _fit(logs, friction, away):
     model = idn.AxisFitModel(friction, closed_loop=logs[0].closed_loop)
-    base = model.initial_guess([model.prepare(lg, idn.FitOptions()) for lg in logs])
+    base = model.start_params(logs, idn.FitOptions())
     start = {n: float(getattr(base, n)) * away.get(n, 1.0) for n in model.default_free}
     res = idn.fit(logs, base=base, start=start, model=model, options=idn.FitOptions(**OPTS))
     return model, res, model.set_params(res.problem.base, dict(zip(res.names, res.values)))

@@ -90,6 +90,9 @@ class AxisFitModel(FitModel):
     def unit(self, name):
         return sj.AXIS_PARAMETER_UNITS[name]
 
+    def start_params(self, logs, options):
+        return self.initial_guess([self.prepare(lg, options) for lg in logs])
+
     def initial_guess(self, datas) -> sj.AxisParams:
         """A start from linear least squares on the inverse model (the EMPS benchmark's IDIM):
         F = M a + F_v v + F_C sgn(v) + F_0 with v and a from central differences of the position,

@@ -60,6 +60,11 @@ class FitModel:
     def default_base(self):
         raise NotImplementedError
 
+    def start_params(self, logs, options):
+        """The base parameters of a fit given none: ``default_base()``; a plug-in may estimate them
+        from the logs instead (the axis: an inverse-model least-squares guess)."""
+        return self.default_base()
+
     def resolve_name(self, name: str) -> str:
         raise NotImplementedError
 
