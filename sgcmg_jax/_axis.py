@@ -9,6 +9,7 @@ Equation of motion (the EMPS benchmark's model class, with its friction generali
 
     M q'' = F_in(t) - F_f(q', z) - F_0
 
+    friction="none":      F_f = 0 (the no-friction baseline: F_C, F_v and the rest unused)
     friction="coulomb":   F_f = F_C sgn(v) + F_v v
     friction="stribeck":  F_f = g(v) sgn(v) + F_v v,          g = F_C + (F_S - F_C) exp(-(v/v_s)^2)
     friction="lugre":     F_f = sigma0 z + sigma1 z' + F_v v,  z' = v - sigma0 |v| z / g(v)
@@ -35,7 +36,7 @@ from ._friction import lugre_force, lugre_state_rate, smooth_sign, stribeck_curv
 from ._params import ParameterError
 
 AXIS_STATE_NAMES = ("q", "v", "z")
-AXIS_FRICTION = ("coulomb", "stribeck", "lugre")
+AXIS_FRICTION = ("none", "coulomb", "stribeck", "lugre")
 
 AXIS_PARAMETER_UNITS = {
     "inertia": "kg | kg m^2",
@@ -113,7 +114,7 @@ def check_axis_params(p: AxisParams, friction: str = "lugre") -> AxisParams:
     for n in ("viscous", "sigma1"):
         if v[n] < 0:
             bad.append(f"  {n} = {v[n]!r}: must be >= 0 ({AXIS_PARAMETER_UNITS[n]})")
-    if friction != "coulomb" and v["F_S"] < v["F_C"]:
+    if friction in ("stribeck", "lugre") and v["F_S"] < v["F_C"]:
         bad.append(f"  F_S = {v['F_S']!r} < F_C = {v['F_C']!r}: static friction must be >= Coulomb friction")
     if bad:
         raise ParameterError("axis parameters out of their physical range:\n" + "\n".join(bad))
@@ -168,7 +169,7 @@ class AxisInputs(eqx.Module):
 
 
 class AxisModel(eqx.Module):
-    """Structural choice: ``friction`` in "coulomb" | "stribeck" | "lugre" (static: changes the code)."""
+    """Structural choice: ``friction`` in "none" | "coulomb" | "stribeck" | "lugre" (static: changes the code)."""
 
     friction: str = eqx.field(static=True, default="lugre")
 
@@ -179,6 +180,8 @@ class AxisModel(eqx.Module):
 
 def axis_friction(v, z, p: AxisParams, model: AxisModel):
     """(friction force F_f, bristle rate z') at velocity v and bristle state z."""
+    if model.friction == "none":
+        return jnp.zeros_like(v), jnp.zeros_like(z)
     if model.friction == "coulomb":
         return p.F_C * smooth_sign(v, p.eps_v) + p.viscous * v, jnp.zeros_like(z)
     if model.friction == "stribeck":

@@ -56,11 +56,11 @@ class AxisFitModel(FitModel):
 
     def __init__(self, friction: str = "coulomb", closed_loop: bool = False, rtol: float = 1e-7,
                  atol: float = 1e-9, max_steps: int = 1_000_000):
-        if friction not in sj.AXIS_FRICTION + ("none",):
-            raise ValueError(f"friction={friction!r}: use none, coulomb, stribeck or lugre")
+        if friction not in sj.AXIS_FRICTION:
+            raise ValueError(f"friction={friction!r}: use one of {sj.AXIS_FRICTION}")
         self.friction = friction
         self.closed_loop = closed_loop
-        self.model = sj.AxisModel("coulomb" if friction == "none" else friction)
+        self.model = sj.AxisModel(friction)
         self.default_free = FREE[friction]
         self.stages = ("levels",) if closed_loop else ("increments",)
         self.ratio_pairs = {"F_C": "F_S"} if friction in ("stribeck", "lugre") else {}
@@ -155,8 +155,6 @@ class AxisFitModel(FitModel):
         return [("position", False), ("force", False)] if self.closed_loop else [("position", False)]
 
     def predict(self, params, inputs, ts, init, nuisance, *, options, forward):
-        if self.friction == "none":
-            params = sj.set_axis_params(params, {"F_C": 1e-12 * params.inertia, "viscous": 0.0})
         v0 = init[1]
         z0 = jnp.where(v0 == 0, 0.0, sj.stribeck_curve(v0, params.F_C, params.F_S, params.v_s) * jnp.sign(v0)
                        / params.sigma0)
