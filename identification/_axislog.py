@@ -1,28 +1,45 @@
 """Logs of a one-degree-of-freedom friction axis: the "axis-log/1" format, a validating loader, a writer.
 
 Same container as "sgcmg-log/1" (``NAME.csv`` with unit-carrying column names + a JSON sidecar
-``NAME.json``), other columns.  The format and every check are documented in docs/log_format.md
-("Axis logs").  Real data sets are converted into it by ``identification._readers``.  Every problem
-raises ``LogError`` naming the file, line and column, what is wrong and ``Fix: ...``; a log file is
-never modified.
+``NAME.json``), other columns, all in SI units: ``time_s`` (s), ``position_m`` / ``position_rad``,
+``velocity_m_s`` / ``velocity_rad_s``, ``force_N`` / ``torque_Nm`` (open loop), ``reference_m`` /
+``reference_rad`` and ``command_V`` (closed loop), and ``x_...`` extras.  The format and every
+check are documented in docs/log_format.md ("Axis logs"); what both formats share (errors, files,
+the strict CSV table, strict JSON, the sidecar checker) is ``identification._logio``.  Real data
+sets are converted into it by ``identification._readers``.  Every problem raises ``LogError`` naming
+the file, line and column, what is wrong and ``Fix: ...``; a log file is never modified.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import hashlib
-import io
-import json
-import math
-import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ._logs import LogError, _bad_cell, _nearest, _NUMBER, _read_bytes, _resolve
+from ._logio import (
+    Key,
+    LogError,
+    check_sidecar,
+    checked_before_writing,
+    csv_text,
+    first,
+    float_cells,
+    format_key,
+    nearest,
+    parse_sidecar,
+    read_bytes,
+    read_table,
+    readonly,
+    refuse_overwrite,
+    resolve,
+    sha256_hex,
+    sidecar_format,
+    sidecar_text,
+    write_pair,
+)
 
 AXIS_LOG_FORMAT = "axis-log/1"
 AXIS_KINDS = ("linear", "rotary")
@@ -36,12 +53,53 @@ _COLUMN_STEMS = {
     "reference": ("reference_m", "reference_rad", "position reference of the control loop"),
     "command": ("command_V", "command_V", "controller output in the loop's unit (V)"),
 }
-AXIS_SIDECAR_KEYS = ("format", "axis", "sample_period_s", "encoder_resolution", "loop", "disturbance", "initial",
-                     "label", "notes", "source", "catalogue", "role")
-_LOOP_KEYS = ("kp", "kv", "gain", "saturation")
 # a velocity beyond this is a unit error (mm labelled m, degrees labelled rad)
 MAX_SPEED = {"linear": 20.0, "rotary": 2000.0}
 _SIDECAR_TEMPLATE = '{"format": "axis-log/1", "axis": "linear", "sample_period_s": 0.001}'
+_HEADER_EXAMPLE = "time_s,position_m,force_N"
+
+
+def _number(fix: str, **kw) -> Key:
+    return Key("number", fix, **kw)
+
+
+# The loop law: command = kv (kp (r - q) - v), force = gain * clip(command, +-saturation).
+_LOOP_SCHEMA = {
+    "kp": _number('write the position gain in 1/s, e.g. "kp": 10.0', required=True, positive=True,
+                  unit="1/s"),
+    "kv": _number('write the velocity gain in command units s/m (or s/rad), e.g. "kv": 100.0',
+                  required=True, positive=True),
+    "gain": _number('write the force per command unit, e.g. "gain": 35.0 (command = kv (kp (r - q) - v), '
+                    "force = gain * command)", required=True, positive=True),
+    "saturation": _number('write the command limit in command units, e.g. "saturation": 10.0, or null for '
+                          "none", positive=True),
+}
+_LOOP_KEYS = tuple(_LOOP_SCHEMA)
+# The sidecar schema (docs/log_format.md, "Axis logs"); null means the same as an absent key.
+_SIDECAR_SCHEMA = {
+    "format": format_key(AXIS_LOG_FORMAT, f'set "format": "{AXIS_LOG_FORMAT}" (docs/log_format.md, '
+                                          '"Axis logs"); load_logs reads either format'),
+    "axis": Key("choice", 'add "axis": "linear" (m, N, kg) or "axis": "rotary" (rad, N m, kg m^2)',
+                required=True, choices=AXIS_KINDS),
+    "sample_period_s": _number('add "sample_period_s": 0.001 for 1 kHz', required=True, positive=True,
+                               unit="s"),
+    "encoder_resolution": _number('write the position step of one count, e.g. "encoder_resolution": 1e-6',
+                                  positive=True, unit="m or rad per count"),
+    "loop": Key("object", 'write {"kp": ..., "kv": ..., "gain": ..., "saturation": ...}, or leave it out '
+                "for an open-loop log with a force column", keys=_LOOP_SCHEMA),
+    "disturbance": Key("choice", "'reconstructed': the part of the logged command the loop law does not "
+                       "explain (test pulses); 'none' otherwise", choices=("none", "reconstructed")),
+    "initial": Key("object", 'write "initial": {"velocity": 0.0}',
+                   keys={"velocity": _number('write the velocity at the first sample, e.g. "velocity": 0.0',
+                                             unit="m/s or rad/s")}),
+    "label": Key("string", 'write it in double quotes: "label": "..."'),
+    "notes": Key("string", 'write it in double quotes: "notes": "..."'),
+    "source": Key("string", 'write it in double quotes: "source": "..."'),
+    "catalogue": Key("object", 'write the manufacturer values as {"name": number, ...}',
+                     values=_number('write the catalogue value as a plain JSON number')),
+    "role": Key("string", 'write it in double quotes, e.g. "role": "estimation"'),
+}
+AXIS_SIDECAR_KEYS = tuple(_SIDECAR_SCHEMA)
 
 
 def _columns(axis: str) -> dict[str, str]:
@@ -99,181 +157,117 @@ class AxisLog:
 
 def is_axis_log(path) -> bool:
     """True when the sidecar of ``path`` declares "axis-log/1" (False when it cannot be read)."""
-    try:
-        _, jpath = _resolve(path)
-        with open(jpath, encoding="utf-8-sig") as fh:
-            return json.load(fh).get("format") == AXIS_LOG_FORMAT
-    except (OSError, ValueError, AttributeError):
-        return False
+    return sidecar_format(path) == AXIS_LOG_FORMAT
 
 
-def _number(jpath, key, v, *, positive=True, allow_inf=False):
-    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and (math.isfinite(v) or (allow_inf and v == math.inf))
-    if not ok or (positive and v <= 0):
-        raise LogError(jpath, f"{key} must be a {'positive ' if positive else ''}number, not {v!r}",
-                       f'write it as a plain JSON number, e.g. "{key.split(".")[-1]}": 1.0')
-    return float(v)
-
-
-def _parse_sidecar(jpath: Path, data: bytes) -> dict:
-    try:
-        doc = json.loads(data.decode("utf-8-sig"))
-    except UnicodeDecodeError:
-        raise LogError(jpath, "the sidecar is not UTF-8 text", "save it as UTF-8 JSON") from None
-    except json.JSONDecodeError as e:
-        raise LogError(jpath, f"the sidecar is not valid JSON: {e.msg}",
-                       "correct the JSON syntax there (double quotes, no trailing commas)",
-                       line=e.lineno, column=e.colno) from None
-    if not isinstance(doc, dict):
-        raise LogError(jpath, "the sidecar must be a JSON object", f"write at least {_SIDECAR_TEMPLATE}")
-    for k in doc:
-        if k not in AXIS_SIDECAR_KEYS and not k.startswith("x_"):
-            near = _nearest(k, AXIS_SIDECAR_KEYS)
-            raise LogError(jpath, f"unknown sidecar key {k!r}" + (f" (did you mean {near!r}?)" if near else ""),
-                           f"use one of {', '.join(AXIS_SIDECAR_KEYS)}, or prefix your own keys with 'x_'")
-    if doc.get("format") != AXIS_LOG_FORMAT:
-        raise LogError(jpath, f"the sidecar's format is {doc.get('format')!r}, not {AXIS_LOG_FORMAT!r}",
-                       f'set "format": "{AXIS_LOG_FORMAT}" (docs/log_format.md, "Axis logs")')
-    if doc.get("axis") not in AXIS_KINDS:
-        raise LogError(jpath, f"axis must be 'linear' or 'rotary', not {doc.get('axis')!r}",
-                       'add "axis": "linear" (m, N, kg) or "axis": "rotary" (rad, N m, kg m^2)')
-    if "sample_period_s" not in doc:
-        raise LogError(jpath, "the sidecar has no 'sample_period_s' (required)", 'add "sample_period_s": 0.001 for 1 kHz')
-    _number(jpath, "sample_period_s", doc["sample_period_s"])
-    if doc.get("encoder_resolution") is not None:
-        _number(jpath, "encoder_resolution", doc["encoder_resolution"])
-    loop = doc.get("loop")
-    if loop is not None:
-        if not isinstance(loop, dict):
-            raise LogError(jpath, "loop must be a JSON object or null",
-                           'write {"kp": ..., "kv": ..., "gain": ..., "saturation": ...}')
-        for k in loop:
-            if k not in _LOOP_KEYS:
-                raise LogError(jpath, f"loop has an unknown key {k!r}", f"use {', '.join(_LOOP_KEYS)}")
-        for k in ("kp", "kv", "gain"):
-            if k not in loop:
-                raise LogError(jpath, f"loop.{k} is missing", f"add loop.{k} (command = kv (kp (r - q) - v), force = gain * command)")
-            _number(jpath, f"loop.{k}", loop[k])
-        if "saturation" in loop and loop["saturation"] is not None:
-            _number(jpath, "loop.saturation", loop["saturation"])
-    dist = doc.get("disturbance", "none")
-    if dist not in ("none", "reconstructed"):
-        raise LogError(jpath, f"disturbance must be 'none' or 'reconstructed', not {dist!r}",
-                       "'reconstructed': the part of the logged command the loop law does not explain (test pulses)")
-    init = doc.get("initial")
-    if init is not None and (not isinstance(init, dict) or any(k != "velocity" for k in init)):
-        raise LogError(jpath, "initial must be an object with the key 'velocity' only", 'write "initial": {"velocity": 0.0}')
-    return doc
-
-
-def _parse(cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, min_samples: int) -> AxisLog:
-    doc = _parse_sidecar(jpath, jdata)
+def _check_header(cpath: Path, names: list[str], doc: dict) -> None:
+    """The format's header rules, after the generic ones of ``_logio.read_table``."""
     axis = doc["axis"]
     cols = _columns(axis)
     other = _columns("rotary" if axis == "linear" else "linear")
-    try:
-        text = cdata.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise LogError(cpath, "the log is not UTF-8 text", "save it as UTF-8 CSV") from None
-    rows = list(csv.reader(io.StringIO(text)))
-    if not rows or not any(c.strip() for c in rows[0]):
-        raise LogError(cpath, "the log is empty", "write a header row of column names, then one row per sample")
-    header = [c.strip() for c in rows[0]]
     known = set(cols.values())
-    for j, name in enumerate(header):
+    for name in names:
         if name in known or name.startswith("x_"):
             continue
         if name in other.values():
             stem = next(s for s, n in other.items() if n == name)
-            raise LogError(cpath, f"column {name!r} is in {'rotary' if axis == 'linear' else 'linear'} units but the "
-                           f"sidecar says axis {axis!r}", f"rename it {cols[stem]!r} (converting the values), or fix "
-                           "the sidecar's axis", line=1, column=name)
-        near = _nearest(name, known)
+            kind = "rotary" if axis == "linear" else "linear"
+            raise LogError(cpath, f"column {name!r} is in {kind} units but the sidecar says axis {axis!r}",
+                           f"rename it {cols[stem]!r} (converting the values), or fix the sidecar's axis",
+                           line=1, column=name)
+        near = nearest(name, known)
         raise LogError(cpath, f"unknown column {name!r}" + (f" (did you mean {near!r}?)" if near else ""),
-                       f"columns of a {axis} axis log are {', '.join(sorted(known))}, or 'x_'-prefixed extras; "
-                       "values in SI units (convert mm to m, degrees to rad)", line=1, column=name)
-    if len(set(header)) != len(header):
-        dup = next(n for n in header if header.count(n) > 1)
-        raise LogError(cpath, f"column {dup!r} appears twice", "keep one of them", line=1, column=dup)
+                       f"columns of a {axis} axis log are {', '.join(sorted(known))}, or 'x_'-prefixed "
+                       "extras; values in SI units (convert mm to m, degrees to rad)", line=1, column=name)
     for stem in ("time", "position"):
-        if cols[stem] not in header:
+        if cols[stem] not in names:
             raise LogError(cpath, f"no {cols[stem]!r} column ({_COLUMN_STEMS[stem][2]})",
                            f"add the column {cols[stem]!r}", line=1)
-    closed = doc.get("loop") is not None
-    if closed:
+    if doc.get("loop") is not None:
         for stem in ("reference", "command"):
-            if cols[stem] not in header:
-                raise LogError(cpath, f"the sidecar describes a control loop but the log has no {cols[stem]!r} column",
-                               f"log the loop's {_COLUMN_STEMS[stem][2]} as {cols[stem]!r}, or drop 'loop' for an "
-                               "open-loop log with a force column", line=1)
-    elif cols["force"] not in header:
+            if cols[stem] not in names:
+                raise LogError(cpath, "the sidecar describes a control loop but the log has no "
+                               f"{cols[stem]!r} column", f"log the loop's {_COLUMN_STEMS[stem][2]} as "
+                               f"{cols[stem]!r}, or drop 'loop' for an open-loop log with a force column",
+                               line=1)
+    elif cols["force"] not in names:
         raise LogError(cpath, f"an open-loop log needs the input column {cols['force']!r}",
-                       f"log the applied {'force in N' if axis == 'linear' else 'torque in N m'}, or describe the "
-                       "control loop in the sidecar's 'loop'", line=1)
-    body = [r for r in rows[1:] if any(c.strip() for c in r)]
-    if len(body) < min_samples:
-        raise LogError(cpath, f"only {len(body)} samples (at least {min_samples} needed)", "log a longer record")
-    data = np.empty((len(body), len(header)))
-    for i, r in enumerate(body):
-        if len(r) != len(header):
-            raise LogError(cpath, f"the row has {len(r)} cells but the header has {len(header)}",
-                           "give every row one value per column", line=i + 2)
-        for j, cell in enumerate(r):
-            if not _NUMBER.fullmatch(cell):
-                raise _bad_cell(cpath, i + 2, header[j], cell)
-            data[i, j] = float(cell)
-    arr = {n: data[:, j] for j, n in enumerate(header)}
-    t = arr["time_s"]
-    dt = np.diff(t)
-    bad = np.flatnonzero(dt <= 0)
-    if bad.size:
-        k = int(bad[0])
-        raise LogError(cpath, f"time does not increase: {t[k + 1]!r} s follows {t[k]!r} s",
-                       "sort the rows by time and drop duplicated samples", line=k + 3, column="time_s")
-    sp = float(doc["sample_period_s"])
+                       f"log the applied {'force in N' if axis == 'linear' else 'torque in N m'}, or "
+                       "describe the control loop in the sidecar's 'loop'", line=1)
+
+
+def _check_time(cpath: Path, jpath: Path, t: np.ndarray, lines: np.ndarray, sp: float) -> np.ndarray:
+    """Strictly increasing, median step = ``sample_period_s`` (s) to 1 %, no gap; returns the steps."""
+    with np.errstate(over="ignore", invalid="ignore"):  # huge stamps: an inf step is a gap below
+        dt = np.diff(t)
+    k = first(dt <= 0)
+    if k is not None:
+        raise LogError(cpath, f"time does not increase: {float(t[k + 1])!r} s follows {float(t[k])!r} s",
+                       "sort the rows by time and drop duplicated samples", line=int(lines[k + 1]),
+                       column="time_s")
     med = float(np.median(dt))
     if abs(med - sp) > 0.01 * sp:
-        raise LogError(jpath, f"sample_period_s = {sp} s but the median time step of {cpath.name} is {med:.6g} s",
+        raise LogError(jpath, f"sample_period_s = {sp} s but the median time step of {cpath.name} is "
+                       f"{med:.6g} s",
                        "correct sample_period_s (or the time column's unit: it must be seconds)")
-    gap = np.flatnonzero(dt > 1.5 * med)
-    if gap.size:
-        k = int(gap[0])
-        raise LogError(cpath, f"a gap in time: {dt[k]:.6g} s between samples, {dt[k] / med:.3g} sample periods",
-                       "cut the log at the gap into two logs, or re-record", line=k + 3, column="time_s")
-    q = arr[cols["position"]]
-    speed = float(np.max(np.abs(np.diff(q) / dt)))
-    if speed > MAX_SPEED[axis]:
-        u = "m/s" if axis == "linear" else "rad/s"
-        raise LogError(cpath, f"the position changes at up to {speed:.4g} {u}, beyond any plausible {axis} axis "
-                       f"({MAX_SPEED[axis]:g} {u}): the unit cannot be right",
-                       "write positions in m (divide mm by 1000) or rad (multiply degrees by pi/180)",
-                       column=cols["position"])
-    ro = {n: _ro(v) for n, v in arr.items()}
-    init = doc.get("initial") or {}
-    if init.get("velocity") is not None:
-        _number(jpath, "initial.velocity", init["velocity"], positive=False)
+    k = first(~(dt <= 1.5 * med))
+    if k is not None:
+        step = float(dt[k])
+        raise LogError(cpath, f"a gap in time: {step:.6g} s between samples, {step / med:.3g} sample periods",
+                       "cut the log at the gap into two logs, or re-record", line=int(lines[k + 1]),
+                       column="time_s")
+    return dt
+
+
+def _check_speed(cpath: Path, axis: str, q: np.ndarray, dt: np.ndarray, lines: np.ndarray,
+                 column: str) -> None:
+    """The position may not move faster than any plausible axis (a unit error: mm or degrees)."""
+    with np.errstate(over="ignore", invalid="ignore"):  # huge positions: an inf speed is too fast
+        speed = np.abs(np.diff(q)) / dt
+    k = first(~(speed <= MAX_SPEED[axis]))
+    if k is None:
+        return
+    top = float(np.max(speed))
+    u = "m/s" if axis == "linear" else "rad/s"
+    raise LogError(cpath, f"the position changes at up to {top:.4g} {u}, beyond any plausible {axis} axis "
+                   f"({MAX_SPEED[axis]:g} {u}): the unit cannot be right",
+                   "write positions in m (divide mm by 1000) or rad (multiply degrees by pi/180)",
+                   line=int(lines[k + 1]), column=column)
+
+
+def _parse(cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, min_samples: int) -> AxisLog:
+    """Check and load the bytes of an axis log (shared by load_axis_log and the writer's check)."""
+    doc = parse_sidecar(jpath, jdata, _SIDECAR_TEMPLATE)
+    check_sidecar(jpath, doc, _SIDECAR_SCHEMA)
+    axis = doc["axis"]
+    cols = _columns(axis)
+    table = read_table(cpath, cdata, example=_HEADER_EXAMPLE,
+                       check_names=lambda names: _check_header(cpath, names, doc))
+    n = table.lines.size
+    if n < min_samples:
+        raise LogError(cpath, f"only {n} samples (at least {min_samples} needed)", "log a longer record")
+    arr, lines = table.values, table.lines
+    sp = float(doc["sample_period_s"])
+    if n >= 2:
+        dt = _check_time(cpath, jpath, arr["time_s"], lines, sp)
+        _check_speed(cpath, axis, arr[cols["position"]], dt, lines, cols["position"])
+    ro = {name: readonly(v) for name, v in arr.items()}
     return AxisLog(
         path=cpath, sidecar_path=jpath, label=doc.get("label") or cpath.stem, axis=axis, t=ro["time_s"],
         position=ro[cols["position"]], velocity=ro.get(cols["velocity"]), force=ro.get(cols["force"]),
         reference=ro.get(cols["reference"]), command=ro.get(cols["command"]), sample_period_s=sp,
         encoder_resolution=doc.get("encoder_resolution"), loop=doc.get("loop"), metadata=doc,
-        sha256=hashlib.sha256(cdata).hexdigest(), sidecar_sha256=hashlib.sha256(jdata).hexdigest(),
-        columns=tuple(header),
-        extras={n: ro[n] for n in header if n.startswith("x_")},
+        sha256=sha256_hex(cdata), sidecar_sha256=sha256_hex(jdata), columns=tuple(table.names),
+        extras={name: ro[name] for name in table.names if name.startswith("x_")},
     )
-
-
-def _ro(a):
-    a = np.ascontiguousarray(a, np.float64)
-    a.flags.writeable = False
-    return a
 
 
 def load_axis_log(path, *, min_samples: int = 100) -> AxisLog:
     """Load and validate one axis log (``path``: the .csv, the .json sidecar or the stem)."""
-    cpath, jpath = _resolve(path)
-    cdata = _read_bytes(cpath, "log file", "check the path; a log is NAME.csv plus its sidecar NAME.json")
-    jdata = _read_bytes(jpath, "sidecar file", f"create {jpath.name} next to {cpath.name}, at least {_SIDECAR_TEMPLATE}")
+    cpath, jpath = resolve(path)
+    cdata = read_bytes(cpath, "log file", "check the path; a log is NAME.csv plus its sidecar NAME.json")
+    jdata = read_bytes(jpath, "sidecar file",
+                       f"create {jpath.name} next to {cpath.name}, at least {_SIDECAR_TEMPLATE}")
     return _parse(cpath, cdata, jpath, jdata, min_samples)
 
 
@@ -283,16 +277,15 @@ def write_axis_log(path, *, t, axis: str, position, sample_period_s: float | Non
                    overwrite: bool = False) -> AxisLog:
     """Write ``NAME.csv`` + ``NAME.json`` atomically and return the log as loaded back.
 
-    Arrays in SI units; ``extras``: further columns, named ``x_...``; ``sidecar``: further sidecar
-    keys (label, notes, source, catalogue, disturbance, initial, role, x_...).  The content is
-    validated with the loader's checks before anything is written; existing files are never
-    replaced unless ``overwrite=True`` (else ``FileExistsError``).
+    Arrays in SI units (t in s, m or rad, N or N m); ``extras``: further columns, named ``x_...``;
+    ``sidecar``: further sidecar keys (label, notes, source, catalogue, disturbance, initial, role,
+    x_...).  ``sample_period_s`` (s) defaults to the median step of ``t``.  The content is validated
+    with the loader's checks (at least 2 samples) before anything is written; existing files are
+    never replaced unless ``overwrite=True`` (else ``FileExistsError``).
     """
-    import sgcmg_jax as sj
-
     if axis not in AXIS_KINDS:
         raise ValueError(f"axis must be 'linear' or 'rotary', not {axis!r}")
-    cpath, jpath = _resolve(path)
+    cpath, jpath = resolve(path)
     cols = _columns(axis)
     t = np.asarray(t, np.float64)
     table = {cols["time"]: t, cols["position"]: position}
@@ -303,28 +296,21 @@ def write_axis_log(path, *, t, axis: str, position, sample_period_s: float | Non
         if not k.startswith("x_"):
             raise ValueError(f"extra column {k!r} must start with 'x_'")
         table[k] = v
-    arrays = [np.asarray(v, np.float64).reshape(-1) for v in table.values()]
-    if any(a.size != t.size for a in arrays):
+    cells = {name: float_cells(v) for name, v in table.items()}
+    if any(len(c) != t.size for c in cells.values()):
         raise ValueError("every column must have one value per time sample")
-    doc = {"format": AXIS_LOG_FORMAT, "axis": axis,
-           "sample_period_s": float(sample_period_s if sample_period_s is not None else np.median(np.diff(t)))}
+    period = sample_period_s if sample_period_s is not None else np.median(np.diff(t))
+    doc = {"format": AXIS_LOG_FORMAT, "axis": axis, "sample_period_s": float(period)}
     if loop is not None:
         doc["loop"] = {k: float(v) for k, v in loop.items()}
     doc.update(dict(sidecar or {}))
-    buf = io.StringIO()
-    buf.write(",".join(table) + "\n")
-    for row in zip(*arrays):
-        buf.write(",".join(repr(float(x)) for x in row) + "\n")
-    ctext = buf.getvalue()
-    jtext = json.dumps(doc, indent=2) + "\n"
-    _parse(cpath, ctext.encode(), jpath, jtext.encode(), min_samples=2)  # validate before writing
-    for p in (cpath, jpath):
-        if p.exists() and not overwrite:
-            raise FileExistsError(f"{p} exists; choose another name or pass overwrite=True")
-    os.makedirs(cpath.parent, exist_ok=True)
-    sj.atomic_write_text(cpath, ctext)
-    sj.atomic_write_text(jpath, jtext)
-    return load_axis_log(cpath)
+    ctext, jtext = csv_text(cells), sidecar_text(doc, cpath)
+    refuse_overwrite((cpath, jpath), overwrite, "write_axis_log")
+    result = checked_before_writing(
+        lambda: _parse(cpath, ctext.encode("utf-8"), jpath, jtext.encode("utf-8"), min_samples=2),
+        "write_axis_log")
+    write_pair(cpath, ctext, jpath, jtext)
+    return result
 
 
 def cut_axis_log(log: AxisLog, out_stem, *, t_start: float | None = None, t_end: float | None = None,
@@ -346,13 +332,14 @@ def cut_axis_log(log: AxisLog, out_stem, *, t_start: float | None = None, t_end:
     elif lo > 0:
         v0 = float((q[lo] - q[lo - 1]) / (t[lo] - t[lo - 1]))
     else:
-        v0 = float((log.metadata.get("initial") or {}).get("velocity", 0.0))
+        v0 = float((log.metadata.get("initial") or {}).get("velocity") or 0.0)  # null: absent
     side = {k: v for k, v in log.metadata.items() if k not in ("format", "axis", "sample_period_s", "loop")}
     side["initial"] = {"velocity": v0}
     side["label"] = f"{log.label}[{t[lo]:g}:{t[hi - 1]:g}s]"
     pick = lambda a: None if a is None else np.asarray(a)[sl]  # noqa: E731
-    return write_axis_log(out_stem, t=t[sl] - t[lo], axis=log.axis, position=q[sl], velocity=pick(log.velocity),
-                          force=pick(log.force), reference=pick(log.reference), command=pick(log.command),
+    return write_axis_log(out_stem, t=t[sl] - t[lo], axis=log.axis, position=q[sl],
+                          velocity=pick(log.velocity), force=pick(log.force), reference=pick(log.reference),
+                          command=pick(log.command),
                           loop=log.loop, sample_period_s=log.sample_period_s,
                           extras={k: np.asarray(v)[sl] for k, v in log.extras.items()}, sidecar=side,
                           overwrite=overwrite)

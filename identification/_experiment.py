@@ -18,7 +18,6 @@ Only ``sgcmg_jax``'s public API, NumPy and the standard library are used.
 from __future__ import annotations
 
 import copy
-import difflib
 import json
 import math
 import os
@@ -29,6 +28,8 @@ from typing import Any
 import numpy as np
 
 import sgcmg_jax as sj
+
+from ._logio import DuplicateKey, is_finite_number, nearest, no_duplicates
 
 __all__ = [
     "EXPERIMENT_KINDS",
@@ -69,6 +70,8 @@ _TOP_KEYS = ("label", "experiment", "duration_s", "sample_period_s", "flywheel_s
 _DRIVE_TO_INPUT = {"frequency_Hz": "drive_frequency_Hz", "voltage_V": "drive_voltage_V",
                    "phase_rad": "drive_phase_rad"}
 _INPUT_NAMES = ("flywheel_speed_rpm", "drive_frequency_Hz", "drive_voltage_V", "drive_phase_rad")
+# "did you mean" needs a closer match here than for log columns (0.5): the keys are short words
+_HINT_CUTOFF = 0.6
 
 
 class ExperimentError(ValueError):
@@ -95,20 +98,11 @@ class ExperimentError(ValueError):
 # --------------------------------------------------------------------------------------------------
 
 
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-
-
-def _nearest(name: str, choices) -> str | None:
-    m = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
-    return m[0] if m else None
-
-
 def _unknown_keys(src, where: str, doc: Mapping, allowed, extensions: bool) -> None:
     for k in doc:
         if k in allowed or (extensions and isinstance(k, str) and k.startswith("x_")):
             continue
-        near = _nearest(k, allowed)
+        near = nearest(k, allowed, cutoff=_HINT_CUTOFF)
         key = f"{where}.{k}" if where else k
         hint = f"did you mean {near!r}? " if near else ""
         more = " (or an x_-prefixed extension key)" if extensions else ""
@@ -117,7 +111,7 @@ def _unknown_keys(src, where: str, doc: Mapping, allowed, extensions: bool) -> N
 
 
 def _number(src, key: str, v, *, lo=None, hi=None, lo_open=False, unit: str = "", hint: str = "") -> float:
-    if not _is_number(v):
+    if not is_finite_number(v):
         raise ExperimentError(src, key, f"must be a finite number{f' in {unit}' if unit else ''}, not {v!r}",
                               f"write a plain JSON number, e.g. \"{key.split('.')[-1]}\": 1.0")
     v = float(v)
@@ -133,7 +127,7 @@ def _number(src, key: str, v, *, lo=None, hi=None, lo_open=False, unit: str = ""
 
 def _signal_spec(src, key: str, v, duration: float, check) -> float | dict:
     """A number or {"steps": [[t, value], ...]}; ``check(key, value)`` validates each value."""
-    if _is_number(v):
+    if is_finite_number(v):
         return check(key, v)
     if isinstance(v, Mapping):
         _unknown_keys(src, key, v, ("steps",), extensions=False)
@@ -167,7 +161,7 @@ def _signal_spec(src, key: str, v, duration: float, check) -> float | dict:
 
 
 def _spec_values(spec) -> list[float]:
-    return [spec] if _is_number(spec) else [v for _, v in spec["steps"]]
+    return [spec] if is_finite_number(spec) else [v for _, v in spec["steps"]]
 
 
 def parse_experiment(doc: Mapping[str, Any], *, source="<experiment>") -> dict:
@@ -190,7 +184,7 @@ def parse_experiment(doc: Mapping[str, Any], *, source="<experiment>") -> dict:
     if kind is None:
         raise ExperimentError(src, "experiment", "is missing", f"add \"experiment\": one of {', '.join(EXPERIMENT_KINDS)}")
     if kind not in EXPERIMENT_KINDS:
-        near = _nearest(str(kind), EXPERIMENT_KINDS)
+        near = nearest(str(kind), EXPERIMENT_KINDS, cutoff=_HINT_CUTOFF)
         raise ExperimentError(src, "experiment", f"{kind!r} is not a known experiment kind",
                               (f"did you mean {near!r}? " if near else "")
                               + f"use one of {', '.join(EXPERIMENT_KINDS)} (custom: anything else)")
@@ -336,18 +330,6 @@ def parse_experiment(doc: Mapping[str, Any], *, source="<experiment>") -> dict:
     return out
 
 
-def _no_duplicates(src):
-    def hook(pairs):
-        seen = {}
-        for k, v in pairs:
-            if k in seen:
-                raise ExperimentError(src, k, "is given twice", "keep one of the two entries")
-            seen[k] = v
-        return seen
-
-    return hook
-
-
 def load_experiment(path) -> dict:
     """Read and validate an experiment description file; returns the normalized dict.
 
@@ -363,7 +345,9 @@ def load_experiment(path) -> dict:
     except (OSError, UnicodeDecodeError) as e:
         raise ExperimentError(p, None, f"cannot read the file: {e}", "save it as UTF-8 JSON") from None
     try:
-        doc = json.loads(text, object_pairs_hook=_no_duplicates(p))
+        doc = json.loads(text, object_pairs_hook=no_duplicates)
+    except DuplicateKey as e:
+        raise ExperimentError(p, e.args[0], "is given twice", "keep one of the two entries") from None
     except json.JSONDecodeError as e:
         raise ExperimentError(p, None, f"not valid JSON (line {e.lineno}, column {e.colno}): {e.msg}",
                               "correct the JSON syntax (double quotes, no trailing commas, no comments)") from None
@@ -396,7 +380,7 @@ def experiment_initial_state(desc):
 
 
 def _spec_signal(spec) -> sj.Signal:
-    if _is_number(spec):
+    if is_finite_number(spec):
         return sj.Signal.constant(float(spec))
     steps = spec["steps"]
     if len(steps) == 1:
@@ -406,7 +390,7 @@ def _spec_signal(spec) -> sj.Signal:
 
 def _spec_at(spec, t: np.ndarray) -> np.ndarray:
     """The spec's value at each time (zero-order hold, as ``Signal.steps``), NumPy."""
-    if _is_number(spec):
+    if is_finite_number(spec):
         return np.full(t.shape, float(spec))
     ts = np.array([s[0] for s in spec["steps"]], np.float64)
     vs = np.array([s[1] for s in spec["steps"]], np.float64)
@@ -513,7 +497,7 @@ def experiment_from_log(log) -> sj.Inputs:
     sl = meta.get("speed_loop")
     if sl:
         for k in ("kp", "ki"):
-            if not _is_number(sl.get(k)):
+            if not is_finite_number(sl.get(k)):
                 raise _log_error(log, f"speed_loop.{k}", f"must be a number, not {sl.get(k)!r}",
                                  'write the PI gains, e.g. "speed_loop": {"kp": 5, "ki": 200, "actuator": "phase", '
                                  '"reference_rad_s": 0.1047}')

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ._axislog import AxisLog, write_axis_log
-from ._logs import LogError
+from ._logio import LogError
 
 EMPS_SOURCE = ("EMPS benchmark: A. Janot, M. Gautier, M. Brunot, 'Data set and reference models of EMPS', "
                "Nonlinear System Identification Benchmarks, 2019")
@@ -40,7 +40,8 @@ def _loadmat(path, needed):
     try:
         d = loadmat(path)
     except Exception as e:  # noqa: BLE001 - scipy raises several types for a bad file
-        raise LogError(path, f"not a readable MATLAB file ({e})", "pass an original .mat file of the data set") from None
+        raise LogError(path, f"not a readable MATLAB file ({e})",
+                       "pass an original .mat file of the data set") from None
     missing = [k for k in needed if k not in d]
     if missing:
         raise LogError(path, f"the file lacks the variable(s) {missing}",
@@ -70,7 +71,8 @@ def emps_to_log(mat_path, out_stem, *, role: str | None = None, disturbance: str
     dq = np.abs(np.diff(qm))
     res = float(np.min(dq[dq > 0])) if np.any(dq > 0) else None
     sidecar = dict(
-        label=name, source=EMPS_SOURCE, role=role or ("validation" if "PULSES" in name.upper() else "estimation"),
+        label=name, source=EMPS_SOURCE,
+        role=role or ("validation" if "PULSES" in name.upper() else "estimation"),
         encoder_resolution=res, disturbance=disturbance,
         notes=(f"converted from {Path(mat_path).name}; force = gain * command; the loop law leaves "
                f"{unexplained:.3g} V rms of the logged command unexplained"),

@@ -155,3 +155,52 @@ def test_reader_rejects_a_file_that_is_not_the_data_set(tmp_path):
         idn.emps_to_log(tmp_path / "y.mat", tmp_path / "out")
     with pytest.raises(idn.LogError, match="'data'"):
         idn.hsm150_to_log(tmp_path / "y.mat", tmp_path / "out")
+
+
+def test_huge_position_is_a_unit_error_with_its_line_and_no_numpy_warning(tmp_path):
+    import warnings
+
+    def corrupt(text):
+        lines = text.splitlines()
+        t, _, f = lines[30].split(",")
+        lines[30] = f"{t},1e308,{f}"
+        lines[31] = f"{lines[31].split(',')[0]},-1e308,{f}"  # the step between them overflows float64
+        return "\n".join(lines) + "\n"
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        msg = _corrupt(tmp_path, corrupt)
+    assert "unit cannot be right" in msg and "line 31" in msg and "position_m" in msg
+
+
+def test_overflowing_cell_and_repeated_sidecar_key_are_errors(tmp_path):
+    msg = _corrupt(tmp_path, _replace_line(7, lambda s: s.split(",")[0] + ",1e999," + s.split(",")[2]))
+    assert "overflows" in msg and "line 8" in msg
+    tmp2 = tmp_path / "b"
+    tmp2.mkdir()
+    _write(tmp2)
+    j = tmp2 / "a.json"
+    j.write_text(j.read_text().replace('"axis": "linear"', '"axis": "linear", "axis": "rotary"'))
+    with pytest.raises(idn.LogError, match="gives the key 'axis' twice"):
+        idn.load_axis_log(tmp2 / "a.csv")
+
+
+def test_sidecar_values_are_checked_by_the_schema(tmp_path):
+    assert "loop has an unknown key 'kq'" in _corrupt(
+        tmp_path, edit_json=lambda d: d.update(loop={"kp": 1.0, "kv": 2.0, "gain": 3.0, "kq": 1.0}))
+    for i, (edit, text) in enumerate([
+        (dict(axis="linar"), "axis must be 'linear' or 'rotary'"),
+        (dict(sample_period_s=-1.0), "sample_period_s must be a number > 0 (s)"),
+        (dict(initial={"velocity": "fast"}), "initial.velocity must be a finite number"),
+        (dict(label=3), "label must be a string"),
+    ]):
+        sub = tmp_path / f"s{i}"
+        sub.mkdir()
+        assert text in _corrupt(sub, edit_json=lambda d, e=edit: d.update(e))
+
+
+def test_writer_returns_a_short_log_without_reading_it_back(tmp_path):
+    t = np.arange(0.0, 0.05, 1e-3)  # 50 samples: fewer than load_axis_log's default min_samples
+    lg = idn.write_axis_log(tmp_path / "short", t=t, axis="rotary", position=0.1 * t, force=np.ones_like(t),
+                            sample_period_s=1e-3)
+    assert lg.n_samples == 50 and lg.sha256 == idn.file_sha256(tmp_path / "short.csv")

@@ -554,3 +554,119 @@ def test_too_short(tmp_path):
     path = make(tmp_path, columns=base_columns(150))
     expect(path, contains=["only 150 samples", "min_samples = 200"])
     assert load_log(path, min_samples=100).n_samples == 150
+
+
+# ------------------------------------------------------------------------------------------- malformed values
+
+
+def test_huge_angle_is_out_of_range_not_a_wrap_and_warns_nothing(tmp_path):
+    # one corrupt row of 1e308 rad: before, a "wrap" of a 300-digit turn count plus a NumPy overflow warning
+    path = make(tmp_path, edit=set_cell(120, 1, "1e308"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning would fail the test
+        err = expect(path, line=120, column="gimbal_angle_rad", contains=["out of range", "not a plausible"])
+    assert "wrap" not in str(err) and "1e308" in err.problem
+
+
+@pytest.mark.parametrize("k", [1, -1, 3])
+def test_whole_turn_jump_is_diagnosed_as_a_wrap(tmp_path, k):
+    cols = base_columns()
+    cols["gimbal_angle_rad"][150:] += 2 * math.pi * k
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        err = expect(make(tmp_path, columns=cols), line=152, column="gimbal_angle_rad", contains=["wrap"])
+    assert f"about {k} turn" in err.problem and "unwrap" in err.fix
+
+
+def test_jump_of_a_million_turns_is_no_wrap(tmp_path):
+    cols = base_columns()
+    cols["gimbal_angle_rad"][150:] += 2 * math.pi * 1e6  # a whole number of turns, but no encoder wraps so
+    err = expect(make(tmp_path, columns=cols), line=152, column="gimbal_angle_rad",
+                 contains=["degrees or counts"])
+    assert "wrap" not in err.problem
+
+
+def test_huge_time_stamps_are_reported_without_a_numpy_warning(tmp_path):
+    cols = base_columns(3)
+    cols["time_s"][:] = [-1e308, 1e308, 1.5e308]  # increasing, but the first step overflows float64
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        expect(make(tmp_path, columns=cols), line=3, column="time_s", contains=["overflows float64"])
+
+
+def test_huge_integer_in_the_sidecar_is_an_error_not_an_overflow(tmp_path):
+    side = base_sidecar()
+    side["constant_inputs"]["drive_voltage_V"] = 10**400  # valid JSON, no float64
+    expect(make(tmp_path, sidecar=side), file=tmp_path / "log.json",
+           contains=["constant_inputs.drive_voltage_V must be a finite number"])
+
+
+def test_empty_folder_names_the_folder_and_what_was_looked_for(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / "readme.txt").write_text("no logs here")
+    for arg in (empty, [empty], str(empty)):
+        with pytest.raises(LogError) as info:
+            load_logs(arg)
+        msg = str(info.value)
+        assert msg.startswith(str(empty)) and "Fix:" in msg, msg
+        assert "*.csv" in msg and "NAME.json" in msg and "readme.txt" in msg, msg
+
+
+def test_a_folder_in_a_list_stands_for_its_logs(tmp_path):
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    make(sub, name="a")
+    make(sub, name="b")
+    make(tmp_path, name="c")
+    logs = load_logs([sub, tmp_path / "c.csv"])
+    assert [lg.path.name for lg in logs] == ["a.csv", "b.csv", "c.csv"]
+
+
+# ------------------------------------------------------------------------------------------- module layout
+
+
+LOG_MODULES = ("_logio", "_gimbal_rules", "_gimballog", "_axislog", "_load", "_logs", "_readers")
+
+
+def _log_imports():
+    """{module: {imported sibling log module: names}}, lazy imports inside functions included."""
+    import ast
+    import pathlib
+
+    import identification
+
+    root = pathlib.Path(identification.__file__).parent
+    graph = {}
+    for mod in LOG_MODULES:
+        tree = ast.parse((root / f"{mod}.py").read_text())
+        edges = {}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.level == 1 and node.module in LOG_MODULES:
+                edges.setdefault(node.module, []).extend(a.name for a in node.names)
+        graph[mod] = edges
+    return graph
+
+
+def test_log_modules_import_no_circle_and_no_private_names():
+    graph = _log_imports()
+    for mod, edges in graph.items():
+        for target, names in edges.items():
+            assert not [n for n in names if n.startswith("_")], f"{mod} imports private names from {target}"
+    # the shared core imports no format; the formats import no dispatcher
+    assert graph["_logio"] == {}
+    assert "_load" not in graph["_gimballog"] and "_load" not in graph["_axislog"]
+    state = {}
+
+    def visit(m, path):
+        if state.get(m) == "open":
+            raise AssertionError("import circle: " + " -> ".join(path + [m]))
+        if state.get(m) == "done":
+            return
+        state[m] = "open"
+        for target in graph.get(m, {}):
+            visit(target, path + [m])
+        state[m] = "done"
+
+    for m in graph:
+        visit(m, [])

@@ -1,0 +1,616 @@
+"""The core shared by both log formats ("sgcmg-log/1" and "axis-log/1"): errors, files, cells, sidecars.
+
+A log of either format is ``NAME.csv`` (UTF-8; one header row of unit-carrying column names, then
+one row of plain decimal numbers per sample) plus a JSON sidecar ``NAME.json`` next to it
+(docs/log_format.md).  This module holds what the formats share and nothing format-specific:
+
+* the error types :class:`LogError` and :class:`LogWarning`;
+* files: the (csv, json) pair of a path, reading bytes, SHA-256, the overwrite guard, atomic writes;
+* the CSV table: strict header and row syntax, number cells (one plain finite decimal number each);
+* the sidecar: strict JSON (no repeated key, no NaN/Infinity) and a declarative schema
+  (a table of :class:`Key`) checked by one generic checker, :func:`check_sidecar`;
+* nearest-name hints for misspelt keys and columns.
+
+Nothing here imports a format module: both formats build on this one (no import circle).  Reading
+needs only NumPy and the standard library; writing imports ``sgcmg_jax.atomic_write_text`` lazily.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import difflib
+import hashlib
+import io
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "LogError", "LogWarning", "Key", "Table", "file_sha256", "sha256_hex", "resolve", "read_bytes",
+    "NUMBER", "bad_cell", "read_table", "is_number", "is_finite_number", "nearest", "first", "fmt",
+    "DuplicateKey", "no_duplicates", "parse_sidecar", "sidecar_format", "format_key", "check_sidecar",
+    "readonly", "float_cells", "csv_text", "sidecar_text", "refuse_overwrite", "checked_before_writing",
+    "write_pair",
+]
+
+
+# --------------------------------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------------------------------
+
+
+class LogError(ValueError):
+    """A log file is malformed.  ``str(err)`` is ``PATH[, line N][, column NAME]: problem\\n  Fix: ...``.
+
+    Attributes: ``path`` (str), ``line`` (1-based line in the file, header = 1, or None), ``column``
+    (column name; for a sidecar JSON syntax error the character column; or None), ``problem``, ``fix``.
+    """
+
+    def __init__(self, path, problem: str, fix: str, *, line: int | None = None, column=None):
+        self.path = os.fspath(path)
+        self.line = line
+        self.column = column
+        self.problem = problem
+        self.fix = fix
+        where = [self.path]
+        if line is not None:
+            where.append(f"line {line}")
+        if column is not None:
+            where.append(f"column {column}")
+        super().__init__(f"{', '.join(where)}: {problem}\n  Fix: {fix}")
+
+    def __reduce__(self):  # picklable (multiprocessing) despite the keyword-only fields
+        return (_rebuild_log_error, (self.path, self.problem, self.fix, self.line, self.column))
+
+
+def _rebuild_log_error(path, problem, fix, line, column):
+    return LogError(path, problem, fix, line=line, column=column)
+
+
+class LogWarning(UserWarning):
+    """A log is loadable but something in it looks suspicious (for instance rad/s labelled rpm)."""
+
+
+# --------------------------------------------------------------------------------------------------
+# Small helpers
+# --------------------------------------------------------------------------------------------------
+
+
+def is_number(x) -> bool:
+    """A JSON number: int or float, not bool (``True`` is an int in Python)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def is_finite_number(x) -> bool:
+    """A JSON number that is a finite float64 (a 400-digit integer is not: it overflows float)."""
+    if not is_number(x):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
+def nearest(name: str, choices: Iterable[str], *, cutoff: float = 0.5) -> str | None:
+    """The allowed name closest to a misspelt one (difflib), trying case-insensitively second."""
+    choices = list(choices)
+    m = difflib.get_close_matches(name, choices, n=1, cutoff=cutoff)
+    if not m:
+        m = difflib.get_close_matches(name.lower(), [c.lower() for c in choices], n=1, cutoff=cutoff)
+        if m:
+            m = [c for c in choices if c.lower() == m[0]]
+    return m[0] if m else None
+
+
+def first(mask: np.ndarray) -> int | None:
+    """Index of the first True, or None."""
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else None
+
+
+def fmt(x: float) -> str:
+    return f"{x:.6g}"
+
+
+def readonly(a: np.ndarray | None) -> np.ndarray | None:
+    """Mark an array read-only (a loaded log is immutable); None passes through."""
+    if a is not None:
+        a.setflags(write=False)
+    return a
+
+
+def _line_of_offset(data: bytes, offset: int) -> int:
+    return data.count(b"\n", 0, offset) + 1
+
+
+# --------------------------------------------------------------------------------------------------
+# Files
+# --------------------------------------------------------------------------------------------------
+
+
+def file_sha256(path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sha256_hex(data: bytes) -> str:
+    """Hex SHA-256 of bytes already read (a loaded log records the bytes it parsed)."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def resolve(path) -> tuple[Path, Path]:
+    """(csv, json) paths for a .csv path, a .json path or a stem."""
+    p = Path(os.fspath(path))
+    suffix = p.suffix.lower()
+    if suffix == ".csv":
+        return p, p.with_suffix(".json")
+    if suffix == ".json":
+        return p.with_suffix(".csv"), p
+    return Path(str(p) + ".csv"), Path(str(p) + ".json")
+
+
+def read_bytes(path: Path, what: str, fix: str) -> bytes:
+    """The whole file; a folder, a missing file or an unreadable one raises :class:`LogError`."""
+    if path.is_dir():
+        raise LogError(path, f"{what} is a folder, not a file",
+                       "pass the log's .csv file (or use load_logs(folder))")
+    try:
+        with open(path, "rb") as fh:
+            return fh.read()
+    except FileNotFoundError:
+        raise LogError(path, f"{what} not found", fix) from None
+    except OSError as e:
+        raise LogError(path, f"cannot read {what}: {e.strerror or e}",
+                       "check the path and the file's permissions") from None
+
+
+def refuse_overwrite(paths: Iterable[Path], overwrite: bool, writer: str) -> None:
+    """``FileExistsError`` when a file exists and ``overwrite`` is false: a log is never replaced silently."""
+    if overwrite:
+        return
+    for p in paths:
+        if os.path.lexists(p):
+            raise FileExistsError(f"{p} already exists; {writer} does not overwrite logs. Fix: choose "
+                                  "another name, delete the old files, or pass overwrite=True")
+
+
+def checked_before_writing(parse: Callable[[], Any], writer: str):
+    """Run a format's loader on the bytes about to be written; its LogError says nothing was written."""
+    try:
+        return parse()
+    except LogError as e:
+        fix = e.fix + f" ({writer} checks the data before writing; nothing was written)"
+        raise LogError(e.path, e.problem, fix, line=e.line, column=e.column) from None
+
+
+def write_pair(cpath: Path, csv_content: str, jpath: Path, json_content: str) -> None:
+    """Write the CSV, then the sidecar, each atomically (a log file is either absent or complete)."""
+    from sgcmg_jax import atomic_write_text  # lazy: reading logs needs only NumPy
+
+    atomic_write_text(cpath, csv_content)
+    atomic_write_text(jpath, json_content)
+
+
+# --------------------------------------------------------------------------------------------------
+# CSV: the table of numbers
+# --------------------------------------------------------------------------------------------------
+
+# One plain decimal number, optionally signed, optionally with an exponent; spaces around allowed.
+NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
+_NAN_TEXT = {"nan", "+nan", "-nan", "na", "n/a", "null", "none"}
+_INF_TEXT = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+
+
+def bad_cell(cpath: Path, line: int, column: str, cell: str) -> LogError:
+    """The error for a cell that is not a plain number (NaN, inf, empty, text), naming what it reads."""
+    s = cell.strip().lower()
+    if s in _NAN_TEXT:
+        return LogError(cpath, f"missing value (NaN): the cell reads {cell!r}",
+                        "every cell must hold a finite number: drop the row (the time step must stay "
+                        "uniform, so re-record or cut the log there) or fill the value in",
+                        line=line, column=column)
+    if s in _INF_TEXT:
+        return LogError(cpath, f"infinite value: the cell reads {cell!r}",
+                        "every cell must hold a finite number: fix the value (a sensor overflow?)",
+                        line=line, column=column)
+    if not s:
+        return LogError(cpath, "empty cell", "every cell must hold a number: fill it in or remove the row",
+                        line=line, column=column)
+    extra = ""
+    if "," in cell or ";" in cell:
+        extra = " (decimal comma or wrong delimiter?)"
+    return LogError(cpath, f"not a number: the cell reads {cell!r}{extra}",
+                    "write plain decimal numbers with a '.' decimal point (e.g. 0.0125 or 1.25e-2), "
+                    "no units, quotes or thousands separators", line=line, column=column)
+
+
+class Table(NamedTuple):
+    """A parsed CSV: header ``names``, float64 ``values`` and raw ``cells`` per column, file ``lines``."""
+
+    names: list[str]
+    values: dict[str, np.ndarray]
+    cells: dict[str, list[str]]
+    lines: np.ndarray  # the 1-based file line of each row (int64): messages name the true line
+
+
+def read_table(cpath: Path, data: bytes, *, example: str, check_names: Callable[[list[str]], None]) -> Table:
+    """Parse a log's CSV bytes strictly; every problem raises :class:`LogError` with line and column.
+
+    ``example``: a header row of the format, quoted in fixes.  ``check_names(names)``: the format's
+    own header rules (allowed and required columns), called after the generic ones (a header row,
+    comma-separated, no empty or repeated names).  Rows: one cell per column, no empty line between
+    rows (trailing empty lines are allowed), every cell a plain finite decimal number.
+    """
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise LogError(cpath, f"the file is not UTF-8 text (undecodable byte at offset {e.start})",
+                       "save the log as plain UTF-8 (or ASCII) CSV",
+                       line=_line_of_offset(data, e.start)) from None
+    if not text.strip():
+        raise LogError(cpath, "the file is empty", f"write a header row (e.g. {example}) and the data rows")
+    if "\x00" in text:
+        raise LogError(cpath, "the file contains NUL bytes (binary data?)",
+                       "export the log as plain text CSV", line=text.count("\n", 0, text.index("\x00")) + 1)
+
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
+    try:
+        header = next(reader)
+    except csv.Error as e:
+        raise _csv_syntax(cpath, e, 1) from None
+    names = [c.strip() for c in header]
+    _check_header_syntax(cpath, names, example)
+    check_names(names)
+    cells, lines = _read_rows(cpath, reader, names)
+    if not lines:
+        raise LogError(cpath, "the file has a header but no data rows",
+                       "add the logged samples below the header", line=2)
+    values = _numbers(cpath, names, cells, lines)
+    return Table(names, values, {n: cells[j] for j, n in enumerate(names)}, np.asarray(lines, dtype=np.int64))
+
+
+def _csv_syntax(cpath: Path, e: csv.Error, line: int) -> LogError:
+    return LogError(cpath, f"CSV syntax error: {e}",
+                    "check the quoting on that line (plain numbers need no quotes)", line=line)
+
+
+def _check_header_syntax(cpath: Path, names: list[str], example: str) -> None:
+    header_fix = f"the first line must be the header, e.g. {example}"
+    if not names:
+        raise LogError(cpath, "the first line is empty", f"remove the empty line(s) at the top: {header_fix}",
+                       line=1)
+    if len(names) == 1 and any(d in names[0] for d in (";", "\t", "|")):
+        raise LogError(cpath, f"the header {names[0]!r} is not comma-separated", "use ',' as the delimiter",
+                       line=1)
+    if all(NUMBER.fullmatch(n) for n in names):
+        raise LogError(cpath, "the first line looks like data, not a header row of column names",
+                       f"insert a header row: {header_fix}", line=1)
+    for k, n in enumerate(names):
+        if not n:
+            raise LogError(cpath, f"header cell {k + 1} is empty (a column without a name)",
+                           "name the column or remove it (and a trailing comma, if any)", line=1)
+    seen: dict[str, int] = {}
+    for k, n in enumerate(names):
+        if n in seen:
+            raise LogError(cpath, f"duplicate column name: {n!r} is both header cell {seen[n] + 1} and "
+                           f"{k + 1}", "keep one of the two columns (each quantity once)", line=1, column=n)
+        seen[n] = k
+
+
+def _read_rows(cpath: Path, reader, names: list[str]) -> tuple[list[list[str]], list[int]]:
+    ncol = len(names)
+    cells: list[list[str]] = [[] for _ in names]
+    lines: list[int] = []
+    blank_line = None
+    prev_line = reader.line_num
+    rows = iter(reader)
+    while True:
+        try:
+            row = next(rows)
+        except StopIteration:
+            break
+        except csv.Error as e:  # the failing row starts on the line after the last row read
+            raise _csv_syntax(cpath, e, prev_line + 1) from None
+        line = prev_line + 1
+        prev_line = reader.line_num
+        if not row:
+            if blank_line is None:
+                blank_line = line
+            continue
+        if blank_line is not None:
+            raise LogError(cpath, "empty line in the middle of the data",
+                           "remove the empty line (only trailing empty lines are allowed)", line=blank_line)
+        if len(row) != ncol:
+            hint = " (a trailing comma?)" if len(row) > ncol and row[-1].strip() == "" else ""
+            raise LogError(cpath, f"the row has {len(row)} cells but the header has {ncol} columns "
+                           f"({', '.join(names)}){hint}",
+                           "give every row exactly one value per header column, separated by commas",
+                           line=line)
+        for j, c in enumerate(row):
+            cells[j].append(c)
+        lines.append(line)
+    return cells, lines
+
+
+def _numbers(cpath: Path, names: list[str], cells: list[list[str]], lines: list[int]
+             ) -> dict[str, np.ndarray]:
+    # Strict syntax first (so that '1_0', 'nan', '' are reported with their text; float() would take
+    # some of them), the first bad cell in file order; then finite (1e999 parses but overflows).
+    first_bad = None  # (row index, column index)
+    for j, col in enumerate(cells):
+        match = NUMBER.fullmatch
+        for i, c in enumerate(col):
+            if first_bad is not None and i >= first_bad[0]:
+                break
+            if match(c) is None:
+                first_bad = (i, j)
+                break
+    if first_bad is not None:
+        i, j = first_bad
+        raise bad_cell(cpath, lines[i], names[j], cells[j][i])
+    values: dict[str, np.ndarray] = {}
+    first_inf = None
+    for j, name in enumerate(names):
+        arr = np.array(cells[j], dtype=np.float64)
+        k = first(~np.isfinite(arr))
+        if k is not None and (first_inf is None or k < first_inf[0]):
+            first_inf = (k, j)
+        values[name] = arr
+    if first_inf is not None:
+        i, j = first_inf
+        raise LogError(cpath, f"the number {cells[j][i].strip()!r} overflows to infinity",
+                       "write a finite float64 value (|x| < 1.8e308)", line=lines[i], column=names[j])
+    return values
+
+
+def float_cells(a) -> list[str]:
+    """Cells for a float column: ``repr`` is the shortest text that reads back to the same float64."""
+    return [repr(float(x)) for x in np.asarray(a, dtype=np.float64).reshape(-1).tolist()]
+
+
+def csv_text(columns: Mapping[str, Sequence[str]]) -> str:
+    """The CSV text of columns of cells: the header row, then one row per sample, ``\\n`` line ends."""
+    return ",".join(columns) + "\n" + "".join(",".join(r) + "\n" for r in zip(*columns.values()))
+
+
+# --------------------------------------------------------------------------------------------------
+# Sidecar: strict JSON
+# --------------------------------------------------------------------------------------------------
+
+
+class DuplicateKey(Exception):
+    """A JSON object gives a key twice (``args[0]``: the key); json.loads would keep the last silently."""
+
+
+def no_duplicates(pairs):
+    """``object_pairs_hook`` for json.loads that raises :class:`DuplicateKey`."""
+    seen = {}
+    for k, v in pairs:
+        if k in seen:
+            raise DuplicateKey(k)
+        seen[k] = v
+    return seen
+
+
+def _reject_constant(name):
+    raise ValueError(f"{name} is not valid JSON (non-finite numbers are not allowed)")
+
+
+def parse_sidecar(jpath: Path, data: bytes, template: str) -> dict:
+    """The sidecar's JSON object; ``template``: the format's minimal sidecar, quoted in fixes.
+
+    UTF-8 (a byte-order mark is tolerated), not empty, valid JSON without a repeated key or a
+    NaN/Infinity, and an object; anything else raises :class:`LogError` (JSON syntax errors with
+    the line and character column).
+    """
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise LogError(jpath, f"the sidecar is not UTF-8 text (undecodable byte at offset {e.start})",
+                       "save the sidecar as UTF-8 JSON", line=_line_of_offset(data, e.start)) from None
+    if not text.strip():
+        raise LogError(jpath, "the sidecar file is empty",
+                       f"write a JSON object into it, at least {template}")
+    try:
+        doc = json.loads(text, object_pairs_hook=no_duplicates, parse_constant=_reject_constant)
+    except DuplicateKey as e:
+        raise LogError(jpath, f"the sidecar gives the key {e.args[0]!r} twice",
+                       "keep one of the two entries") from None
+    except json.JSONDecodeError as e:
+        raise LogError(jpath, f"the sidecar is not valid JSON: {e.msg}",
+                       "correct the JSON syntax there (keys and strings in double quotes, no trailing "
+                       "commas, no comments)", line=e.lineno, column=e.colno) from None
+    except ValueError as e:  # NaN / Infinity constants
+        raise LogError(jpath, f"the sidecar is not valid JSON: {e}",
+                       "write finite numbers only (or strings for notes)") from None
+    except RecursionError:
+        raise LogError(jpath, "the sidecar nests objects or arrays too deeply to read",
+                       f"write a flat JSON object, at least {template}") from None
+    if not isinstance(doc, dict):
+        raise LogError(jpath, f"the sidecar must be a JSON object, not a {type(doc).__name__}",
+                       f"wrap the settings in {{...}}, at least {template}")
+    return doc
+
+
+def sidecar_format(path) -> str | None:
+    """The ``format`` a log's sidecar declares; None when it cannot be read or declares none (never raises).
+
+    Used to pick a log's loader; the loader then reports any problem with the sidecar in full.
+    """
+    try:
+        _, jpath = resolve(path)
+        with open(jpath, "rb") as fh:
+            doc = json.loads(fh.read().decode("utf-8-sig"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    value = doc.get("format") if isinstance(doc, dict) else None
+    return value if isinstance(value, str) else None
+
+
+def sidecar_text(doc: Mapping[str, Any], cpath: Path) -> str:
+    """The sidecar as written: 2-space indented JSON and a final newline; NumPy values become numbers."""
+    try:
+        return json.dumps(doc, indent=2, allow_nan=False, default=_json_default) + "\n"
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"the sidecar for {cpath} cannot be written as JSON: {e}") from None
+
+
+def _json_default(o):
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    if hasattr(o, "__array__"):
+        return np.asarray(o).tolist()
+    if isinstance(o, (set, frozenset)):
+        return sorted(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+# --------------------------------------------------------------------------------------------------
+# Sidecar: the declarative schema and its one checker
+# --------------------------------------------------------------------------------------------------
+
+# JSON type -> (test, what the message says the value must be)
+_TYPES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "string": (lambda v: isinstance(v, str), "a string"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "integer": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+    "number": (is_finite_number, "a finite number"),
+    "object": (lambda v: isinstance(v, dict), "a JSON object"),
+    "choice": (lambda v: True, ""),  # checked against Key.choices
+    "any": (lambda v: True, "anything"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Key:
+    """One sidecar key of a format's schema: its JSON type, whether it is required, its range and unit.
+
+    ``type``: "string", "bool", "integer", "number" (finite), "object", "choice" (one of
+    ``choices``) or "any".  ``fix``: what to write instead (every error on the key quotes it).
+    ``positive``: a number or integer must be > 0; ``most``: an upper limit.  ``unit``: shown with
+    the requirement ("a number > 0 (s)").  ``problem``: a template replacing the generic sentence
+    for a wrong value ({name}, {value}, {want}).  An object may list its own ``keys`` (a nested
+    schema; others are errors, ``unknown(key)`` may return a (problem suffix, fix) hint for one),
+    or give one ``values`` Key for every entry.  null means the same as an absent key.
+    """
+
+    type: str
+    fix: str
+    required: bool = False
+    positive: bool = False
+    most: float | None = None
+    unit: str = ""
+    choices: tuple = ()
+    problem: str | None = None
+    keys: Mapping[str, Key] | None = None
+    values: Key | None = None
+    unknown: Callable[[str], tuple[str, str] | None] | None = None
+
+    def __post_init__(self):
+        if self.type not in _TYPES:
+            raise ValueError(f"unknown sidecar key type {self.type!r}")
+
+    def want(self) -> str:
+        """What the value must be, as the error message says it."""
+        if self.type == "choice":
+            opts = [repr(c) for c in self.choices]
+            return " or ".join(opts) if len(opts) <= 2 else "one of " + ", ".join(opts)
+        text = _TYPES[self.type][1]
+        if self.positive:
+            text = text.replace("a finite number", "a number") + " > 0"
+        if self.most is not None:
+            text += f" and <= {self.most:g}"
+        return text + (f" ({self.unit})" if self.unit else "")
+
+    def accepts(self, v) -> bool:
+        if self.type == "choice":
+            return any(v == c and type(v) is type(c) for c in self.choices)
+        if not _TYPES[self.type][0](v):
+            return False
+        if self.type in ("number", "integer"):  # Python compares int with float exactly: no overflow
+            return (not self.positive or v > 0) and (self.most is None or v <= self.most)
+        return True
+
+
+def format_key(name: str, fix: str) -> Key:
+    """The required ``format`` key of a format whose format string is ``name``."""
+    return Key("choice", fix, required=True, choices=(name,),
+               problem="the sidecar's format is {value!r}; this loader reads {want} only")
+
+
+def _shown(v) -> str:
+    """A JSON value for a message: scalars as written, containers by their JSON type."""
+    if isinstance(v, dict):
+        return "an object"
+    if isinstance(v, list):
+        return "an array"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v)
+
+
+def check_sidecar(jpath: Path, doc: Mapping[str, Any], schema: Mapping[str, Key]) -> None:
+    """Check a sidecar against its format's schema; the first problem raises :class:`LogError`.
+
+    Order: unknown top-level keys (all of them, with the nearest allowed name; ``x_``-prefixed keys
+    are the user's own and always allowed), then each schema key in order: present if required,
+    of its type and range, and, for an object, its own keys.
+    """
+    unknown = [k for k in doc if k not in schema and not k.startswith("x_")]
+    if unknown:
+        hints = []
+        for k in unknown:
+            near = nearest(k, schema)
+            hints.append(f"{k!r}" + (f" (did you mean {near!r}?)" if near else ""))
+        raise LogError(jpath, f"unknown sidecar key{'s' if len(unknown) > 1 else ''} {', '.join(hints)}; "
+                       f"allowed keys: {', '.join(schema)}, and any key starting with 'x_'",
+                       "rename the key to an allowed one, or prefix your own keys with 'x_' "
+                       "(for example 'x_operator')")
+    for name, key in schema.items():
+        _check_value(jpath, doc, name, key, name)
+
+
+def _check_value(jpath: Path, parent: Mapping, name: str, key: Key, dotted: str) -> None:
+    v = parent.get(name)
+    if v is None:
+        if key.required:
+            raise LogError(jpath, f"the sidecar has no {dotted!r} key (required)", key.fix)
+        return
+    if not key.accepts(v):
+        template = key.problem or "{name} must be {want}, not {shown}"
+        problem = template.format(name=dotted, value=v, want=key.want(), shown=_shown(v))
+        raise LogError(jpath, problem, key.fix)
+    if key.type != "object":
+        return
+    if key.keys is not None:
+        for k in v:
+            if k not in key.keys:
+                _unknown_nested(jpath, dotted, k, key)
+        for sub, subkey in key.keys.items():
+            _check_value(jpath, v, sub, subkey, f"{dotted}.{sub}")
+    elif key.values is not None:
+        for sub in v:
+            _check_value(jpath, v, sub, key.values, f"{dotted}.{sub}")
+
+
+def _unknown_nested(jpath: Path, dotted: str, k: str, key: Key) -> None:
+    allowed = tuple(key.keys)
+    text = f"{dotted} has an unknown key {k!r}; allowed: {', '.join(allowed)}"
+    hint = key.unknown(k) if key.unknown else None
+    if hint:
+        raise LogError(jpath, text + hint[0], hint[1])
+    near = nearest(k, allowed)
+    if near:
+        raise LogError(jpath, text + f" (did you mean {near!r}?)", f"rename it to {near!r}")
+    raise LogError(jpath, text, "remove it or use one of the allowed names")
