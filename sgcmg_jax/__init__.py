@@ -1,13 +1,14 @@
 """sgcmg_jax: differentiable model of an ultrasonic-motor-driven single-gimbal CMG (physics only).
 
-The public API is what this module re-exports; the ``_``-modules are private, one concept each:
-``_params`` (parameter PyTrees, Tables 1-2), ``_elliptic`` and ``_bearing`` (Hertz contact,
-Eqs. 10-24), ``_flywheel`` (rocking and gyroscopic coupling, Eqs. 2-9, 23-25), ``_usm`` (stator wave
-speed, Eq. 29), ``_friction`` (LuGre, Eqs. 26-33), ``_inputs`` (signals), ``_model`` (coupled vector
-field), ``_simulate`` (diffrax), ``_campbell`` (Fig. 10-12 maps), ``_analysis`` (trajectory
-figures), ``_sweep`` (batched, chunked, sharded sweeps), ``_axis`` (a 1-DOF friction axis built
-from the same LuGre element, for measured drives such as EMPS and HSM150).  It knows nothing of logs or
-fitting (that is ``identification``).
+The public API is ``__all__`` below, grouped by concept; the ``_``-modules are private, one concept
+each: ``_fields`` (float64 fields that declare unit and bounds), ``_params`` (parameter PyTrees,
+Tables 1-2, and the generic get/set/check of any parameter PyTree), ``_elliptic`` and ``_bearing``
+(Hertz contact, Eqs. 10-24), ``_flywheel`` (rocking and gyroscopic coupling, Eqs. 2-9, 23-25),
+``_usm`` (stator wave speed, Eq. 29), ``_friction`` (LuGre, Eqs. 26-33), ``_inputs`` (signals),
+``_model`` (coupled vector field), ``_simulate`` (diffrax), ``_campbell`` (Fig. 10-12 maps),
+``_analysis`` (trajectory figures), ``_sweep`` (batched, chunked, sharded sweeps), ``_axis`` (a 1-DOF
+friction axis built from the same LuGre element, for measured drives such as EMPS and HSM150).  It
+knows nothing of logs or fitting (that is ``identification``).
 """
 
 import jax as _jax
@@ -27,21 +28,12 @@ from ._analysis import (  # noqa: E402
 )
 from ._axis import (  # noqa: E402
     AXIS_FRICTION,
-    AXIS_PARAMETER_UNITS,
     AXIS_STATE_NAMES,
     AxisInputs,
     AxisModel,
     AxisParams,
     AxisTrajectory,
     PDLoop,
-    axis_friction,
-    axis_input_force,
-    axis_params_from_dict,
-    axis_params_ok,
-    axis_params_to_dict,
-    axis_vector_field,
-    check_axis_params,
-    set_axis_params,
     simulate_axis,
 )
 from ._bearing import (  # noqa: E402
@@ -57,7 +49,7 @@ from ._bearing import (  # noqa: E402
     solve_ellipticity,
 )
 from ._campbell import campbell, rotational_stiffness_map  # noqa: E402
-from ._elliptic import ellipe, ellipk  # noqa: E402
+from ._fields import Bounds  # noqa: E402
 from ._flywheel import (  # noqa: E402
     gimbal_disturbance_torque,
     rocking_acceleration,
@@ -77,13 +69,11 @@ from ._friction import (  # noqa: E402
     stribeck_curve,
     taylor_force,
 )
-from ._inputs import Inputs, InputError, Signal, SpeedLoop, check_inputs  # noqa: E402
+from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs  # noqa: E402
 from ._io import atomic_write_bytes, atomic_write_text  # noqa: E402
 from ._model import (  # noqa: E402
-    N_STATE,
     STATE_NAMES,
     STATE_UNITS,
-    ModelArgs,
     SGCMGModel,
     derived_outputs,
     make_args,
@@ -91,7 +81,6 @@ from ._model import (  # noqa: E402
     vector_field,
 )
 from ._params import (  # noqa: E402
-    PARAMETER_UNITS,
     BearingParams,
     FlywheelParams,
     FrictionParams,
@@ -102,11 +91,13 @@ from ._params import (  # noqa: E402
     check_params,
     get_param,
     load_params,
+    paper_params,
+    parameter_bounds,
     parameter_names,
+    parameter_units,
     params_from_dict,
     params_ok,
     params_to_dict,
-    paper_params,
     resolve_name,
     save_params,
     set_params,
@@ -128,3 +119,57 @@ from ._sweep import SweepResult, sweep  # noqa: E402
 from ._usm import stator_wave_speed  # noqa: E402
 
 __version__ = "0.1.0"
+
+# Importable, not in __all__: thin aliases kept so that no caller breaks (the units tables are
+# parameter_units(...); the axis_* functions are the generic ones on an AxisParams), simulate_axis's
+# internals, vector_field's argument type and state size, the bearing's elliptic integrals.
+from ._axis import (  # noqa: E402, F401
+    AXIS_PARAMETER_UNITS,
+    axis_friction,
+    axis_input_force,
+    axis_params_from_dict,
+    axis_params_ok,
+    axis_params_to_dict,
+    axis_vector_field,
+    check_axis_params,
+    set_axis_params,
+)
+from ._elliptic import ellipe, ellipk  # noqa: E402, F401
+from ._model import N_STATE, ModelArgs  # noqa: E402, F401
+from ._params import PARAMETER_UNITS  # noqa: E402, F401
+
+__all__ = [
+    # parameters: PyTrees (SI units, Tables 1-2) and the generic functions on any parameter PyTree
+    "SGCMGParams", "FlywheelParams", "BearingParams", "GimbalParams", "USMParams", "FrictionParams",
+    "paper_params", "ParameterError", "Bounds",
+    "get_param", "set_params", "params_to_dict", "params_from_dict", "resolve_name", "parameter_names",
+    "parameter_units", "parameter_bounds", "check_params", "params_ok", "load_params", "save_params",
+    # bearing: Hertz contact and stiffness (Eqs. 10-24)
+    "HertzContact", "bearing_gamma", "curvature_sums", "curvature_differences", "solve_ellipticity",
+    "contact_constants", "deflection_coefficient", "gyroscopic_radial_load", "radial_stiffness",
+    "rotational_stiffness", "rotational_stiffness_map",
+    # flywheel: rocking and gyroscopic coupling (Eqs. 2-9, 23-25)
+    "unbalance_torque", "rocking_acceleration", "gimbal_disturbance_torque", "synchronous_amplitude",
+    "synchronous_state", "whirl_frequencies", "whirl_decay_rates", "campbell",
+    # USM and friction (Eqs. 26-33)
+    "stator_wave_speed", "smooth_abs", "smooth_sign", "stribeck_curve", "lugre_state_rate", "lugre_force",
+    "quasistatic_force", "taylor_force", "steady_state_force",
+    # inputs
+    "Inputs", "Signal", "SpeedLoop", "InputError", "check_inputs",
+    # model: the coupled vector field (for one's own integrator: make_args, vector_field)
+    "SGCMGModel", "normal_model", "STATE_NAMES", "STATE_UNITS", "make_args", "vector_field",
+    "derived_outputs",
+    # simulate
+    "simulate", "Trajectory", "SimulationError", "initial_state", "steady_initial_state", "default_solver",
+    "trajectory_outputs", "describe_failure", "DEFAULT_RTOL", "DEFAULT_ATOL", "DEFAULT_MAX_STEPS",
+    # sweep
+    "sweep", "SweepResult",
+    # analysis of trajectories
+    "stable_window", "transient_length", "settling_time", "stiffness_statistics", "fluctuation_amplitude",
+    "fluctuation_std", "harmonic_amplitudes", "amplitude_spectrum",
+    # axis: the 1-DOF friction axis (parameters through the generic functions above)
+    "AxisParams", "AxisModel", "AxisInputs", "PDLoop", "AxisTrajectory", "AXIS_FRICTION", "AXIS_STATE_NAMES",
+    "simulate_axis",
+    # I/O
+    "atomic_write_text", "atomic_write_bytes",
+]

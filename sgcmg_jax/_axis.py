@@ -25,6 +25,8 @@ State y = (q, v, z): position (m | rad), velocity (m/s | rad/s), bristle deflect
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import diffrax
 import equinox as eqx
 import jax
@@ -32,99 +34,79 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from ._fields import Constraint, documented, f64, is_traced, param
 from ._friction import lugre_force, lugre_state_rate, smooth_sign, stribeck_curve
-from ._params import ParameterError
+from ._params import check_params, parameter_units, params_from_dict, params_ok, params_to_dict, set_params
 
 AXIS_STATE_NAMES = ("q", "v", "z")
 AXIS_FRICTION = ("none", "coulomb", "stribeck", "lugre")
 
-AXIS_PARAMETER_UNITS = {
-    "inertia": "kg | kg m^2",
-    "viscous": "N s/m | N m s/rad",
-    "F_C": "N | N m",
-    "F_S": "N | N m",
-    "v_s": "m/s | rad/s",
-    "sigma0": "N/m | N m/rad",
-    "sigma1": "N s/m | N m s/rad",
-    "offset": "N | N m",
-    "eps_v": "m/s | rad/s",
-}
 
-
-def _f64(x):
-    return jnp.asarray(x, jnp.float64)
-
-
+@documented
 class AxisParams(eqx.Module):
-    """Parameters of the friction axis (linear unit | rotary unit).
+    """Parameters of the friction axis (linear unit | rotary unit).  Names are flat (``"inertia"``).
 
-    inertia: moving mass M (kg) | moment of inertia J (kg m^2), > 0.
-    viscous: viscous coefficient F_v (N s/m | N m s/rad), >= 0.
-    F_C: Coulomb friction level (N | N m), > 0.
-    F_S: static friction level (N | N m), >= F_C; used by "stribeck" and "lugre".
-    v_s: Stribeck velocity (m/s | rad/s), > 0.
-    sigma0: LuGre bristle stiffness (N/m | N m/rad), > 0; "lugre" only.
-    sigma1: LuGre bristle damping (N s/m | N m s/rad), >= 0; "lugre" only.
-    offset: constant force F_0 opposing positive motion (N | N m), any sign (gravity, cable, bias).
-    eps_v: smoothing width of sgn and |.| (m/s | rad/s), a numerical parameter: it must be small
-        compared with the velocities that matter (halving it must not move the result).
+    F_C <= F_S where the Stribeck curve is used ("stribeck", "lugre"); equality is allowed (the
+    gimbal's ``FrictionParams`` needs F_C < F_S): F_S = F_C is the Coulomb limit of the Stribeck
+    law (no breakaway peak), a law that a measured drive may well follow, and g(v) >= F_C > 0 keeps
+    the LuGre state equation regular there.  "none" and "coulomb" do not use F_S, so it is only
+    bounded there (F_S > 0: F_S / sigma0 is the solver's scale of the bristle state z).
     """
 
-    inertia: Float[Array, ""] = eqx.field(converter=_f64, default=1.0)
-    viscous: Float[Array, ""] = eqx.field(converter=_f64, default=0.0)
-    F_C: Float[Array, ""] = eqx.field(converter=_f64, default=1.0)
-    F_S: Float[Array, ""] = eqx.field(converter=_f64, default=1.5)
-    v_s: Float[Array, ""] = eqx.field(converter=_f64, default=0.01)
-    sigma0: Float[Array, ""] = eqx.field(converter=_f64, default=1e5)
-    sigma1: Float[Array, ""] = eqx.field(converter=_f64, default=0.0)
-    offset: Float[Array, ""] = eqx.field(converter=_f64, default=0.0)
-    eps_v: Float[Array, ""] = eqx.field(converter=_f64, default=1e-4)
+    what: ClassVar[str] = "axis parameters"
+
+    inertia: Float[Array, ""] = param(1.0, "kg | kg m^2", gt=0, doc="moving mass M | moment of inertia J")
+    viscous: Float[Array, ""] = param(0.0, "N s/m | N m s/rad", ge=0, doc="viscous coefficient F_v")
+    F_C: Float[Array, ""] = param(1.0, "N | N m", gt=0, doc="Coulomb friction level")
+    F_S: Float[Array, ""] = param(1.5, "N | N m", gt=0, doc='static friction level; "stribeck" and "lugre"')
+    v_s: Float[Array, ""] = param(0.01, "m/s | rad/s", gt=0, doc="Stribeck velocity")
+    sigma0: Float[Array, ""] = param(1e5, "N/m | N m/rad", gt=0, doc='LuGre bristle stiffness; "lugre" only')
+    sigma1: Float[Array, ""] = param(0.0, "N s/m | N m s/rad", ge=0, doc='LuGre bristle damping; "lugre"')
+    offset: Float[Array, ""] = param(
+        0.0, "N | N m", doc="constant force F_0 opposing positive motion, any sign (gravity, cable, bias)")
+    eps_v: Float[Array, ""] = param(
+        1e-4, "m/s | rad/s", gt=0,
+        doc="smoothing width of sgn and |.|, a numerical parameter: it must be small compared with "
+            "the velocities that matter (halving it must not move the result)")
+
+    constraints: ClassVar[tuple[Constraint, ...]] = (
+        Constraint("F_S", lambda g, xp: g("F_S") >= g("F_C"),
+                   "static friction must be >= Coulomb friction ({F_C})", only=("stribeck", "lugre")),
+    )
+
+
+AXIS_PARAMETER_UNITS: dict[str, str] = parameter_units(AxisParams)
+
+
+# The axis's names for the generic functions of ``_params`` (kept so that no caller breaks).
 
 
 def axis_params_to_dict(p: AxisParams) -> dict[str, float]:
-    return {n: float(getattr(p, n)) for n in AXIS_PARAMETER_UNITS}
+    """``params_to_dict`` of an ``AxisParams``: ``{name: float}`` in SI units."""
+    return params_to_dict(p)
 
 
-def axis_params_from_dict(d) -> AxisParams:
-    unknown = set(d) - set(AXIS_PARAMETER_UNITS)
-    if unknown:
-        raise KeyError(f"unknown axis parameter(s) {sorted(unknown)}; known: {', '.join(AXIS_PARAMETER_UNITS)}")
-    return AxisParams(**{k: float(v) for k, v in d.items()})
+def axis_params_from_dict(d, base: AxisParams | None = None, friction: str | None = None) -> AxisParams:
+    """``params_from_dict`` for the axis: ``AxisParams`` from ``{name: value}`` (SI units), missing
+    names from ``base`` (default ``AxisParams()``), validated (``check_axis_params(..., friction)``;
+    ``friction=None`` applies every constraint, F_C <= F_S included).  Unknown names: ``KeyError``;
+    out-of-range values: ``ParameterError``."""
+    return params_from_dict(d, AxisParams() if base is None else base, friction=friction)
 
 
 def set_axis_params(p: AxisParams, values) -> AxisParams:
-    """Copy of ``p`` with the named leaves replaced (values may be traced)."""
-    for k in values:
-        if k not in AXIS_PARAMETER_UNITS:
-            raise KeyError(f"unknown axis parameter {k!r}; known: {', '.join(AXIS_PARAMETER_UNITS)}")
-    names = list(values)
-    return eqx.tree_at(lambda q: [getattr(q, n) for n in names], p, [_f64(values[n]) for n in names])
+    """Copy of ``p`` with the named leaves replaced (values may be traced); ``set_params``."""
+    return set_params(p, values)
 
 
 def check_axis_params(p: AxisParams, friction: str = "lugre") -> AxisParams:
-    """Raise ``ParameterError`` naming every out-of-range value (concrete values only)."""
-    leaves = jax.tree_util.tree_leaves(p)
-    if any(isinstance(x, jax.core.Tracer) for x in leaves):
-        return p
-    v = {n: float(np.asarray(getattr(p, n))) for n in AXIS_PARAMETER_UNITS}
-    bad = [f"  {n} = {x!r}: not finite" for n, x in v.items() if not np.isfinite(x)]
-    for n in ("inertia", "F_C", "v_s", "sigma0", "eps_v"):
-        if v[n] <= 0:
-            bad.append(f"  {n} = {v[n]!r}: must be > 0 ({AXIS_PARAMETER_UNITS[n]})")
-    for n in ("viscous", "sigma1"):
-        if v[n] < 0:
-            bad.append(f"  {n} = {v[n]!r}: must be >= 0 ({AXIS_PARAMETER_UNITS[n]})")
-    if friction in ("stribeck", "lugre") and v["F_S"] < v["F_C"]:
-        bad.append(f"  F_S = {v['F_S']!r} < F_C = {v['F_C']!r}: static friction must be >= Coulomb friction")
-    if bad:
-        raise ParameterError("axis parameters out of their physical range:\n" + "\n".join(bad))
-    return p
+    """Raise ``ParameterError`` naming every out-of-range value (concrete values only); ``check_params``."""
+    return check_params(p, friction)
 
 
-def axis_params_ok(p: AxisParams) -> Array:
-    """Traced boolean version of the main constraints (for ``eqx.error_if``)."""
-    ok = (p.inertia > 0) & (p.F_C > 0) & (p.v_s > 0) & (p.sigma0 > 0) & (p.viscous >= 0) & (p.sigma1 >= 0)
-    return ok & jnp.all(jnp.stack([jnp.isfinite(x) for x in jax.tree_util.tree_leaves(p)]))
+def axis_params_ok(p: AxisParams, friction: str | None = None) -> Array:
+    """Traced boolean of every check of ``check_axis_params`` (for ``eqx.error_if``); ``params_ok``."""
+    return params_ok(p, friction)
 
 
 class PDLoop(eqx.Module):
@@ -136,10 +118,10 @@ class PDLoop(eqx.Module):
     d(t): an exogenous command added to the loop's (test pulses; ``AxisInputs.disturbance``).
     """
 
-    kp: Float[Array, ""] = eqx.field(converter=_f64)
-    kv: Float[Array, ""] = eqx.field(converter=_f64)
-    gain: Float[Array, ""] = eqx.field(converter=_f64)
-    saturation: Float[Array, ""] = eqx.field(converter=_f64, default=np.inf)
+    kp: Float[Array, ""] = eqx.field(converter=f64)
+    kv: Float[Array, ""] = eqx.field(converter=f64)
+    gain: Float[Array, ""] = eqx.field(converter=f64)
+    saturation: Float[Array, ""] = eqx.field(converter=f64, default=np.inf)
 
 
 class AxisInputs(eqx.Module):
@@ -158,18 +140,19 @@ class AxisInputs(eqx.Module):
 
     @staticmethod
     def open_loop(ts, force) -> "AxisInputs":
-        ts = _f64(ts)
-        return AxisInputs(ts, _f64(force), jnp.zeros_like(ts), jnp.zeros_like(ts), None)
+        ts = f64(ts)
+        return AxisInputs(ts, f64(force), jnp.zeros_like(ts), jnp.zeros_like(ts), None)
 
     @staticmethod
     def closed_loop(ts, reference, loop: PDLoop, disturbance=None) -> "AxisInputs":
-        ts = _f64(ts)
-        d = jnp.zeros_like(ts) if disturbance is None else _f64(disturbance)
-        return AxisInputs(ts, jnp.zeros_like(ts), _f64(reference), d, loop)
+        ts = f64(ts)
+        d = jnp.zeros_like(ts) if disturbance is None else f64(disturbance)
+        return AxisInputs(ts, jnp.zeros_like(ts), f64(reference), d, loop)
 
 
 class AxisModel(eqx.Module):
-    """Structural choice: ``friction`` in "none" | "coulomb" | "stribeck" | "lugre" (static: changes the code)."""
+    """Structural choice: ``friction`` in "none" | "coulomb" | "stribeck" | "lugre" (static: it changes
+    the code)."""
 
     friction: str = eqx.field(static=True, default="lugre")
 
@@ -185,7 +168,8 @@ def axis_friction(v, z, p: AxisParams, model: AxisModel):
     if model.friction == "coulomb":
         return p.F_C * smooth_sign(v, p.eps_v) + p.viscous * v, jnp.zeros_like(z)
     if model.friction == "stribeck":
-        return stribeck_curve(v, p.F_C, p.F_S, p.v_s) * smooth_sign(v, p.eps_v) + p.viscous * v, jnp.zeros_like(z)
+        f_f = stribeck_curve(v, p.F_C, p.F_S, p.v_s) * smooth_sign(v, p.eps_v) + p.viscous * v
+        return f_f, jnp.zeros_like(z)
     zdot = lugre_state_rate(v, z, p.sigma0, p.F_C, p.F_S, p.v_s, p.eps_v)
     return lugre_force(v, z, zdot, p.sigma0, p.sigma1, p.viscous), zdot
 
@@ -195,7 +179,8 @@ def axis_input_force(t, q, v, inputs: AxisInputs):
     if inputs.loop is None:
         return jnp.interp(t, inputs.ts, inputs.force)
     lp = inputs.loop
-    u = lp.kv * (lp.kp * (jnp.interp(t, inputs.ts, inputs.reference) - q) - v) + jnp.interp(t, inputs.ts, inputs.disturbance)
+    r, d = jnp.interp(t, inputs.ts, inputs.reference), jnp.interp(t, inputs.ts, inputs.disturbance)
+    u = lp.kv * (lp.kp * (r - q) - v) + d
     return lp.gain * jnp.clip(u, -lp.saturation, lp.saturation)
 
 
@@ -262,7 +247,8 @@ def _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, ad
     )
     ys = sol.ys * scale
     force = jax.vmap(lambda t, y: axis_input_force(t, y[0], y[1], inputs))(ts, ys)
-    return AxisTrajectory(ts, ys, force, sol.result, sol.stats["num_accepted_steps"], jnp.all(jnp.isfinite(ys)))
+    steps = sol.stats["num_accepted_steps"]
+    return AxisTrajectory(ts, ys, force, sol.result, steps, jnp.all(jnp.isfinite(ys)))
 
 
 def simulate_axis(
@@ -296,7 +282,7 @@ def simulate_axis(
     solver = axis_default_solver(model) if solver is None else solver
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     tr = _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, adjoint)
-    if throw and not isinstance(tr.ys, jax.core.Tracer) and not bool(tr.ok):
+    if throw and not is_traced(tr.ys) and not bool(tr.ok):
         raise SimulationError(
             f"simulate_axis: the solver failed ({tr.result}) or the state became non-finite. "
             "Raise max_steps, loosen rtol, or check the parameters (check_axis_params).")

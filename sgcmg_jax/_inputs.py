@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._fields import f64, is_concrete
 from ._params import ParameterError, SGCMGParams
 
 Interpolation = Literal["linear", "hold"]
@@ -77,8 +78,8 @@ class SpeedLoop(eqx.Module):
     """
 
     reference_rad_s: Signal
-    kp: Float[Array, ""] = eqx.field(converter=lambda x: jnp.asarray(x, jnp.float64))
-    ki: Float[Array, ""] = eqx.field(converter=lambda x: jnp.asarray(x, jnp.float64))
+    kp: Float[Array, ""] = eqx.field(converter=f64)
+    ki: Float[Array, ""] = eqx.field(converter=f64)
     actuator: Literal["phase", "frequency"] = eqx.field(static=True, default="phase")
 
 
@@ -136,10 +137,6 @@ class Inputs(eqx.Module):
         return jnp.sort(jnp.concatenate(jumps))
 
 
-def _concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
 def check_inputs(inputs: Inputs, params: SGCMGParams | None = None) -> Inputs:
     """Raise ``InputError`` for a malformed or implausible input series; return ``inputs``.
 
@@ -149,7 +146,7 @@ def check_inputs(inputs: Inputs, params: SGCMGParams | None = None) -> Inputs:
     |f/f_n - 1| <= zeta where Eq. 29 is singular in all but damping.  Skipped for traced values.
     """
     leaves = jax.tree_util.tree_leaves(inputs)
-    if not all(_concrete(x) for x in leaves):
+    if not is_concrete(leaves):
         return inputs
     for name, s in inputs.signals().items():
         ts, vs = np.asarray(s.ts), np.asarray(s.values)
@@ -188,7 +185,7 @@ def check_inputs(inputs: Inputs, params: SGCMGParams | None = None) -> Inputs:
             f"input drive_frequency_Hz: {freq.min():.6g} Hz is far below an ultrasonic drive. Fix: is it in kHz? "
             "Multiply by 1000."
         )
-    if params is not None and all(_concrete(x) for x in jax.tree_util.tree_leaves(params)):
+    if params is not None and is_concrete(params):
         fn, zeta = float(params.usm.f_n), float(params.usm.zeta)
         near = np.abs(freq / fn - 1.0) <= zeta
         if np.any(near):

@@ -1,108 +1,154 @@
-"""Parameter PyTrees of the SGCMG model, with the paper's Tables 1 and 2 as defaults.
+"""Parameter PyTrees of the SGCMG model, with the paper's Tables 1 and 2 as defaults, and the generic
+get/set/check of any parameter PyTree (these and ``sgcmg_jax.AxisParams``).
 
 Every field is a float64 JAX array (scalar for a single machine; a leading batch axis is what
-``jax.vmap`` sees).  Units are in each field's comment and in ``PARAMETER_UNITS``.  Values the paper
-does not give (LuGre ``sigma0``/``sigma1``, the rocking damping, the bearing preload, smoothing
-widths) have defaults whose reasoning is in ``docs/model.md`` ("Parameters the paper lacks").
+``jax.vmap`` sees) declared with ``param``: its unit, its admissible bounds and its doc are stated
+once, in the field, and relations between fields (F_C < F_S, I_p <= 2 I_r, d cos(alpha0) < D_m) once,
+in the module's ``constraints``.  ``PARAMETER_UNITS``, ``parameter_units``, ``parameter_bounds``, the
+concrete check ``check_params`` and the traced check ``params_ok`` are all derived from them, so the
+two checks agree on every bound.  Values the paper does not give (LuGre ``sigma0``/``sigma1``, the
+rocking damping, the bearing preload, smoothing widths) have defaults whose reasoning is in
+``docs/model.md`` ("Parameters the paper lacks").
 
 Groups mirror the physics components so that each can be used on its own:
 ``FlywheelParams`` (rocking, Eqs. 2-6, 23), ``BearingParams`` (Hertz contact, Eqs. 10-24),
 ``GimbalParams`` and ``USMParams`` (Eqs. 26, 29), ``FrictionParams`` (LuGre, Eqs. 27-28).
+
+Names: a parameter of a nested PyTree is named by its dotted path (``"friction.sigma0"``); the part
+after the dot may be used alone where it is unique (``"sigma0"``).  A flat PyTree (``AxisParams``)
+has flat names (``"inertia"``).  ``resolve_name`` is the one resolver.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
+import functools
 import json
 import math
 import os
-from collections.abc import Iterator, Mapping
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping
+from numbers import Real
+from typing import Any, ClassVar, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._fields import Bounds, Constraint, ParameterError, documented, f64, is_concrete, param
 
-def _f64(x):
-    return jnp.asarray(x, dtype=jnp.float64)
-
-
-def _field(default: float):
-    return eqx.field(default=default, converter=_f64)
+_POISSON = "Poisson ratio must lie in (-1, 0.5)"
+_GROOVE = "groove curvature coefficient must exceed 0.5 (a groove tighter than the ball cannot conform)"
 
 
+@documented
 class FlywheelParams(eqx.Module):
     """Flywheel rocking (Eqs. 2-6, 23).  Frames: spin about y_f, rocking phi about x_w, psi about z_s."""
 
-    I_r: jax.Array = _field(2.9e-3)  # kg m^2, radial moment of inertia (Table 1)
-    I_p: jax.Array = _field(5.46e-3)  # kg m^2, polar moment of inertia (Table 1)
-    U_d: jax.Array = _field(2e-6)  # kg m^2, dynamic unbalance m_d r h (Table 1, Eq. 2)
-    # Rocking damping c_phi = c_psi (N m s/rad).  Not in the paper (Eq. 23 drops it).  Default: the
-    # slowest (backward) whirl mode of the constant-stiffness model (k_phi = 1.75e4 N m/rad,
-    # 4500 rpm, Fig. 15b) decays to 1 % in 0.31 s.  See docs/model.md.
-    c_rock: jax.Array = _field(0.1052)
-    # Constant rotational stiffness of the "normal" (uncoupled) model, N m/rad (Section IV: 1.9e5).
-    k_phi_normal: jax.Array = _field(1.9e5)
+    I_r: jax.Array = param(2.9e-3, "kg m^2", gt=0, doc="radial moment of inertia (Table 1)")
+    I_p: jax.Array = param(5.46e-3, "kg m^2", gt=0, doc="polar moment of inertia (Table 1)")
+    U_d: jax.Array = param(2e-6, "kg m^2", ge=0, doc="dynamic unbalance m_d r h (Table 1, Eq. 2)")
+    c_rock: jax.Array = param(
+        0.1052, "N m s/rad", ge=0,
+        doc="rocking damping c_phi = c_psi.  Not in the paper (Eq. 23 drops it).  Default: the slowest "
+            "(backward) whirl mode of the constant-stiffness model (k_phi = 1.75e4 N m/rad, 4500 rpm, "
+            "Fig. 15b) decays to 1 % in 0.31 s.  See docs/model.md.")
+    k_phi_normal: jax.Array = param(
+        1.9e5, "N m/rad", gt=0,
+        doc='constant rotational stiffness of the "normal" (uncoupled) model (Section IV: 1.9e5)')
+
+    # A body symmetric about its spin axis obeys the triangle inequality of principal moments.
+    constraints: ClassVar[tuple[Constraint, ...]] = (
+        Constraint("I_p", lambda g, xp: g("I_p") <= 2 * g("I_r") + 1e-15,
+                   "polar inertia cannot exceed twice the radial inertia (I_p <= 2 I_r; {I_r})"),
+    )
 
 
+@documented
 class BearingParams(eqx.Module):
     """Deep-groove ball bearing pair of the flywheel (Table 1; Eqs. 10-24)."""
 
-    d: jax.Array = _field(2e-3)  # m, ball diameter
-    D_m: jax.Array = _field(9.5e-3)  # m, pitch (nominal) diameter
-    alpha0: jax.Array = _field(math.radians(10.0))  # rad, initial contact angle
-    Z: jax.Array = _field(8.0)  # number of balls (a float so that design studies can differentiate)
-    f_i: jax.Array = _field(0.515)  # inner raceway groove curvature coefficient r_i / d
-    f_o: jax.Array = _field(0.525)  # outer raceway groove curvature coefficient r_o / d
-    E_r: jax.Array = _field(320e9)  # Pa, elastic modulus of the balls
-    E_R: jax.Array = _field(210e9)  # Pa, elastic modulus of the raceways
-    nu_r: jax.Array = _field(0.26)  # Poisson ratio of the balls
-    nu_R: jax.Array = _field(0.3)  # Poisson ratio of the raceways
-    l: jax.Array = _field(0.1)  # m, distance between the two bearings (Table 1, "Gimbal")
-    # Bearing preload, N, added to the gyroscopic radial load in Eq. 22 so that the stiffness is
-    # finite and smooth at gimbal rate 0.  Not in the paper; 5 N is a light preload for a bearing of
-    # this size.  See docs/model.md.
-    preload: jax.Array = _field(5.0)
-    # Smoothing width of |omega| in Eq. 10, rad/s: |w| ~ sqrt(w^2 + eps^2).
-    eps_rate: jax.Array = _field(1e-3)
+    d: jax.Array = param(2e-3, "m", gt=0, doc="ball diameter")
+    D_m: jax.Array = param(9.5e-3, "m", gt=0, doc="pitch (nominal) diameter")
+    alpha0: jax.Array = param(
+        math.radians(10.0), "rad", ge=0, lt=math.pi / 2, doc="initial contact angle",
+        why="contact angle must lie in [0, pi/2) rad (is it given in degrees?)")
+    Z: jax.Array = param(8.0, "1", gt=0, doc="number of balls (a float: design studies can differentiate)")
+    f_i: jax.Array = param(0.515, "1", gt=0.5, why=_GROOVE, doc="inner raceway groove curvature r_i / d")
+    f_o: jax.Array = param(0.525, "1", gt=0.5, why=_GROOVE, doc="outer raceway groove curvature r_o / d")
+    E_r: jax.Array = param(320e9, "Pa", gt=0, doc="elastic modulus of the balls")
+    E_R: jax.Array = param(210e9, "Pa", gt=0, doc="elastic modulus of the raceways")
+    nu_r: jax.Array = param(0.26, "1", gt=-1, lt=0.5, why=_POISSON, doc="Poisson ratio of the balls")
+    nu_R: jax.Array = param(0.3, "1", gt=-1, lt=0.5, why=_POISSON, doc="Poisson ratio of the raceways")
+    l: jax.Array = param(0.1, "m", gt=0, doc='distance between the two bearings (Table 1, "Gimbal")')
+    preload: jax.Array = param(
+        5.0, "N", ge=0,
+        doc="bearing preload, added to the gyroscopic radial load in Eq. 22 so that the stiffness is "
+            "finite and smooth at gimbal rate 0.  Not in the paper; 5 N is a light preload for a bearing "
+            "of this size.  See docs/model.md.")
+    eps_rate: jax.Array = param(
+        1e-3, "rad/s", gt=0, doc="smoothing width of |omega| in Eq. 10: |w| ~ sqrt(w^2 + eps^2)")
+
+    constraints: ClassVar[tuple[Constraint, ...]] = (
+        Constraint("d", lambda g, xp: g("d") * xp.cos(g("alpha0")) < g("D_m"),
+                   "ball diameter must be smaller than the pitch diameter ({D_m}; d cos(alpha0) < D_m)"),
+    )
 
 
+@documented
 class GimbalParams(eqx.Module):
     """Gimbal (Table 1; Eq. 26)."""
 
-    I_gy: jax.Array = _field(0.27e-3)  # kg m^2, gimbal moment of inertia about z
-    C_R: jax.Array = _field(2.46e-4)  # N m s/rad, gimbal viscous damping
+    I_gy: jax.Array = param(0.27e-3, "kg m^2", gt=0, doc="gimbal moment of inertia about z")
+    C_R: jax.Array = param(2.46e-4, "N m s/rad", ge=0, doc="gimbal viscous damping")
 
 
+@documented
 class USMParams(eqx.Module):
     """Ultrasonic motor (Table 1; Eqs. 26, 29)."""
 
-    I_R: jax.Array = _field(3.5e-6)  # kg m^2, USM rotor polar inertia
-    f_n: jax.Array = _field(4.0e4)  # Hz, stator eigenfrequency
-    c_mech: jax.Array = _field(1.74e-9)  # (rad/s)/(V rad/s), mechanical coefficient c of Eq. 29
-    zeta: jax.Array = _field(0.01)  # stator damping ratio
-    r0: jax.Array = _field(35e-3)  # m, mean radius of the rotor contact area
+    I_R: jax.Array = param(3.5e-6, "kg m^2", gt=0, doc="USM rotor polar inertia")
+    f_n: jax.Array = param(4.0e4, "Hz", gt=0, doc="stator eigenfrequency")
+    c_mech: jax.Array = param(
+        1.74e-9, "1/V", gt=0, doc="mechanical coefficient c of Eq. 29, (rad/s)/(V rad/s)")
+    zeta: jax.Array = param(
+        0.01, "1", gt=0, lt=1, doc="stator damping ratio",
+        why="stator damping ratio must lie in (0, 1) (a travelling-wave stator is lightly damped)")
+    r0: jax.Array = param(35e-3, "m", gt=0, doc="mean radius of the rotor contact area")
 
 
+@documented
 class FrictionParams(eqx.Module):
     """LuGre friction at the stator/rotor contact (Eqs. 26-28).
 
     The internal state xi has the unit of the slip integral, rad; so sigma0 is N/rad and sigma1 is
     N s/rad, and the contact torque is r0 (sigma0 xi + sigma1 xi').
+
+    F_C < F_S strictly (the 1-DOF axis, ``AxisParams``, allows F_C <= F_S): Table 1 has a Stribeck
+    peak (16.6 > 10 N); the Taylor form of Eq. 33 changes sign at omega_s sqrt(F_S / (F_S - F_C)),
+    which needs F_S > F_C; and the fit parameterises F_C = F_S sigmoid(u) (``identification``), which
+    never reaches F_C = F_S, so a parameter set with equality could not start a fit that frees F_C.
     """
 
-    # N/rad.  Not in Table 1.  Default chosen so that the contact torsional stiffness r0*sigma0 =
-    # 7000 N m/rad puts the stuck-gimbal mode near 240 Hz, which gives gimbal-rate fluctuations at
-    # 4000 rpm of the order of Fig. 21 (1.5 deg/s).  See docs/model.md.
-    sigma0: jax.Array = _field(2.0e5)
-    # N s/rad.  Not in Table 1.  Default: damping ratio ~0.1 of that contact mode.
-    sigma1: jax.Array = _field(30.0)
-    F_S: jax.Array = _field(16.6)  # N, Stribeck (static) friction (Table 1)
-    F_C: jax.Array = _field(10.0)  # N, Coulomb friction (Table 1)
-    omega_s: jax.Array = _field(2.6)  # rad/s, Stribeck velocity (Table 1)
-    # Smoothing width of |slip| in Eq. 27, rad/s: |v| ~ sqrt(v^2 + eps^2).
-    eps_slip: jax.Array = _field(1e-4)
+    sigma0: jax.Array = param(
+        2.0e5, "N/rad", gt=0,
+        doc="bristle stiffness.  Not in Table 1.  Default: the contact torsional stiffness "
+            "r0 sigma0 = 7000 N m/rad puts the stuck-gimbal mode near 240 Hz, which gives gimbal-rate "
+            "fluctuations at 4000 rpm of the order of Fig. 21 (1.5 deg/s).  See docs/model.md.")
+    sigma1: jax.Array = param(
+        30.0, "N s/rad", ge=0,
+        doc="bristle damping.  Not in Table 1.  Default: damping ratio ~0.1 of that contact mode")
+    F_S: jax.Array = param(16.6, "N", gt=0, doc="Stribeck (static) friction (Table 1)")
+    F_C: jax.Array = param(10.0, "N", gt=0, doc="Coulomb friction (Table 1)")
+    omega_s: jax.Array = param(2.6, "rad/s", gt=0, doc="Stribeck velocity (Table 1)")
+    eps_slip: jax.Array = param(
+        1e-4, "rad/s", gt=0, doc="smoothing width of |slip| in Eq. 27: |v| ~ sqrt(v^2 + eps^2)")
+
+    constraints: ClassVar[tuple[Constraint, ...]] = (
+        Constraint("F_C", lambda g, xp: g("F_C") < g("F_S"),
+                   "must be below {F_S} (Coulomb < static friction, Eq. 28)"),
+    )
 
 
 class SGCMGParams(eqx.Module):
@@ -120,113 +166,245 @@ def paper_params() -> SGCMGParams:
     return SGCMGParams()
 
 
-PARAMETER_UNITS: dict[str, str] = {
-    "flywheel.I_r": "kg m^2",
-    "flywheel.I_p": "kg m^2",
-    "flywheel.U_d": "kg m^2",
-    "flywheel.c_rock": "N m s/rad",
-    "flywheel.k_phi_normal": "N m/rad",
-    "bearing.d": "m",
-    "bearing.D_m": "m",
-    "bearing.alpha0": "rad",
-    "bearing.Z": "1",
-    "bearing.f_i": "1",
-    "bearing.f_o": "1",
-    "bearing.E_r": "Pa",
-    "bearing.E_R": "Pa",
-    "bearing.nu_r": "1",
-    "bearing.nu_R": "1",
-    "bearing.l": "m",
-    "bearing.preload": "N",
-    "bearing.eps_rate": "rad/s",
-    "gimbal.I_gy": "kg m^2",
-    "gimbal.C_R": "N m s/rad",
-    "usm.I_R": "kg m^2",
-    "usm.f_n": "Hz",
-    "usm.c_mech": "1/V",
-    "usm.zeta": "1",
-    "usm.r0": "m",
-    "friction.sigma0": "N/rad",
-    "friction.sigma1": "N s/rad",
-    "friction.F_S": "N",
-    "friction.F_C": "N",
-    "friction.omega_s": "rad/s",
-    "friction.eps_slip": "rad/s",
-}
-
-
 # --------------------------------------------------------------------------------------------
-# Names: dotted paths ("friction.sigma0") and unique short aliases ("sigma0").
+# The generic machinery: walk the eqx.Module fields of any parameter PyTree.
+
+ParamsLike = Any  # a parameter PyTree (SGCMGParams, AxisParams, a group), or its class
 
 
-def parameter_names() -> list[str]:
-    """All dotted parameter names, in PyTree order."""
-    return list(PARAMETER_UNITS)
+class _Leaf(NamedTuple):
+    name: str  # dotted name
+    path: tuple[str, ...]  # attribute path from the root
+    unit: str
+    bounds: Bounds
+    why: str | None
 
 
-def _short_aliases() -> dict[str, str]:
+def _cls(params: ParamsLike) -> type:
+    if params is None:
+        return SGCMGParams
+    return params if isinstance(params, type) else type(params)
+
+
+def _submodule(cls: type, f: dataclasses.Field) -> type:
+    """The class of the parameter module nested in field ``f`` of ``cls`` (its default's class)."""
+    sub = f.default if f.default is not dataclasses.MISSING else None
+    if sub is None and f.default_factory is not dataclasses.MISSING:
+        sub = f.default_factory()
+    if not isinstance(sub, eqx.Module):
+        raise TypeError(f"{cls.__name__}.{f.name}: neither a param(...) field nor a parameter module")
+    return type(sub)
+
+
+@functools.cache
+def _groups(cls: type) -> tuple[tuple[tuple[str, ...], type], ...]:
+    """(path, module class) of ``cls`` and of every module nested in it, depth first."""
+    out = [((), cls)]
+    for f in dataclasses.fields(cls):
+        if "unit" not in f.metadata:
+            out += [((f.name, *path), c) for path, c in _groups(_submodule(cls, f))]
+    return tuple(out)
+
+
+@functools.cache
+def _leaves(cls: type) -> dict[str, _Leaf]:
+    """{dotted name: leaf}, in PyTree (field) order."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        m = f.metadata
+        if "unit" in m:
+            out[f.name] = _Leaf(f.name, (f.name,), m["unit"], m["bounds"], m["why"])
+            continue
+        for leaf in _leaves(_submodule(cls, f)).values():
+            name = f"{f.name}.{leaf.name}"
+            out[name] = leaf._replace(name=name, path=(f.name, *leaf.path))
+    return out
+
+
+@functools.cache
+def _aliases(cls: type) -> dict[str, str]:
     counts: dict[str, list[str]] = {}
-    for full in PARAMETER_UNITS:
-        counts.setdefault(full.split(".")[1], []).append(full)
+    for full in _leaves(cls):
+        counts.setdefault(full.rsplit(".", 1)[-1], []).append(full)
     return {short: fulls[0] for short, fulls in counts.items() if len(fulls) == 1}
 
 
-def resolve_name(name: str) -> str:
-    """Map a short alias (``sigma0``) or a dotted name to the dotted name; clear error otherwise."""
-    if name in PARAMETER_UNITS:
+def _at(tree, path: tuple[str, ...]):
+    for a in path:
+        tree = getattr(tree, a)
+    return tree
+
+
+def parameter_names(params: ParamsLike = None) -> list[str]:
+    """All names of a parameter PyTree (instance or class; default ``SGCMGParams``), in PyTree order."""
+    return list(_leaves(_cls(params)))
+
+
+def parameter_units(params: ParamsLike = None) -> dict[str, str]:
+    """``{name: SI unit}`` of a parameter PyTree (instance or class; default ``SGCMGParams``)."""
+    return {n: leaf.unit for n, leaf in _leaves(_cls(params)).items()}
+
+
+def parameter_bounds(params: ParamsLike = None) -> dict[str, Bounds]:
+    """``{name: Bounds(lo, hi, lo_open, hi_open)}`` (in each parameter's unit; ``None`` is unbounded).
+
+    The single-field bounds only; the relations between fields are the modules' ``constraints``.
+    """
+    return {n: leaf.bounds for n, leaf in _leaves(_cls(params)).items()}
+
+
+def _nearest(name: str, known: list[str]) -> list[str]:
+    """Up to 3 known names close to ``name``: same spelling but for case, or close to it or to its
+    part after the last dot (difflib)."""
+    last = name.rsplit(".", 1)[-1]
+    near = [k for k in known if k.lower() in (name.lower(), last.lower())]
+    for key in (name, last):
+        near += difflib.get_close_matches(key, known, n=3, cutoff=0.6)
+    return list(dict.fromkeys(near))[:3]
+
+
+def resolve_name(name: str, params: ParamsLike = None) -> str:
+    """The full name of ``name`` in ``params`` (a parameter PyTree or its class; default
+    ``SGCMGParams``): a dotted name as is, a unique short alias (``"sigma0"``) to its dotted name,
+    a flat name of a flat PyTree (``AxisParams``: ``"inertia"``) as is.
+
+    Raises ``KeyError`` naming the nearest known names and listing them all.
+    """
+    cls = _cls(params)
+    leaves = _leaves(cls)
+    if name in leaves:
         return name
-    aliases = _short_aliases()
+    aliases = _aliases(cls)
     if name in aliases:
         return aliases[name]
+    near = _nearest(str(name), [*leaves, *aliases])
+    hint = f"; nearest known: {', '.join(near)}" if near else ""
+    nested = any("." in n for n in leaves)
     raise KeyError(
-        f"unknown parameter {name!r}; known names are {', '.join(parameter_names())} "
-        "(the part after the dot may be used alone where it is unique)"
+        f"unknown parameter {name!r} of {cls.__name__}{hint}; known names are {', '.join(leaves)}"
+        + (" (the part after the dot may be used alone where it is unique)" if nested else "")
     )
 
 
-def get_param(params: SGCMGParams, name: str) -> jax.Array:
-    group, leaf = resolve_name(name).split(".")
-    return getattr(getattr(params, group), leaf)
+def get_param(params: ParamsLike, name: str) -> jax.Array:
+    """The value (array) of the parameter ``name`` (dotted, short or flat) of ``params``."""
+    return _at(params, _leaves(type(params))[resolve_name(name, params)].path)
 
 
-def set_params(params: SGCMGParams, values: Mapping[str, Any]) -> SGCMGParams:
-    """Return a copy of ``params`` with the named leaves replaced (values may be traced)."""
-    names = [resolve_name(k) for k in values]
-    vals = [_f64(v) for v in values.values()]
-
-    def where(p):
-        return [getattr(getattr(p, n.split(".")[0]), n.split(".")[1]) for n in names]
-
-    return eqx.tree_at(where, params, vals)
+def set_params(params: ParamsLike, values: Mapping[str, Any]) -> ParamsLike:
+    """Return a copy of ``params`` with the named leaves replaced (values in SI units; may be traced)."""
+    leaves = _leaves(type(params))
+    paths = [leaves[resolve_name(k, params)].path for k in values]
+    vals = [f64(v) for v in values.values()]
+    return eqx.tree_at(lambda p: [_at(p, path) for path in paths], params, vals)
 
 
-def params_to_dict(params: SGCMGParams) -> dict[str, float]:
-    """Flat ``{dotted name: float}`` of a concrete (unbatched) parameter set."""
-    return {n: float(get_param(params, n)) for n in parameter_names()}
+def params_to_dict(params: ParamsLike) -> dict[str, float]:
+    """Flat ``{name: float}`` (SI units) of a concrete, unbatched parameter PyTree."""
+    return {n: float(_at(params, leaf.path)) for n, leaf in _leaves(type(params)).items()}
 
 
-def params_from_dict(values: Mapping[str, Any], base: SGCMGParams | None = None) -> SGCMGParams:
-    """Build parameters from a flat mapping of dotted (or short) names; missing names keep ``base``.
+_META_KEYS = ("units", "comment", "description")
 
-    Nested mappings ``{"friction": {"sigma0": ...}}`` are accepted too.
+
+def params_from_dict(values: Mapping[str, Any], base: ParamsLike = None, *, friction: str | None = None):
+    """Parameters from a flat mapping of names (dotted, short or flat; SI units); missing names keep
+    ``base`` (an instance, or a class whose defaults are used; default ``paper_params()``).
+
+    Nested mappings ``{"friction": {"sigma0": ...}}`` are accepted too; keys starting with "_" and
+    "units", "comment", "description" are skipped.  Unknown names raise ``KeyError``, non-numbers
+    and out-of-range values ``ParameterError`` (``check_params(..., friction)``).
     """
+    base = _cls(base)() if base is None or isinstance(base, type) else base
     flat: dict[str, Any] = {}
     for k, v in values.items():
-        if k.startswith("_") or k in ("units", "comment", "description"):
+        if k.startswith("_") or k in _META_KEYS:
             continue
         if isinstance(v, Mapping):
-            for kk, vv in v.items():
-                flat[f"{k}.{kk}"] = vv
-        elif k.startswith("_") or k in ("units", "comment", "description"):
-            continue
+            flat.update({f"{k}.{kk}": vv for kk, vv in v.items()})
         else:
             flat[k] = v
     for k, v in flat.items():
-        if not isinstance(v, (int, float)) or isinstance(v, bool):
+        if not isinstance(v, Real) or isinstance(v, bool):
             raise ParameterError(f"parameter {k!r} must be a number, got {v!r}")
-    p = set_params(base if base is not None else paper_params(), flat)
-    check_params(p)
-    return p
+    return check_params(set_params(base, flat), friction)
+
+
+# --------------------------------------------------------------------------------------------
+# Validation, derived from the fields' bounds and the modules' constraints.
+
+
+def _show(x) -> str:
+    a = np.asarray(x)
+    return repr(float(a)) if a.ndim == 0 else np.array2string(a, threshold=8)
+
+
+class _Named(dict):
+    """``why.format_map``: ``{F_S}`` -> "friction.F_S = 16.6"."""
+
+    def __init__(self, group, prefix):
+        super().__init__()
+        self.group, self.prefix = group, prefix
+
+    def __missing__(self, key):
+        return f"{self.prefix}{key} = {_show(getattr(self.group, key))}"
+
+
+def _checks(params, xp, friction: str | None) -> Iterator[tuple[str, Any, Callable[[], str]]]:
+    """(name, elementwise ok, message) for every finiteness check, bound and constraint.
+
+    ``xp`` is ``numpy`` (concrete values) or ``jax.numpy`` (traced).  ``friction``: the friction
+    law, which selects the constraints with an ``only`` (``None``: all apply).
+    """
+    for leaf in _leaves(type(params)).values():
+        x = xp.asarray(_at(params, leaf.path))
+        yield leaf.name, xp.isfinite(x), lambda: "must be finite (got NaN or inf)"
+        if leaf.bounds != Bounds():
+            why = leaf.why or leaf.bounds.describe(leaf.unit)
+            yield leaf.name, leaf.bounds.holds(x), lambda why=why: why
+    for path, cls in _groups(type(params)):
+        group, prefix = _at(params, path), "".join(a + "." for a in path)
+        for c in getattr(cls, "constraints", ()):
+            if friction is not None and c.only is not None and friction not in c.only:
+                continue
+            ok = c.test(lambda n, group=group: xp.asarray(getattr(group, n)), xp)
+            yield prefix + c.name, ok, lambda c=c, g=group, pre=prefix: c.why.format_map(_Named(g, pre))
+
+
+def check_params(params: ParamsLike, friction: str | None = None) -> ParamsLike:
+    """Raise ``ParameterError`` naming every out-of-range value; return ``params`` unchanged.
+
+    Works on any parameter PyTree (``SGCMGParams``, a group, ``AxisParams``), batched or not.
+    ``friction`` selects the constraints that depend on the friction law (``AxisParams``: F_C <= F_S
+    only for "stribeck" and "lugre"); ``None`` applies all.  Inside ``jit``/``vmap``/``grad`` the
+    values are traced and cannot be inspected here: use ``params_ok`` (the same checks, as a traced
+    boolean) with ``eqx.error_if`` there.
+    """
+    if not is_concrete(params):
+        return params
+    problems = [(n, why()) for n, ok, why in _checks(params, np, friction) if not np.all(ok)]
+    if problems:
+        lines = [f"  {n} = {_show(get_param(params, n))}: {why}" for n, why in problems]
+        what = getattr(type(params), "what", "parameters")
+        raise ParameterError(f"{what} out of their physical range:\n" + "\n".join(lines))
+    return params
+
+
+def params_ok(params: ParamsLike, friction: str | None = None) -> jax.Array:
+    """Traced boolean scalar: True where every check of ``check_params`` holds (for ``eqx.error_if``).
+
+    Under ``vmap`` it is per point; a batched argument outside ``vmap`` gives one boolean for all.
+    """
+    ok = jnp.asarray(True)
+    for _, cond, _ in _checks(params, jnp, friction):
+        ok = ok & jnp.all(cond)
+    return ok
+
+
+# --------------------------------------------------------------------------------------------
+# The gimbal's tables and files.
+
+PARAMETER_UNITS: dict[str, str] = parameter_units(SGCMGParams)
 
 
 def load_params(path: str | os.PathLike) -> SGCMGParams:
@@ -235,9 +413,11 @@ def load_params(path: str | os.PathLike) -> SGCMGParams:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
     except json.JSONDecodeError as exc:
-        raise ParameterError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
+        raise ParameterError(
+            f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
     except UnicodeDecodeError as exc:
-        raise ParameterError(f"{path}: not a JSON text file ({exc.reason}). Fix: pass the parameter JSON file") from None
+        raise ParameterError(
+            f"{path}: not a JSON text file ({exc.reason}). Fix: pass the parameter JSON file") from None
     if not isinstance(data, Mapping):
         raise ParameterError(f"{path}: expected a JSON object of parameter names to values")
     try:
@@ -250,86 +430,5 @@ def save_params(params: SGCMGParams, path: str | os.PathLike) -> None:
     """Write parameters as JSON with a units table (atomically)."""
     from ._io import atomic_write_text
 
-    doc = {"units": PARAMETER_UNITS, **params_to_dict(params)}
+    doc = {"units": parameter_units(params), **params_to_dict(params)}
     atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
-
-
-# --------------------------------------------------------------------------------------------
-# Validation of physical ranges.
-
-
-class ParameterError(ValueError):
-    """A parameter is outside its physical range; the message names it and says why."""
-
-
-def _is_concrete(x) -> bool:
-    return not isinstance(x, jax.core.Tracer)
-
-
-def _violations(p: SGCMGParams) -> Iterator[tuple[str, str]]:
-    """Yield (name, reason) for each violated constraint; works on concrete values (numpy)."""
-
-    def v(name):
-        return np.asarray(get_param(p, name))
-
-    positive = [
-        "flywheel.I_r", "flywheel.I_p", "flywheel.k_phi_normal", "bearing.d", "bearing.D_m",
-        "bearing.Z", "bearing.E_r", "bearing.E_R", "bearing.l", "bearing.eps_rate", "gimbal.I_gy",
-        "usm.I_R", "usm.f_n", "usm.c_mech", "usm.zeta", "usm.r0", "friction.sigma0",
-        "friction.F_C", "friction.F_S", "friction.omega_s", "friction.eps_slip",
-    ]
-    for n in positive:
-        if not np.all(v(n) > 0):
-            yield n, f"must be > 0 ({PARAMETER_UNITS[n]})"
-    nonneg = ["flywheel.U_d", "flywheel.c_rock", "bearing.preload", "gimbal.C_R", "friction.sigma1"]
-    for n in nonneg:
-        if not np.all(v(n) >= 0):
-            yield n, f"must be >= 0 ({PARAMETER_UNITS[n]})"
-    for n in parameter_names():
-        if not np.all(np.isfinite(v(n))):
-            yield n, "must be finite (got NaN or inf)"
-    if not np.all(v("friction.F_C") < v("friction.F_S")):
-        yield "friction.F_C", "must be below friction.F_S (Coulomb < static friction, Eq. 28)"
-    for n in ("bearing.f_i", "bearing.f_o"):
-        if not np.all(v(n) > 0.5):
-            yield n, "groove curvature coefficient must exceed 0.5 (a groove tighter than the ball cannot conform)"
-    for n in ("bearing.nu_r", "bearing.nu_R"):
-        if not np.all((v(n) > -1) & (v(n) < 0.5)):
-            yield n, "Poisson ratio must lie in (-1, 0.5)"
-    if not np.all((v("bearing.alpha0") >= 0) & (v("bearing.alpha0") < np.pi / 2)):
-        yield "bearing.alpha0", "contact angle must lie in [0, pi/2) rad (is it given in degrees?)"
-    if not np.all(v("bearing.d") * np.cos(v("bearing.alpha0")) < v("bearing.D_m")):
-        yield "bearing.d", "ball diameter must be smaller than the pitch diameter D_m"
-    if not np.all(v("usm.zeta") < 1):
-        yield "usm.zeta", "stator damping ratio must be < 1 (a travelling-wave stator is lightly damped)"
-    # A flywheel whose polar inertia exceeds twice its radial inertia violates the triangle
-    # inequality of principal moments (I_p <= 2 I_r for a body symmetric about its spin axis).
-    if not np.all(v("flywheel.I_p") <= 2 * v("flywheel.I_r") + 1e-15):
-        yield "flywheel.I_p", "polar inertia cannot exceed twice the radial inertia (I_p <= 2 I_r)"
-
-
-def check_params(params: SGCMGParams) -> SGCMGParams:
-    """Raise ``ParameterError`` naming every out-of-range value; return ``params`` unchanged.
-
-    Inside ``jit``/``vmap``/``grad`` the values are traced and cannot be inspected here; use
-    ``params_ok`` (a traced boolean) together with ``eqx.error_if`` there.
-    """
-    leaves = jax.tree_util.tree_leaves(params)
-    if not all(_is_concrete(x) for x in leaves):
-        return params
-    problems = list(_violations(params))
-    if problems:
-        lines = [f"  {n} = {np.asarray(get_param(params, n))!r}: {why}" for n, why in problems]
-        raise ParameterError("parameters out of their physical range:\n" + "\n".join(lines))
-    return params
-
-
-def params_ok(p: SGCMGParams) -> jax.Array:
-    """Traced boolean: True where the main physical constraints hold (for ``eqx.error_if``)."""
-    f, b, g, u, fr = p.flywheel, p.bearing, p.gimbal, p.usm, p.friction
-    pos = [f.I_r, f.I_p, b.d, b.D_m, b.Z, b.E_r, b.E_R, b.l, g.I_gy, u.I_R, u.f_n, u.r0,
-           fr.sigma0, fr.F_C, fr.omega_s]
-    ok = jnp.all(jnp.stack([jnp.all(x > 0) for x in pos]))
-    ok = ok & jnp.all(fr.F_C < fr.F_S) & jnp.all(b.preload >= 0) & jnp.all(fr.sigma1 >= 0)
-    ok = ok & jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(p)]))
-    return ok

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from ._fields import is_traced
 from ._inputs import Inputs, check_inputs
 from ._model import N_STATE, STATE_NAMES, STATE_SCALE, ModelArgs, SGCMGModel, derived_outputs, make_args, vector_field
 from ._params import SGCMGParams, check_params, params_ok
@@ -168,10 +169,6 @@ def _rms(x):
     return jnp.sqrt(sq / n)
 
 
-def _is_traced(x) -> bool:
-    return isinstance(x, jax.core.Tracer)
-
-
 def simulate(
     params: SGCMGParams,
     inputs: Inputs,
@@ -213,7 +210,7 @@ def simulate(
     ts = jnp.asarray(ts, jnp.float64)
     if ts.ndim != 1 or ts.shape[0] < 1:
         raise ValueError(f"ts must be a 1-D array of output times, got shape {ts.shape}")
-    if not _is_traced(ts):
+    if not is_traced(ts):
         tsn = np.asarray(ts)
         if not np.all(np.isfinite(tsn)):
             raise ValueError("ts contains NaN/inf. Fix: pass finite output times.")
@@ -234,7 +231,7 @@ def simulate(
     )
     if not throw:
         return traj
-    if _is_traced(traj.ys):
+    if is_traced(traj.ys):
         ys = eqx.error_if(
             traj.ys,
             ~ok_params,
