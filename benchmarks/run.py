@@ -293,7 +293,7 @@ def worker(name: str, cfg: dict) -> dict:
         logs = [idn.load_log(cfg["log"])]  # synthesised by the parent: this process's peak is the loss's
         rec0 = dict(peak_rss_after_load_MiB=C.peak_rss_mib())
         base = sj.set_params(sj.paper_params(), FIXED)
-        pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False, max_steps=1_000_000), kind="angle",
+        pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False, max_steps=1_000_000), kind="levels",
                          forward=False)
         x = jnp.asarray([TRUTH[k] * 1.1 for k in FREE] + [0.3])
         loss = jax.jit(lambda v: 0.5 * jnp.sum(pr._residuals_x(jnp.concatenate([v, x[5:]])) ** 2))
@@ -532,8 +532,8 @@ def case_gradient(a) -> dict:
     phases = np.array([s[4] for s in _scenarios(duration)])
     out: dict = dict(logs=3, duration_s=duration, parameters=FREE, point="start values (+-50 % of the truth)",
                      phases="true", repeats=reps)
-    pr_r = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="angle", forward=False)
-    pr_f = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="angle", forward=True)
+    pr_r = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="levels", forward=False)
+    pr_f = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="levels", forward=True)
     ph = jnp.asarray(phases)
 
     def loss_r(v):
@@ -644,8 +644,8 @@ def case_fit(a) -> dict:
     # scipy least_squares on the scipy model; phases started where ours started (its 8-point grid)
     rtol = _matched_rtol(a)
     sm = ScipyModel(logs, duration, FIXED, rtol)
-    pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="angle")
-    ph0 = pr.initial_phases(pr.transform.to_unconstrained({sj.resolve_name(k): v for k, v in start.items()}, base))
+    pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="levels")
+    ph0 = pr.initial_nuisance(pr.transform.to_unconstrained({sj.resolve_name(k): v for k, v in start.items()}, base))
     x0 = np.array([start[k] for k in FREE])
     z0 = np.concatenate([np.zeros(5), ph0])  # log(x / x_start), phases
     best = dict(cost=np.inf, z=z0.copy())

@@ -7,24 +7,49 @@ exactly.  Logs of a one-degree-of-freedom friction axis use "axis-log/1" (``load
 into it.  ``synthesize`` makes realistic synthetic gimbal logs from an experiment description;
 ``fit`` fits free parameters of a model plug-in (``identification.models``) with
 Levenberg-Marquardt (optimistix) or optax, with Gauss-Newton error bars.
+
+Private modules, one concept each: ``_logio`` (the log I/O core), ``_logs`` and ``_axislog`` (the
+two formats), ``_experiment``, ``_synthesize``, ``_readers``; ``_options`` (FitOptions),
+``_transform`` (the one constraint layer), ``_problem`` (residuals), ``_optimisers`` (LM, Adam),
+``_uncertainty`` (covariance, identifiability), ``_result`` (FitResult, fit.json), ``_fit`` (the
+driver: stages, checkpoints, resume).
 """
 
 from . import models
 from ._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
-from ._experiment import ExperimentError, experiment_from_log, experiment_inputs, load_experiment
-from ._fit import DEFAULT_FREE, FitOptions, FitResult, Problem, fit, multistart, result_document, write_result
+from ._experiment import (
+    ExperimentError,
+    experiment_from_log,
+    experiment_initial_state,
+    experiment_inputs,
+    experiment_times,
+    initial_state_from_log,
+    load_experiment,
+    parse_experiment,
+    true_flywheel_speed,
+)
+from ._fit import fit, multistart
 from ._logs import GimbalLog, LogError, LogWarning, file_sha256, load_log, load_logs, write_log
+from ._options import FitOptions
+from ._problem import Problem
 from ._readers import emps_to_log, hsm150_to_log
-from ._validate import validate_axis
-from ._synthesize import synthesize
-from ._transform import FitSpecError, ParameterTransform
-from .models import AxisFitModel, FitModel, SGCMGFitModel, model_for_logs
+from ._result import FitResult, result_document, write_result
+from ._synthesize import mount_response, synthesize
+from ._errors import FitSpecError
+from ._transform import ParameterTransform
+from .models import AxisFitModel, FitModel, SGCMGFitModel, model_for_logs, validate_axis
 
 __all__ = [
-    "AXIS_LOG_FORMAT", "AxisFitModel", "AxisLog", "DEFAULT_FREE", "ExperimentError", "FitModel", "FitOptions",
-    "FitResult", "FitSpecError", "GimbalLog", "LogError", "LogWarning", "ParameterTransform", "Problem",
-    "SGCMGFitModel", "cut_axis_log", "emps_to_log", "experiment_from_log", "experiment_inputs", "file_sha256", "fit",
-    "hsm150_to_log", "is_axis_log", "load_axis_log", "load_experiment", "load_log", "load_logs", "model_for_logs",
-    "models", "multistart", "result_document", "synthesize", "validate_axis", "write_axis_log", "write_log",
-    "write_result",
+    # logs: reading, writing, converting
+    "GimbalLog", "AxisLog", "AXIS_LOG_FORMAT", "load_log", "load_logs", "load_axis_log", "is_axis_log",
+    "write_log", "write_axis_log", "cut_axis_log", "emps_to_log", "hsm150_to_log", "file_sha256",
+    # experiments and synthetic data
+    "load_experiment", "parse_experiment", "experiment_inputs", "experiment_times", "experiment_initial_state",
+    "experiment_from_log", "initial_state_from_log", "true_flywheel_speed", "synthesize", "mount_response",
+    # fitting
+    "fit", "multistart", "FitOptions", "FitResult", "result_document", "write_result", "validate_axis",
+    # model plug-ins and the layers a fit is made of
+    "models", "FitModel", "SGCMGFitModel", "AxisFitModel", "model_for_logs", "Problem", "ParameterTransform",
+    # errors and warnings
+    "LogError", "LogWarning", "ExperimentError", "FitSpecError",
 ]

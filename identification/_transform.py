@@ -16,9 +16,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._errors import FitSpecError
+from .models import FitModel, SGCMGFitModel
 
-class FitSpecError(ValueError):
-    """A free/fixed/bounds specification cannot be used; the message says how to fix it."""
+__all__ = ["ParameterTransform"]
 
 
 class ParameterTransform:
@@ -29,10 +30,8 @@ class ParameterTransform:
     """
 
     def __init__(self, free: Sequence[str], bounds: Mapping[str, tuple[float, float]] | None = None, *,
-                 model=None, scales: Mapping[str, float] | None = None):
+                 model: FitModel | None = None, scales: Mapping[str, float] | None = None):
         if model is None:
-            from .models import SGCMGFitModel
-
             model = SGCMGFitModel()
         self.model = model
         self.names = [model.resolve_name(n) for n in free]  # KeyError naming the known ones

@@ -10,6 +10,8 @@ import sys
 
 import numpy as np
 
+from ._common import UsageError
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     f = subparsers.add_parser(
@@ -34,6 +36,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     f.add_argument("--params", help="base parameter file (JSON); default: the paper's Table 1")
     f.add_argument("--start", help="JSON file of start values for free parameters")
     f.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI", help="search bounds")
+    # identification.FitOptions checks it too; named here so that --help needs no JAX import
     f.add_argument("--method", choices=["lm", "adam"], default="lm")
     f.add_argument("--max-iterations", type=int, default=60)
     f.add_argument("--out", default="fit_out", help="output folder (default fit_out)")
@@ -50,7 +53,7 @@ def _parse_assignments(items, what):
     out = {}
     for it in items:
         if "=" not in it:
-            raise ValueError(f"{what} {it!r}: expected NAME=VALUE")
+            raise UsageError(f"{what} {it!r}: expected NAME=VALUE")
         k, v = it.split("=", 1)
         out[k.strip()] = v.strip()
     return out
@@ -59,41 +62,36 @@ def _parse_assignments(items, what):
 def cmd_fit(a: argparse.Namespace) -> int:
     import json
 
-    import sgcmg_jax as sj
-    from identification import fit, load_logs, model_for_logs, multistart, write_result
-    from identification._fit import FitOptions
+    from identification import FitOptions, fit, load_logs, model_for_logs, multistart, write_result
 
-    paths = []
-    for p in a.logs:
-        paths.extend(sorted(os.path.join(p, f) for f in os.listdir(p) if f.endswith(".csv")) if os.path.isdir(p) else [p])
-    logs = load_logs(paths)
+    # every input is checked before anything is written: OUT is made only once the fit can start
+    options = FitOptions(method=a.method, max_iterations=a.max_iterations)
+    logs = load_logs(a.logs)  # files, stems or folders (every log in them)
     model = model_for_logs(logs, friction=a.friction)
-    fixed = {k: float(v) for k, v in _parse_assignments(a.fix, "--fix").items()}
-    if model.name == "sgcmg":
-        base = sj.paper_params() if a.params is None else sj.load_params(a.params)
-    elif a.params is not None:
-        with open(a.params, encoding="utf-8") as fh:
-            base = sj.axis_params_from_dict(json.load(fh))
-    else:
-        base = model.start_params(logs, FitOptions())
+    if a.validate and not model.validates:
+        raise UsageError(f"--validate is not offered for the {model.name} model's logs; compare fits on held-out "
+                         "logs by hand")
+    fixed = {k: _number(v, f"--fix {k}") for k, v in _parse_assignments(a.fix, "--fix").items()}
+    base = model.start_params(logs, options) if a.params is None else model.base_from_file(a.params)
     if fixed:
         base = model.check_params(model.set_params(base, {model.resolve_name(k): v for k, v in fixed.items()}))
     free = [s for s in a.free.split(",") if s] if a.free else list(model.default_free)
     clash = {model.resolve_name(n) for n in free} & {model.resolve_name(n) for n in fixed}
     if clash:
-        raise ValueError(f"{sorted(clash)} both free and fixed: drop it from --free or from --fix")
-    if a.validate and model.name != "axis":
-        raise ValueError("--validate applies to axis logs; for gimbal logs compare fits on held-out logs by hand")
+        raise UsageError(f"{sorted(clash)} both free and fixed: drop it from --free or from --fix")
     start = None
     if a.start:
         with open(a.start, encoding="utf-8") as fh:
-            start = json.load(fh)
+            try:
+                start = json.load(fh)
+            except json.JSONDecodeError as exc:
+                raise UsageError(f"--start {a.start}: not valid JSON ({exc}). Fix: write {{name: value}}") from None
     bounds = {}
     for k, v in _parse_assignments(a.bounds, "--bounds").items():
-        lo, hi = v.split(":")
-        bounds[k] = (float(lo), float(hi))
-    os.makedirs(a.out, exist_ok=True)
-    options = FitOptions(method=a.method, max_iterations=a.max_iterations)
+        lo, sep, hi = v.partition(":")
+        if not sep:
+            raise UsageError(f"--bounds {k}={v}: expected NAME=LO:HI, e.g. sigma0=1e4:1e7")
+        bounds[k] = (_number(lo, f"--bounds {k} (low)"), _number(hi, f"--bounds {k} (high)"))
     if a.multistart > 1:
         res, all_fits = multistart(logs, free, n_starts=a.multistart, seed=a.seed, base=base, start=start,
                                    bounds=bounds, options=options, model=model)
@@ -103,25 +101,32 @@ def cmd_fit(a: argparse.Namespace) -> int:
                   checkpoint=os.path.join(a.out, "checkpoint.json"), resume=a.resume)
     command = "sgcmg " + " ".join(shlex.quote(x) for x in sys.argv[1:]) if sys.argv else None
     validation = _validate(res, model, a.validate) if a.validate else None
-    doc = write_result(res, os.path.join(a.out, "fit.json"), command=command, extra=dict(validation=validation))
+    os.makedirs(a.out, exist_ok=True)
+    write_result(res, os.path.join(a.out, "fit.json"), command=command, extra=dict(validation=validation))
     print(res.table())
     if validation:
         for v in validation:
             print(f"validation {v['label']}: " + ", ".join(f"{k} {v[k]:.4g}" for k in v if k != "label"))
-    del doc
     print(f"wrote {os.path.join(a.out, 'fit.json')}  (wall {res.wall_time_s:.1f} s)")
     if not a.no_plots:
         _plots(res, a.out)
     return 0
 
 
+def _number(text: str, what: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise UsageError(f"{what}: {text!r} is not a number (SI units, e.g. 1.5e5)") from None
+
+
 def _validate(res, model, paths):
-    from identification import load_logs, validate_axis
+    from identification import load_logs
 
     params = model.set_params(res.problem.base, dict(zip(res.names, res.values)))
     out = []
     for lg in load_logs(paths):
-        v = validate_axis(model, params, lg)
+        v = model.validate(params, lg)
         row = dict(label=lg.label, position_rms=v["position_rms"], position_rel=v["position_rel"],
                    velocity_rel=v["velocity_rel"])
         if "force_rel" in v:

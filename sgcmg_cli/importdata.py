@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -24,11 +25,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def cmd_import(a: argparse.Namespace) -> int:
-    from identification._readers import convert, default_stem
+    from identification import emps_to_log, hsm150_to_log
 
+    convert = {"emps": emps_to_log, "hsm150": hsm150_to_log}[a.dataset]
     os.makedirs(a.out, exist_ok=True)
     for f in a.files:
-        lg = convert(a.dataset, f, default_stem(a.out, f), overwrite=a.overwrite)
+        lg = convert(f, os.path.join(a.out, Path(f).stem), overwrite=a.overwrite)
         kind = "closed loop" if lg.closed_loop else "open loop"
         print(f"wrote {lg.path} ({lg.n_samples} samples, {lg.axis} axis, {kind}"
               + (f", disturbance {lg.metadata.get('disturbance')}" if lg.closed_loop else "") + ")")

@@ -6,7 +6,7 @@
     sgcmg sweep --rpm-min 3000 --rpm-max 6000 --n 4 --param preload --values 2,5,10 --out grid.csv
 
 A parameter together with an explicit ``--rpm-min/--rpm-max`` range gives the grid (outer product,
-speed varying slowest).  Columns and units: ``sgcmg_jax._sweep.SweepResult``.  Failed points
+speed varying slowest).  Columns and units: ``sgcmg_jax.SweepResult``.  Failed points
 (solver status) are listed on stdout and kept in the CSV with ok=0 and NaN figures.
 
 Wire it into the main parser with ``add_parser(subparsers)``; it also runs as
@@ -19,6 +19,8 @@ import argparse
 import time
 
 import numpy as np
+
+from ._common import UsageError
 
 DEFAULT_RPM_MIN = 1000.0
 DEFAULT_RPM_MAX = 6000.0
@@ -65,36 +67,36 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def _param_values(a) -> np.ndarray | None:
     if a.param is None:
         if a.values is not None or a.param_min is not None or a.param_max is not None:
-            raise ValueError("--values/--param-min/--param-max need --param NAME")
+            raise UsageError("--values/--param-min/--param-max need --param NAME")
         return None
     if a.values is not None:
         if a.param_min is not None or a.param_max is not None:
-            raise ValueError("give either --values or --param-min/--param-max, not both")
+            raise UsageError("give either --values or --param-min/--param-max, not both")
         try:
             vals = [float(v) for v in a.values.split(",") if v.strip()]
         except ValueError:
-            raise ValueError(f"--values {a.values!r}: expected comma-separated numbers, e.g. 1e5,2e5") from None
+            raise UsageError(f"--values {a.values!r}: expected comma-separated numbers, e.g. 1e5,2e5") from None
         if not vals:
-            raise ValueError("--values: no values given")
+            raise UsageError("--values: no values given")
         return np.asarray(vals)
     if a.param_min is None or a.param_max is None:
-        raise ValueError("--param needs --values a,b,c or both --param-min and --param-max")
+        raise UsageError("--param needs --values a,b,c or both --param-min and --param-max")
     return np.linspace(a.param_min, a.param_max, a.n)
 
 
 def cmd_sweep(a: argparse.Namespace) -> int:
     """Run ``sgcmg sweep`` for parsed arguments; prints what it wrote and the failed points."""
     import sgcmg_jax as sj
-    from sgcmg_jax._sweep import sweep
+    from sgcmg_jax import sweep
 
     if not (a.duration > 0 and a.dt_out > 0):
-        raise ValueError(f"--duration ({a.duration}) and --dt-out ({a.dt_out}) must be > 0 seconds")
+        raise UsageError(f"--duration ({a.duration}) and --dt-out ({a.dt_out}) must be > 0 seconds")
     if not 0 <= a.t_stable < a.duration:
-        raise ValueError(f"--t-stable ({a.t_stable}) must lie in [0, --duration) = [0, {a.duration})")
+        raise UsageError(f"--t-stable ({a.t_stable}) must lie in [0, --duration) = [0, {a.duration})")
     if a.n < 1:
-        raise ValueError(f"--n must be >= 1, got {a.n}")
+        raise UsageError(f"--n must be >= 1, got {a.n}")
     if a.chunk_size < 1:
-        raise ValueError(f"--chunk-size must be >= 1, got {a.chunk_size}")
+        raise UsageError(f"--chunk-size must be >= 1, got {a.chunk_size}")
     params = sj.paper_params() if a.params is None else sj.load_params(a.params)
     model = sj.SGCMGModel(stiffness="constant" if a.model == "normal" else "coupled")
     n_t = int(round(a.duration / a.dt_out)) + 1
@@ -105,7 +107,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     rpm_min = DEFAULT_RPM_MIN if a.rpm_min is None else a.rpm_min
     rpm_max = DEFAULT_RPM_MAX if a.rpm_max is None else a.rpm_max
     if rpm_min > rpm_max:
-        raise ValueError(f"--rpm-min ({rpm_min:g}) exceeds --rpm-max ({rpm_max:g})")
+        raise UsageError(f"--rpm-min ({rpm_min:g}) exceeds --rpm-max ({rpm_max:g})")
     rpms = np.linspace(rpm_min, rpm_max, a.n)
     kw = {}
     if a.rtol is not None:

@@ -34,8 +34,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 def cmd_synthesize(a: argparse.Namespace) -> int:
     """Run ``sgcmg synthesize`` for parsed arguments; prints what it wrote.  Returns the exit code."""
     import sgcmg_jax as sj
-    from identification._experiment import ExperimentError, load_experiment
-    from identification._synthesize import synthesize
+    from identification import ExperimentError, load_experiment, synthesize
 
     if a.seed is not None and a.seed < 0:
         print("sgcmg synthesize: error: --seed must be >= 0", file=sys.stderr)

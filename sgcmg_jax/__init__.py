@@ -49,7 +49,7 @@ from ._bearing import (  # noqa: E402
     solve_ellipticity,
 )
 from ._campbell import campbell, rotational_stiffness_map  # noqa: E402
-from ._fields import Bounds  # noqa: E402
+from ._fields import Bounds, UnknownParameterError  # noqa: E402
 from ._flywheel import (  # noqa: E402
     gimbal_disturbance_torque,
     rocking_acceleration,
@@ -141,7 +141,7 @@ from ._params import PARAMETER_UNITS  # noqa: E402, F401
 __all__ = [
     # parameters: PyTrees (SI units, Tables 1-2) and the generic functions on any parameter PyTree
     "SGCMGParams", "FlywheelParams", "BearingParams", "GimbalParams", "USMParams", "FrictionParams",
-    "paper_params", "ParameterError", "Bounds",
+    "paper_params", "ParameterError", "UnknownParameterError", "Bounds",
     "get_param", "set_params", "params_to_dict", "params_from_dict", "resolve_name", "parameter_names",
     "parameter_units", "parameter_bounds", "check_params", "params_ok", "load_params", "save_params",
     # bearing: Hertz contact and stiffness (Eqs. 10-24)

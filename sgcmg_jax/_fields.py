@@ -39,6 +39,15 @@ class ParameterError(ValueError):
     """A parameter is outside its physical range; the message names it and says why."""
 
 
+class UnknownParameterError(ParameterError, KeyError):
+    """A parameter name that names no parameter; the message lists the nearest known ones.
+
+    A ``KeyError`` (a lookup by name failed) and a ``ParameterError`` (bad user input the command
+    line reports as such)."""
+
+    __str__ = Exception.__str__  # KeyError's own quotes the message
+
+
 def _num(x: float) -> str:
     if x == math.pi / 2:
         return "pi/2"

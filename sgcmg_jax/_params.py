@@ -36,7 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._fields import Bounds, Constraint, ParameterError, documented, f64, is_concrete, param
+from ._fields import Bounds, Constraint, ParameterError, UnknownParameterError, documented, f64, is_concrete, param
 
 _POISSON = "Poisson ratio must lie in (-1, 0.5)"
 _GROOVE = "groove curvature coefficient must exceed 0.5 (a groove tighter than the ball cannot conform)"
@@ -280,7 +280,7 @@ def resolve_name(name: str, params: ParamsLike = None) -> str:
     near = _nearest(str(name), [*leaves, *aliases])
     hint = f"; nearest known: {', '.join(near)}" if near else ""
     nested = any("." in n for n in leaves)
-    raise KeyError(
+    raise UnknownParameterError(
         f"unknown parameter {name!r} of {cls.__name__}{hint}; known names are {', '.join(leaves)}"
         + (" (the part after the dot may be used alone where it is unique)" if nested else "")
     )

@@ -221,7 +221,7 @@ def _resolve(name: str) -> str:
     try:
         return resolve_name(name)
     except KeyError as exc:
-        raise KeyError(f"{exc.args[0]}; or {SPEED!r} for the flywheel speed") from None
+        raise type(exc)(f"{exc.args[0]}; or {SPEED!r} for the flywheel speed") from None
 
 
 def _grid(values, name: str) -> tuple[tuple[str, ...], np.ndarray]:

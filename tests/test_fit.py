@@ -11,7 +11,7 @@ import pytest
 import jax.numpy as jnp
 
 import identification as idn
-import identification._fit as fitmod
+import identification._optimisers as fitmod
 import sgcmg_jax as sj
 from helpers import assert_close
 
@@ -112,7 +112,7 @@ def test_killed_and_resumed_fit_gives_the_same_result(tmp_path, monkeypatch):
     full_doc = idn.result_document(full)
 
     calls = {"n": 0}
-    original = fitmod._LMRunner.chunk
+    original = fitmod.LMRunner.chunk
 
     def dying_chunk(self, *a, **kw):
         calls["n"] += 1
@@ -121,10 +121,10 @@ def test_killed_and_resumed_fit_gives_the_same_result(tmp_path, monkeypatch):
         return original(self, *a, **kw)
 
     ck = tmp_path / "ck.json"
-    monkeypatch.setattr(fitmod._LMRunner, "chunk", dying_chunk)
+    monkeypatch.setattr(fitmod.LMRunner, "chunk", dying_chunk)
     with pytest.raises(KeyboardInterrupt):
         idn.fit(logs, free, start=start, options=idn.FitOptions(**opts), checkpoint=ck)
-    monkeypatch.setattr(fitmod._LMRunner, "chunk", original)
+    monkeypatch.setattr(fitmod.LMRunner, "chunk", original)
     assert json.loads(ck.read_text())["iterations"] > 0
     resumed = idn.fit(logs, free, start=start, options=idn.FitOptions(**opts), checkpoint=ck, resume=True)
     doc = idn.result_document(resumed)

@@ -5,7 +5,9 @@
 ``model_for_logs`` picks the plug-in a set of logs calls for.
 """
 
-from ._axis import AxisFitModel, reconstructed_disturbance
+from .._axislog import AxisLog
+from .._errors import FitSpecError
+from ._axis import AxisFitModel, reconstructed_disturbance, validate_axis
 from ._base import FitModel, LogData
 from ._sgcmg import SGCMGFitModel
 
@@ -13,20 +15,19 @@ from ._sgcmg import SGCMGFitModel
 def model_for_logs(logs, *, friction: str | None = None) -> FitModel:
     """The plug-in for ``logs``: ``SGCMGFitModel`` for gimbal logs, ``AxisFitModel`` for axis logs
     (``friction`` then picks its friction law, default "coulomb").  Mixed sets are an error."""
-    from .._axislog import AxisLog
-
     kinds = {isinstance(lg, AxisLog) for lg in logs}
     if len(kinds) > 1:
-        raise ValueError("the logs mix gimbal (sgcmg-log/1) and axis (axis-log/1) logs. Fix: fit them separately")
+        raise FitSpecError("the logs mix gimbal (sgcmg-log/1) and axis (axis-log/1) logs. Fix: fit them separately")
     if kinds == {True}:
         loops = {lg.closed_loop for lg in logs}
         if len(loops) > 1:
-            raise ValueError("the axis logs mix open-loop and closed-loop records. Fix: fit them separately")
+            raise FitSpecError("the axis logs mix open-loop and closed-loop records. Fix: fit them separately")
         return AxisFitModel(friction or "coulomb", closed_loop=loops.pop())
     if friction is not None:
-        raise ValueError(f"friction={friction!r} applies to axis logs; the gimbal model's friction is LuGre "
+        raise FitSpecError(f"friction={friction!r} applies to axis logs; the gimbal model's friction is LuGre "
                          "(choose its form with sgcmg_jax.SGCMGModel)")
     return SGCMGFitModel()
 
 
-__all__ = ["AxisFitModel", "FitModel", "LogData", "SGCMGFitModel", "model_for_logs", "reconstructed_disturbance"]
+__all__ = ["AxisFitModel", "FitModel", "LogData", "SGCMGFitModel", "model_for_logs", "reconstructed_disturbance",
+           "validate_axis"]

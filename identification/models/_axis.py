@@ -18,12 +18,16 @@ Two ways to fit an axis log, chosen by the log itself:
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import diffrax
 import jax.numpy as jnp
 import numpy as np
 
 import sgcmg_jax as sj
 
+from .._axislog import AxisLog
+from .._options import FitOptions
 from ._base import FitModel, LogData
 
 FREE = {
@@ -43,7 +47,8 @@ class AxisFitModel(FitModel):
 
     name = "axis"
     signed = frozenset({"offset"})
-    suggestions = {
+    validates = True
+    suggestions = MappingProxyType({
         "inertia": "accelerations: steps or reversals of the input with fast transients",
         "viscous": "runs at several constant speeds (the steady force-speed line)",
         "F_C": "runs at several speeds in both directions (the line's intercept and its jump at v = 0)",
@@ -52,7 +57,7 @@ class AxisFitModel(FitModel):
         "v_s": "slow motion across the Stribeck range, |v| ~ v_s",
         "sigma0": "presliding: small oscillations below breakaway, sampled fast",
         "sigma1": "presliding damping: small oscillations below breakaway",
-    }
+    })
 
     def __init__(self, friction: str = "coulomb", closed_loop: bool = False, rtol: float = 1e-7,
                  atol: float = 1e-9, max_steps: int = 1_000_000):
@@ -63,32 +68,20 @@ class AxisFitModel(FitModel):
         self.model = sj.AxisModel(friction)
         self.default_free = FREE[friction]
         self.stages = ("levels",) if closed_loop else ("increments",)
-        self.ratio_pairs = {"F_C": "F_S"} if friction in ("stribeck", "lugre") else {}
-        self.rtol, self.atol, self.max_steps = rtol, atol, max_steps
+        self.ratio_pairs = MappingProxyType({"F_C": "F_S"} if friction in ("stribeck", "lugre") else {})
+        # used where FitOptions leaves them None (simulate_axis's own defaults)
+        self.solver_defaults = MappingProxyType(dict(rtol=rtol, atol=atol, max_steps=max_steps))
 
     # -- parameters ------------------------------------------------------------------------
     def default_base(self):
         return sj.AxisParams()
 
-    def resolve_name(self, name):
-        if name not in sj.AXIS_PARAMETER_UNITS:
-            raise KeyError(f"unknown axis parameter {name!r}; known: {', '.join(sj.AXIS_PARAMETER_UNITS)}")
-        return name
-
-    def get_param(self, base, name):
-        return getattr(base, self.resolve_name(name))
-
-    def set_params(self, base, values):
-        return sj.set_axis_params(base, values)
-
     def check_params(self, base):
-        return sj.check_axis_params(base, self.model.friction)
+        return sj.check_params(base, self.model.friction)
 
-    def params_to_dict(self, base):
-        return sj.axis_params_to_dict(base)
-
-    def unit(self, name):
-        return sj.AXIS_PARAMETER_UNITS[name]
+    def params_from_values(self, values):
+        # checked with this plug-in's friction law: F_S matters only with a Stribeck term
+        return sj.params_from_dict(values, sj.AxisParams(), friction=self.friction)
 
     def start_params(self, logs, options):
         return self.initial_guess([self.prepare(lg, options) for lg in logs])
@@ -123,6 +116,9 @@ class AxisFitModel(FitModel):
 
     # -- data and simulation ---------------------------------------------------------------
     def prepare(self, log, options) -> LogData:
+        if not isinstance(log, AxisLog):
+            raise ValueError(f"{getattr(log, 'path', log)}: not an axis (axis-log/1) log. Fix: fit gimbal logs "
+                             "with SGCMGFitModel (identification.model_for_logs picks it)")
         t = np.asarray(log.t, np.float64)
         q = np.asarray(log.position, np.float64)
         init = (log.metadata.get("initial") or {}).get("velocity")
@@ -159,11 +155,15 @@ class AxisFitModel(FitModel):
         z0 = jnp.where(v0 == 0, 0.0, sj.stribeck_curve(v0, params.F_C, params.F_S, params.v_s) * jnp.sign(v0)
                        / params.sigma0)
         y0 = jnp.stack([init[0], v0, z0])
-        tr = sj.simulate_axis(params, inputs, ts, y0=y0, model=self.model, rtol=self.rtol, atol=self.atol,
-                              max_steps=self.max_steps,
+        s = self.solver_settings(options)
+        tr = sj.simulate_axis(params, inputs, ts, y0=y0, model=self.model, rtol=s["rtol"], atol=s["atol"],
+                              max_steps=s["max_steps"],
                               adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
                               throw=False)
         return {"position": tr.q, "force": tr.force}, tr.ok
+
+    def validate(self, params, log) -> dict:
+        return validate_axis(self, params, log)
 
 
 def reconstructed_disturbance(log) -> np.ndarray:
@@ -176,3 +176,41 @@ def reconstructed_disturbance(log) -> np.ndarray:
     v0 = float((log.metadata.get("initial") or {}).get("velocity", 0.0))  # a window cut mid-motion
     v = np.concatenate([[v0], np.diff(q) / np.diff(t)])
     return np.asarray(log.command) - lp["kv"] * (lp["kp"] * (np.asarray(log.reference) - q) - v)
+
+
+def _rel(pred, meas):
+    return float(np.linalg.norm(pred - meas) / np.linalg.norm(meas))
+
+
+def validate_axis(model: AxisFitModel, params, log) -> dict:
+    """Simulate ``log`` (its whole record, from its first sample) with ``params`` and compare.
+
+    Returns the position RMS error (in the log's unit: m or rad), the relative errors
+    ||y_sim - y|| / ||y|| of position, velocity (measured: the logged velocity, else the backward
+    difference of the position) and, for a closed loop, force (gain x command); plus the arrays.
+    The simulation is the fit's own (``model.predict``): the loop simulated for a closed-loop log,
+    the logged input for an open-loop one.
+    """
+    if not isinstance(model, AxisFitModel):
+        raise TypeError("validate_axis needs an AxisFitModel")
+    d = model.prepare(log, FitOptions())
+    pred, ok = model.predict(params, d.inputs, jnp.asarray(d.ts), jnp.asarray(d.init), jnp.zeros(0),
+                             options=FitOptions(), forward=False)
+    if not bool(ok):
+        raise RuntimeError(f"{log.path}: the validation simulation failed; check the parameters")
+    t = np.asarray(d.ts)
+    q = np.asarray(log.position)
+    q_sim = np.asarray(pred["position"])
+    v_meas = np.asarray(log.velocity) if log.velocity is not None else np.concatenate([[0.0], np.diff(q) / np.diff(t)])
+    v_sim = np.concatenate([[float(d.init[1])], np.diff(q_sim) / np.diff(t)])
+    out = dict(
+        position_rms=float(np.sqrt(np.mean((q_sim - q) ** 2))),
+        position_rel=_rel(q_sim, q),
+        velocity_rel=_rel(v_sim, v_meas),
+        t=t, position=q, position_sim=q_sim, velocity=v_meas, velocity_sim=v_sim,
+    )
+    if log.closed_loop:
+        f = log.loop["gain"] * np.asarray(log.command)
+        f_sim = np.asarray(pred["force"])
+        out.update(force_rel=_rel(f_sim, f), force=f, force_sim=f_sim)
+    return out

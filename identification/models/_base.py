@@ -1,19 +1,30 @@
 """What the fitter needs from a model: the plug-in interface.
 
-The fitter (``identification._fit``) knows nothing of gimbals or axes.  A model plug-in turns a
-loaded log into arrays (``LogData``), simulates the measured channels from a parameter PyTree, and
-says how its parameters are named, bounded and constrained.  Everything else (the transform
-layer, residual formation, Levenberg-Marquardt / optax, the covariance, identifiability, reports,
-checkpoints) is shared.
+The fitter (``identification._problem``, ``_driver``) knows nothing of gimbals or axes.  A model
+plug-in turns a loaded log into arrays (``LogData``), simulates the measured channels from a
+parameter PyTree, and says how its parameters are named, bounded and constrained, which nuisances
+each log carries, which solver settings it honours and what it adds to the report.  Everything
+else (the transform layer, residual formation, Levenberg-Marquardt / optax, the covariance,
+identifiability, reports, checkpoints) is shared.
 """
 
 from __future__ import annotations
 
+import abc
 import dataclasses
+import json
+import os
 from collections.abc import Mapping, Sequence
-from typing import Any
+from types import MappingProxyType
+from typing import Any, ClassVar
 
 import numpy as np
+
+import sgcmg_jax as sj
+
+from .._errors import FitSpecError
+
+_EMPTY: Mapping[str, str] = MappingProxyType({})
 
 
 @dataclasses.dataclass
@@ -35,72 +46,128 @@ class LogData:
     label: str
 
 
-class FitModel:
-    """Base class of model plug-ins.  Subclasses set the class attributes and implement the methods.
+class FitModel(abc.ABC):
+    """Base class of model plug-ins.  Subclasses implement the abstract methods and may override
+    the class attributes (immutable here: tuples, frozensets, read-only mappings).
 
-    name: the model's name ("sgcmg", "axis"); default_free: free parameters by default;
-    stages: residual kinds in order, a homotopy ("increments": sample-to-sample differences, which
-    do not accumulate a transient misfit; "levels": the samples themselves); n_nuisance: nuisance
-    parameters per log (fitted, reported, not physical); ratio_pairs: {name: upper} fitted as
-    name = upper * sigmoid(u), so name < upper always; signed: names fitted in linear space
-    (offsets); suggestions: name -> an experiment that would determine it better.
+    name: the model's name ("sgcmg", "axis"), recorded in fit.json.  default_free: free parameters
+    by default.  stages: residual kinds in order, a homotopy ("increments": sample-to-sample
+    differences, which do not accumulate a transient misfit; "levels": the samples themselves).
+    n_nuisance: nuisance parameters per log (fitted, reported, not physical).  ratio_pairs:
+    {name: upper} fitted as name = upper * sigmoid(u), so name < upper always.  signed: names
+    fitted in linear space (offsets).  suggestions: name -> an experiment that would determine it
+    better.  solver_defaults: rtol, atol, max_steps used where ``FitOptions`` leaves them ``None``.
+    constant_steps: whether ``FitOptions.dt`` (constant solver steps) is offered.  validates:
+    whether ``validate`` (held-out logs) is offered.
     """
 
-    name: str = "?"
+    name: ClassVar[str] = "?"
     default_free: tuple[str, ...] = ()
     stages: tuple[str, ...] = ("levels",)
     n_nuisance: int = 0
-    ratio_pairs: Mapping[str, str] = {}
+    ratio_pairs: Mapping[str, str] = _EMPTY
     signed: frozenset[str] = frozenset()
-    suggestions: Mapping[str, str] = {}
+    suggestions: Mapping[str, str] = _EMPTY
+    solver_defaults: Mapping[str, Any] = MappingProxyType(dict(rtol=1e-8, atol=1e-8, max_steps=400_000))
+    constant_steps: bool = False
+    validates: bool = False
     # residuals of a failed solve: this many residual units (a huge misfit, never a NaN)
     failed_residual: float = 1e6
 
     # -- parameters ------------------------------------------------------------------------
+    @abc.abstractmethod
     def default_base(self):
-        raise NotImplementedError
+        """The parameter PyTree a fit starts from when given none and the logs say nothing."""
 
     def start_params(self, logs, options):
         """The base parameters of a fit given none: ``default_base()``; a plug-in may estimate them
         from the logs instead (the axis: an inverse-model least-squares guess)."""
         return self.default_base()
 
+    def base_from_file(self, path: str | os.PathLike):
+        """Base parameters from a JSON file of {name: value} (SI units), over ``default_base()``."""
+        with open(path, encoding="utf-8") as fh:
+            try:
+                values = json.load(fh)
+            except json.JSONDecodeError as exc:
+                raise FitSpecError(f"{path}: not valid JSON ({exc}). Fix: write {{name: value}} in SI units") from None
+        if not isinstance(values, Mapping):
+            raise FitSpecError(f"{path}: expected a JSON object of parameter names to values (SI units)")
+        return self.params_from_values(values)
+
+    def params_from_values(self, values: Mapping[str, Any]):
+        """Parameters from {name: value} (SI units) over ``default_base()``, checked."""
+        return self.check_params(sj.params_from_dict(values, self.default_base()))
+
     def resolve_name(self, name: str) -> str:
-        raise NotImplementedError
+        """The canonical name of a parameter (KeyError naming the known ones)."""
+        return sj.resolve_name(name, self.default_base())
 
     def get_param(self, base, name: str):
-        raise NotImplementedError
+        return sj.get_param(base, self.resolve_name(name))
 
     def set_params(self, base, values: Mapping[str, Any]):
-        raise NotImplementedError
+        """A copy of ``base`` with named leaves replaced (values may be traced)."""
+        return sj.set_params(base, values)
 
     def check_params(self, base):
-        return base
+        """Raise ``sgcmg_jax.ParameterError`` for values outside their physical range."""
+        return sj.check_params(base)
 
     def params_to_dict(self, base) -> dict[str, float]:
-        raise NotImplementedError
+        return sj.params_to_dict(base)
 
     def unit(self, name: str) -> str:
-        return ""
+        return sj.parameter_units(self.default_base())[self.resolve_name(name)]
 
     def nuisance_names(self, data: Sequence[LogData]) -> list[str]:
         return [f"{d.label}.nuisance[{k}]" for d in data for k in range(self.n_nuisance)]
 
+    def nuisance_document(self, data: Sequence[LogData], values: np.ndarray) -> dict:
+        """The fitted nuisances as they go into fit.json."""
+        return {n: float(v) for n, v in zip(self.nuisance_names(data), values)}
+
+    def report_entries(self, residual_std: float, scales: Mapping[str, float]) -> dict:
+        """Model-specific entries of the identifiability report, from the residual standard
+        deviation (in residual units) and the channels' residual units."""
+        return {}
+
+    # -- options ---------------------------------------------------------------------------
+    def check_options(self, options) -> None:
+        """Raise ``FitSpecError`` for settings this plug-in cannot honour."""
+        if options.dt is not None and not self.constant_steps:
+            raise FitSpecError(f"FitOptions.dt = {options.dt}: the {self.name} model is simulated with adaptive "
+                               "steps only. Fix: leave dt at None and set rtol/atol instead")
+
+    def solver_settings(self, options) -> dict[str, Any]:
+        """rtol, atol, max_steps and dt: ``options`` where set, else this plug-in's defaults."""
+        out = {k: (getattr(options, k) if getattr(options, k) is not None else v)
+               for k, v in self.solver_defaults.items()}
+        out["dt"] = options.dt
+        return out
+
     # -- data and simulation ---------------------------------------------------------------
+    @abc.abstractmethod
     def prepare(self, log, options) -> LogData:
-        raise NotImplementedError
+        """The arrays of one log (raise a clear error for a log of another kind)."""
 
     def check_data(self, data: LogData, base) -> None:
         """Raise a clear error if a log cannot be simulated with these parameters."""
 
+    @abc.abstractmethod
     def channels(self, kind: str) -> list[tuple[str, bool]]:
         """(channel, profile its mean offset out) pairs entering the residuals of ``kind``."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def predict(self, params, inputs, ts, init, nuisance, *, options, forward: bool):
-        """(channel -> simulated samples, ok flag).  Traced: must work under jit/vmap/jacfwd."""
-        raise NotImplementedError
+        """(channel -> simulated samples, ok flag).  Traced: must work under jit/vmap/jacfwd.
+        ``forward``: forward-mode sensitivities (diffrax.ForwardMode) rather than reverse mode."""
 
-    def nuisance_grid(self, options) -> np.ndarray | None:
+    def nuisance_grid(self) -> np.ndarray | None:
         """Candidate start values of a scalar nuisance, tried log by log; None: start at 0."""
         return None
+
+    def validate(self, params, log) -> dict:
+        """Simulate a held-out log with fitted parameters and compare (where ``validates``)."""
+        raise FitSpecError(f"validation on held-out logs is not offered for the {self.name} model. Fix: drop "
+                           "--validate and compare fits on held-out logs by hand")

@@ -1,0 +1,75 @@
+"""The settings of a fit (``FitOptions``), checked when they are made, before any work is done."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from ._errors import FitSpecError
+
+METHODS = ("lm", "adam")
+
+
+@dataclasses.dataclass(frozen=True)
+class FitOptions:
+    """Settings of a fit, generic to every model plug-in.
+
+    method: "lm" (optimistix Levenberg-Marquardt, forward-mode Jacobian through diffrax; the
+        default) or "adam" (optax, reverse-mode gradient).
+    max_iterations: optimiser iterations over all stages together.
+    checkpoint_every: iterations per chunk; a checkpoint is written after each chunk, so a killed
+        fit resumes on the same path to the same answer.
+    dt: ``None`` (default) simulates with adaptive steps at ``rtol``/``atol``; a number (s) takes
+        constant steps of that size, whose Jacobian is exactly that of the discrete map.  Explicit
+        steps go unstable in fast slip (the bristle relaxation rate sigma0 |v| / g reaches ~1e5 /s),
+        so only for logs without large slip, and only where the plug-in offers it.
+    rtol, atol, max_steps: the solver's tolerances and step budget; ``None`` takes the plug-in's
+        own defaults (``FitModel.solver_defaults``: the gimbal 1e-8, 1e-8, 400 000; the axis 1e-7,
+        1e-9, 1 000 000).
+    lm_rtol, lm_atol: Levenberg-Marquardt's step-size convergence test (optimistix's).
+    adam_learning_rate: the Adam step size in the unconstrained (mostly log) parameters.
+    stagnation_rtol: a stage also ends when a whole chunk lowers the cost by less than this
+        fraction (with noisy data that is far below one unit of the noise variance in the sum of
+        squares).
+    progress: a tqdm progress bar on stderr.
+    coloured_residuals: widen the error bars by the residuals' autocorrelation time
+        (``identification._uncertainty``).
+    """
+
+    method: str = "lm"
+    max_iterations: int = 60
+    checkpoint_every: int = 5
+    dt: float | None = None
+    rtol: float | None = None
+    atol: float | None = None
+    max_steps: int | None = None
+    lm_rtol: float = 1e-7
+    lm_atol: float = 1e-9
+    adam_learning_rate: float = 0.05
+    stagnation_rtol: float = 1e-6
+    progress: bool = True
+    coloured_residuals: bool = True
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise FitSpecError(f"unknown method {self.method!r}: use one of {', '.join(map(repr, METHODS))}")
+        for name in ("max_iterations", "checkpoint_every"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a whole number >= 1")
+        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps < 1):
+            raise FitSpecError(f"FitOptions.max_steps = {self.max_steps!r}: must be a whole number >= 1 or None")
+        for name in ("dt", "rtol", "atol"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a positive number (or None)")
+        for name in ("lm_rtol", "lm_atol", "adam_learning_rate"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a positive number")
+        if not (isinstance(self.stagnation_rtol, (int, float)) and self.stagnation_rtol >= 0):
+            raise FitSpecError(f"FitOptions.stagnation_rtol = {self.stagnation_rtol!r}: must be >= 0")
+
+    def replace(self, **changes) -> FitOptions:
+        """A copy with ``changes`` (checked again)."""
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,116 @@
+"""The result of a fit (``FitResult``), its table, and fit.json (``result_document``, written
+atomically by ``write_result``)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from collections.abc import Mapping
+
+import diffrax
+import jax
+import numpy as np
+import optimistix as optx
+
+import sgcmg_jax as sj
+
+from ._problem import Problem
+
+
+def atomic_json(path, obj) -> None:
+    """Write ``obj`` as indented JSON to ``path`` atomically (a reader never sees half a file)."""
+    sj.atomic_write_text(path, json.dumps(obj, indent=2, default=_json_default) + "\n")
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+@dataclasses.dataclass
+class FitResult:
+    names: list[str]
+    values: np.ndarray
+    stderr: np.ndarray
+    ci95: np.ndarray
+    correlation: np.ndarray
+    phases: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+    history: list[float]
+    identifiability: dict
+    start: dict
+    problem: Problem
+    u: np.ndarray
+    wall_time_s: float
+    compile_time_s: float
+
+    def table(self) -> str:
+        lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}"]
+        for i, n in enumerate(self.names):
+            lo, hi = self.ci95[i]
+            lines.append(f"{n:<18}{self.values[i]:>14.6g}{self.stderr[i]:>13.3g}   [{lo:>11.6g}, {hi:>11.6g}]"
+                         f"{self.start[n]:>12.6g}")
+        lines.append(f"cost {self.cost:.6g}  iterations {self.iterations}  converged {self.converged}")
+        for w in self.identifiability["weak"]:
+            lines.append(f"weakly determined: {w['combination']} -> try {w['suggested_experiment']}")
+        for c in self.identifiability.get("correlated", []):
+            lines.append(f"only a combination determined: {c['pair'][0]} and {c['pair'][1]} (correlation "
+                         f"{c['correlation']:+.3f}) -> try {c['suggested_experiment']}")
+        if self.identifiability["poorly"]:
+            lines.append("poorly determined (std. error > 50 %): " + ", ".join(self.identifiability["poorly"]))
+        return "\n".join(lines)
+
+
+def result_document(res: FitResult, *, command: str | None = None) -> dict:
+    """The content of fit.json."""
+    params = {}
+    for i, n in enumerate(res.names):
+        params[n] = dict(value=float(res.values[i]), stderr=float(res.stderr[i]),
+                         ci95=[float(res.ci95[i, 0]), float(res.ci95[i, 1])],
+                         stderr_white=float(res.identifiability["stderr_white"][n]),
+                         unit=res.problem.model.unit(n), start=res.start[n])
+    truth = {}
+    for d in res.problem.datas:
+        tp = d.log.metadata.get("true_params") if isinstance(d.log.metadata, dict) else None
+        if tp:
+            truth = {n: tp.get(n) for n in res.names if n in tp}
+    return dict(
+        format="sgcmg-fit/1",
+        parameters=params,
+        correlation=dict(names=res.names, matrix=res.correlation.tolist()),
+        model=res.problem.model.name,
+        nuisances=_nuisance_doc(res),
+        cost=res.cost, cost_history=res.history, iterations=res.iterations,
+        status="converged" if res.converged else "not converged (max iterations reached)",
+        method=res.problem.options.method,
+        identifiability=res.identifiability,
+        true_params_in_logs=truth or None,
+        data=[dict(path=str(d.log.path), sha256=d.log.sha256, sidecar_sha256=d.log.sidecar_sha256)
+              for d in res.problem.datas],
+        fixed={n: v for n, v in res.problem.model.params_to_dict(res.problem.base).items() if n not in res.names},
+        software=dict(sgcmg_jax=sj.__version__, jax=jax.__version__, diffrax=diffrax.__version__,
+                      optimistix=optx.__version__ if hasattr(optx, "__version__") else "?",
+                      python=sys.version.split()[0]),
+        command=command,
+        wall_time_s=res.wall_time_s,
+        # the start: phase grid (8 residual evaluations) including the first compile of the model
+        setup_time_s=res.compile_time_s,
+    )
+
+
+def _nuisance_doc(res: FitResult) -> dict:
+    return res.problem.model.nuisance_document(res.problem.datas, res.phases)
+
+
+def write_result(res: FitResult, path, *, command: str | None = None, extra: Mapping | None = None) -> dict:
+    """Write fit.json atomically; ``extra``: further top-level entries (None values are dropped)."""
+    doc = result_document(res, command=command)
+    doc.update({k: v for k, v in (extra or {}).items() if v is not None})
+    atomic_json(path, doc)
+    return doc

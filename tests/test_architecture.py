@@ -1,0 +1,143 @@
+"""The layers stay visible: sgcmg_jax <- identification <- CLI / notebooks / benchmarks.
+
+Read from the source files (ast), not from imported modules, so that a lazy import inside a
+function counts as much as one at the top of a file.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import pathlib
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+PACKAGES = ("sgcmg_jax", "identification", "sgcmg_cli")
+# which packages each may import (a package may always import itself)
+ALLOWED = {"sgcmg_jax": set(), "identification": {"sgcmg_jax"}, "sgcmg_cli": {"sgcmg_jax", "identification"}}
+
+
+def _modules():
+    for pkg in PACKAGES:
+        for path in sorted((REPO / pkg).rglob("*.py")):
+            rel = path.relative_to(REPO).with_suffix("")
+            parts = list(rel.parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            yield ".".join(parts), path
+
+
+def _imports(name: str, path: pathlib.Path) -> list[str]:
+    """Absolute names of every module ``path`` imports (relative imports resolved)."""
+    is_pkg = path.name == "__init__.py"
+    package = name if is_pkg else name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out.extend(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if node.module:  # `from . import models` imports the submodule only, not the package
+                out.append(mod)
+            out.extend(f"{mod}.{a.name}" for a in node.names)
+    return out
+
+
+MODULES = dict(_modules())
+GRAPH = {m: {i for i in _imports(m, p) if i in MODULES} for m, p in MODULES.items()}
+
+
+def test_no_import_runs_from_a_lower_layer_up():
+    bad = []
+    for m, p in MODULES.items():
+        top = m.split(".")[0]
+        for i in _imports(m, p):
+            other = i.split(".")[0]
+            if other in PACKAGES and other != top and other not in ALLOWED[top]:
+                bad.append(f"{m} imports {i}")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_import_circle():
+    # a package's __init__ is a node like any other: a submodule importing it back is a circle
+    state: dict[str, int] = {}
+    stack: list[str] = []
+    cycles = []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(GRAPH[m]):
+            if state.get(n) == 1:
+                cycles.append(stack[stack.index(n):] + [n])
+            elif n not in state:
+                visit(n)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(GRAPH):
+        if m not in state:
+            visit(m)
+    assert not cycles, "import circles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_no_private_reach_in_from_outside_a_package():
+    """Nothing outside sgcmg_jax (and tests) imports its private modules; nothing outside
+    identification imports identification's; notebooks and benchmarks use public APIs only."""
+    bad = []
+    for m, p in MODULES.items():
+        top = m.split(".")[0]
+        for i in _imports(m, p):
+            parts = i.split(".")
+            if parts[0] in PACKAGES and parts[0] != top and any(x.startswith("_") for x in parts[1:]):
+                bad.append(f"{m} imports {i}")
+    for path in sorted((REPO / "benchmarks").glob("*.py")):
+        for i in _imports("benchmarks." + path.stem, path):
+            parts = i.split(".")
+            if parts[0] in PACKAGES and any(x.startswith("_") for x in parts[1:]):
+                bad.append(f"benchmarks/{path.name} imports {i}")
+    for nb in sorted((REPO / "notebooks").glob("*.ipynb")):
+        for cell in json.loads(nb.read_text(encoding="utf-8"))["cells"]:
+            if cell["cell_type"] != "code":
+                continue
+            src = "".join(cell["source"])
+            for line in src.splitlines():
+                s = line.strip()
+                if s.startswith(("import ", "from ")) and any(
+                    f"{pkg}._" in s or (s.startswith(f"from {pkg} import _")) for pkg in PACKAGES):
+                    bad.append(f"notebooks/{nb.name}: {s}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_generic_fitter_names_no_model():
+    """The fitter is model-agnostic: what is model-specific lives in identification/models."""
+    generic = [p for m, p in MODULES.items()
+               if m.startswith("identification.") and not m.startswith("identification.models")]
+    bad = []
+    for path in generic + [REPO / "sgcmg_cli" / "fit.py"]:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Compare) and isinstance(node.left, ast.Attribute) and node.left.attr == "name":
+                if any(isinstance(c, ast.Constant) and isinstance(c.value, str) for c in node.comparators):
+                    bad.append(f"{path.relative_to(REPO)}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("pkg", ["sgcmg_jax", "identification"])
+def test_all_lists_only_what_exists_and_is_public(pkg):
+    mod = __import__(pkg)
+    assert hasattr(mod, "__all__"), f"{pkg} has no __all__"
+    assert len(set(mod.__all__)) == len(mod.__all__), "a name is listed twice"
+    missing = [n for n in mod.__all__ if not hasattr(mod, n)]
+    assert not missing, f"{pkg}.__all__ lists names it does not define: {missing}"
+    assert not [n for n in mod.__all__ if n.startswith("_")]
+
+
+def test_typed_packages_ship_py_typed():
+    for pkg in PACKAGES:
+        assert (REPO / pkg / "py.typed").is_file(), f"{pkg}/py.typed is missing"
