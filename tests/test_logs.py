@@ -268,8 +268,13 @@ def test_sidecar_missing(tmp_path):
 
 def test_sidecar_not_json(tmp_path):
     text = '{\n  "format": "sgcmg-log/1",\n  "sample_period_s": 0.001,\n}\n'
-    expect(make(tmp_path, sidecar_text=text), file=tmp_path / "log.json", line=4, column=1,
-           contains=["not valid JSON"])
+    # the position the parser reports: Python 3.11/3.12 at the closing brace (line 4), 3.13 at the
+    # trailing comma (line 3); the error must carry whichever this interpreter's json reports
+    with pytest.raises(json.JSONDecodeError) as parsed:
+        json.loads(text)
+    assert parsed.value.lineno in (3, 4)
+    expect(make(tmp_path, sidecar_text=text), file=tmp_path / "log.json", line=parsed.value.lineno,
+           column=parsed.value.colno, contains=["not valid JSON"])
 
 
 def test_sidecar_missing_format(tmp_path):

@@ -383,5 +383,13 @@ def test_bundled_motor_off_log_regenerates_bit_for_bit(tmp_path, capsys):
     args = args.replace("$L", str(tmp_path)).split()
     args.remove("--overwrite")
     assert _cli(["synthesize", *args]) == 0
-    for ext in (".csv", ".json"):
-        assert sha(tmp_path / f"motor_off_4000{ext}") == sha(DATA / "logs" / f"motor_off_4000{ext}"), ext
+    # "bit for bit" covers the data: the CSV exactly, and the sidecar exactly but for its provenance
+    # (x_generator.versions names the software that wrote it, which differs with the interpreter
+    # and the installed numpy/jax); where the versions match, the sidecar's bytes match too
+    assert sha(tmp_path / "motor_off_4000.csv") == sha(DATA / "logs" / "motor_off_4000.csv")
+    new, old = (json.loads((d / "motor_off_4000.json").read_text()) for d in (tmp_path, DATA / "logs"))
+    new_versions, old_versions = new["x_generator"].pop("versions"), old["x_generator"].pop("versions")
+    assert new == old
+    assert set(new_versions) == set(old_versions)
+    if new_versions == old_versions:
+        assert sha(tmp_path / "motor_off_4000.json") == sha(DATA / "logs" / "motor_off_4000.json")
