@@ -5,12 +5,12 @@ info, the RK4 tableau) are imported from ``convergence.py``, not copied."""
 from __future__ import annotations
 
 import os
+import pathlib
 import resource
 import statistics
 import subprocess
 import sys
 import time
-import pathlib
 
 HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -36,16 +36,20 @@ def load() -> list[float]:
 def machine_info() -> dict:
     info = convergence.machine_info()
     try:
-        import equinox, optimistix, optax  # noqa: E401
+        import equinox  # noqa: E401
+        import optax
+        import optimistix
 
         info.update(equinox=equinox.__version__, optimistix=optimistix.__version__, optax=optax.__version__)
     except Exception:  # pragma: no cover
         pass
     try:
-        info["git_commit"] = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
-                                            check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO,
-                               capture_output=True, text=True).stdout.strip()
+        info["git_commit"] = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=REPO, capture_output=True, text=True
+        ).stdout.strip()
         info["git_dirty"] = bool(dirty)
     except Exception:  # pragma: no cover
         info["git_commit"] = None

@@ -18,11 +18,10 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
-from scipy.integrate import solve_ivp
-
 import _common  # noqa: F401  (sys.path to tests/)
+import numpy as np
 from reference import bearing_coefficient, coupled_rhs, default_reference_params, k_phi_coupled, wave_speed
+from scipy.integrate import solve_ivp
 
 # The scaled state of sgcmg_jax (STATE_SCALE): typical magnitudes of each component.  scipy's atol
 # is absolute per component, so a user matches accuracy with atol = rtol * scale.
@@ -63,8 +62,9 @@ def forward(method: str, rtol: float, duration: float, rpm: float = 4500.0, driv
     t = time.perf_counter()
     sol = solve(rhs, ts, np.zeros(9), method, rtol)
     wall = time.perf_counter() - t
-    rec = dict(nfev=int(sol.nfev), njev=int(sol.njev), nlu=int(sol.nlu), wall_s=wall,
-               steps=int(sol.t.size) if False else None)
+    rec = dict(
+        nfev=int(sol.nfev), njev=int(sol.njev), nlu=int(sol.nlu), wall_s=wall, steps=int(sol.t.size) if False else None
+    )
     return sol.y.T, rec
 
 
@@ -72,8 +72,18 @@ def forward(method: str, rtol: float, duration: float, rpm: float = 4500.0, driv
 # Logs with stepped drive phase (fit and gradient baselines)
 
 
-def simulate_log(p: dict, rpm: float, freq: float, volts: float, phase_steps, spin_angle: float, ts: np.ndarray,
-                 method: str, rtol: float, coef: float | None = None) -> np.ndarray:
+def simulate_log(
+    p: dict,
+    rpm: float,
+    freq: float,
+    volts: float,
+    phase_steps,
+    spin_angle: float,
+    ts: np.ndarray,
+    method: str,
+    rtol: float,
+    coef: float | None = None,
+) -> np.ndarray:
     """Gimbal angle theta(ts) of one log.  ``phase_steps``: [(t_from, alpha), ...] (zero-order
     hold, first at ts[0]).  Starts on the steady rocking orbit with the gimbal at rest."""
     coef = bearing_coefficient(p) if coef is None else coef
@@ -88,9 +98,15 @@ def simulate_log(p: dict, rpm: float, freq: float, volts: float, phase_steps, sp
         if t_end <= t0:
             continue
         t_eval = ts[sel]
-        sol = solve_ivp(rhs, (t0, t_end), y, method=method, t_eval=np.concatenate([t_eval, [t_end]])
-                        if (t_eval.size == 0 or t_eval[-1] < t_end) else t_eval,
-                        rtol=rtol, atol=rtol * STATE_SCALE)
+        sol = solve_ivp(
+            rhs,
+            (t0, t_end),
+            y,
+            method=method,
+            t_eval=np.concatenate([t_eval, [t_end]]) if (t_eval.size == 0 or t_eval[-1] < t_end) else t_eval,
+            rtol=rtol,
+            atol=rtol * STATE_SCALE,
+        )
         if not sol.success:
             raise RuntimeError(f"scipy {method} failed: {sol.message}")
         out[sel] = sol.y[4, : t_eval.size]

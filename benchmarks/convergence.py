@@ -39,7 +39,8 @@ import platform
 import statistics
 import sys
 import time
-from typing import Callable, ClassVar
+from collections.abc import Callable
+from typing import ClassVar
 
 import numpy as np
 
@@ -51,10 +52,10 @@ sys.path.insert(0, str(REPO / "tests"))  # tests/reference.py: the independent N
 import diffrax  # noqa: E402
 import jax  # noqa: E402
 import scipy  # noqa: E402
+from reference import bearing_coefficient, coupled_rhs, default_reference_params  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 import sgcmg_jax as sj  # noqa: E402  (enables float64)
-from reference import bearing_coefficient, coupled_rhs, default_reference_params  # noqa: E402
 
 RPM = 4500.0
 DRIVE = (45e3, 400.0, math.pi / 2)  # Inputs.constant defaults: Table 2 (f, V0, alpha)
@@ -188,8 +189,14 @@ def numpy_rk4(ts: np.ndarray, dt: float) -> tuple[np.ndarray, dict]:
             out[(k + 1) // stride] = y
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     ok = bool(np.all(np.isfinite(out)))
-    return out, dict(ok=ok, steps=n_steps, rhs_evaluations=4 * n_steps, wall_s=wall,
-                     wall_s_per_simulated_s=wall / float(ts[-1]), cpu_s_per_simulated_s=cpu / float(ts[-1]))
+    return out, dict(
+        ok=ok,
+        steps=n_steps,
+        rhs_evaluations=4 * n_steps,
+        wall_s=wall,
+        wall_s_per_simulated_s=wall / float(ts[-1]),
+        cpu_s_per_simulated_s=cpu / float(ts[-1]),
+    )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -199,7 +206,7 @@ def numpy_rk4(ts: np.ndarray, dt: float) -> tuple[np.ndarray, dict]:
 def machine_info() -> dict:
     dev = jax.devices()[0]
     return dict(
-        date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         platform=platform.platform(),
         processor=platform.processor() or platform.machine(),
         cpu_count=os.cpu_count(),
@@ -224,27 +231,57 @@ def table_rows(results: dict) -> list[list[str]]:
     rows = []
     for r in results["adaptive"]:
         e = r["error"]
-        rows.append([
-            r["solver"], f"{r['rtol']:.0e}", str(r["accepted_steps"]), str(r["rejected_steps"]),
-            str(r["rhs_evaluations"]), fmt(r["wall_s_per_simulated_s"] * 1e3, ".1f"),
-            fmt(r["cpu_s_per_simulated_s"] * 1e3, ".1f"), fmt(r["compile_s"], ".2f"),
-            fmt(e["gimbal_rate_err_rad_s"]), fmt(e["gimbal_rate_err_rel"]), fmt(e["rocking_err_rel"]),
-            "yes" if r["ok"] and e["gimbal_rate_err_rel"] < TARGET_REL else "no",
-        ])
+        rows.append(
+            [
+                r["solver"],
+                f"{r['rtol']:.0e}",
+                str(r["accepted_steps"]),
+                str(r["rejected_steps"]),
+                str(r["rhs_evaluations"]),
+                fmt(r["wall_s_per_simulated_s"] * 1e3, ".1f"),
+                fmt(r["cpu_s_per_simulated_s"] * 1e3, ".1f"),
+                fmt(r["compile_s"], ".2f"),
+                fmt(e["gimbal_rate_err_rad_s"]),
+                fmt(e["gimbal_rate_err_rel"]),
+                fmt(e["rocking_err_rel"]),
+                "yes" if r["ok"] and e["gimbal_rate_err_rel"] < TARGET_REL else "no",
+            ]
+        )
     for r in results["fixed_step"]:
         e = r["error"]
-        rows.append([
-            r["label"], f"dt {r['dt']:.0e}", str(r["steps"]), "0", str(r["rhs_evaluations"]),
-            fmt(r["wall_s_per_simulated_s"] * 1e3, ".1f"), fmt(r["cpu_s_per_simulated_s"] * 1e3, ".1f"),
-            fmt(r.get("compile_s"), ".2f"),
-            fmt(e["gimbal_rate_err_rad_s"]), fmt(e["gimbal_rate_err_rel"]), fmt(e["rocking_err_rel"]),
-            "yes" if r["ok"] and e["gimbal_rate_err_rel"] < TARGET_REL else "no",
-        ])
+        rows.append(
+            [
+                r["label"],
+                f"dt {r['dt']:.0e}",
+                str(r["steps"]),
+                "0",
+                str(r["rhs_evaluations"]),
+                fmt(r["wall_s_per_simulated_s"] * 1e3, ".1f"),
+                fmt(r["cpu_s_per_simulated_s"] * 1e3, ".1f"),
+                fmt(r.get("compile_s"), ".2f"),
+                fmt(e["gimbal_rate_err_rad_s"]),
+                fmt(e["gimbal_rate_err_rel"]),
+                fmt(e["rocking_err_rel"]),
+                "yes" if r["ok"] and e["gimbal_rate_err_rel"] < TARGET_REL else "no",
+            ]
+        )
     return rows
 
 
-HEADER = ["solver", "tol", "accepted", "rejected", "f evals", "wall ms / sim s", "cpu ms / sim s", "compile s",
-          "rate err (rad/s)", "rate err (rel)", "rocking err (rel)", f"< {TARGET_REL:.0e}"]
+HEADER = [
+    "solver",
+    "tol",
+    "accepted",
+    "rejected",
+    "f evals",
+    "wall ms / sim s",
+    "cpu ms / sim s",
+    "compile s",
+    "rate err (rad/s)",
+    "rate err (rel)",
+    "rocking err (rel)",
+    f"< {TARGET_REL:.0e}",
+]
 
 
 def markdown(results: dict) -> str:
@@ -293,13 +330,17 @@ def recommend(results: dict) -> dict:
     by_time = min(good, key=lambda r: r["wall_s_per_simulated_s"])
     by_evals = min(good, key=lambda r: r["rhs_evaluations"])
     by_cpu = min(good, key=lambda r: r["cpu_s_per_simulated_s"])
-    out["cheapest"] = dict(solver=by_time["solver"], rtol=by_time["rtol"],
-                           wall_s_per_simulated_s=by_time["wall_s_per_simulated_s"],
-                           rhs_evaluations=by_time["rhs_evaluations"],
-                           gimbal_rate_err_rel=by_time["error"]["gimbal_rate_err_rel"],
-                           rocking_err_rel=by_time["error"]["rocking_err_rel"])
-    out["fewest_rhs_evaluations"] = dict(solver=by_evals["solver"], rtol=by_evals["rtol"],
-                                         rhs_evaluations=by_evals["rhs_evaluations"])
+    out["cheapest"] = dict(
+        solver=by_time["solver"],
+        rtol=by_time["rtol"],
+        wall_s_per_simulated_s=by_time["wall_s_per_simulated_s"],
+        rhs_evaluations=by_time["rhs_evaluations"],
+        gimbal_rate_err_rel=by_time["error"]["gimbal_rate_err_rel"],
+        rocking_err_rel=by_time["error"]["rocking_err_rel"],
+    )
+    out["fewest_rhs_evaluations"] = dict(
+        solver=by_evals["solver"], rtol=by_evals["rtol"], rhs_evaluations=by_evals["rhs_evaluations"]
+    )
     text = (
         f"Recommendation: {by_time['solver']} at rtol = atol = {by_time['rtol']:.0e} is the cheapest setting with a "
         f"gimbal-rate error below {TARGET_REL:.0e} relative ({by_time['error']['gimbal_rate_err_rel']:.1e}, a margin of "
@@ -307,16 +348,21 @@ def recommend(results: dict) -> dict:
         f"{by_time['error']['rocking_err_rel']:.1e}; {by_time['wall_s_per_simulated_s'] * 1e3:.1f} ms per simulated "
         f"second, {by_time['rhs_evaluations']} f evals)."
     )
-    out["cheapest_by_cpu_time"] = dict(solver=by_cpu["solver"], rtol=by_cpu["rtol"],
-                                       cpu_s_per_simulated_s=by_cpu["cpu_s_per_simulated_s"])
+    out["cheapest_by_cpu_time"] = dict(
+        solver=by_cpu["solver"], rtol=by_cpu["rtol"], cpu_s_per_simulated_s=by_cpu["cpu_s_per_simulated_s"]
+    )
     if by_cpu is not by_time:
-        text += (f" By CPU time the cheapest is {by_cpu['solver']} at {by_cpu['rtol']:.0e} "
-                 f"({by_cpu['cpu_s_per_simulated_s'] * 1e3:.1f} ms per simulated second): the two rankings "
-                 "disagree, so the timings do not resolve the difference between them.")
+        text += (
+            f" By CPU time the cheapest is {by_cpu['solver']} at {by_cpu['rtol']:.0e} "
+            f"({by_cpu['cpu_s_per_simulated_s'] * 1e3:.1f} ms per simulated second): the two rankings "
+            "disagree, so the timings do not resolve the difference between them."
+        )
     if by_evals is not by_time:
         ratio = by_evals["wall_s_per_simulated_s"] / by_time["wall_s_per_simulated_s"]
-        text += (f" Fewest f evals: {by_evals['solver']} at {by_evals['rtol']:.0e} ({by_evals['rhs_evaluations']}), "
-                 f"but {ratio:.2f}x the wall time (more work per step outside the f evals).")
+        text += (
+            f" Fewest f evals: {by_evals['solver']} at {by_evals['rtol']:.0e} ({by_evals['rhs_evaluations']}), "
+            f"but {ratio:.2f}x the wall time (more work per step outside the f evals)."
+        )
     text += (
         f" The current default ({name}, rtol = {rtol:.0e}, atol = {atol:.0e}) "
         + ("meets" if meets else "DOES NOT meet")
@@ -338,9 +384,19 @@ def main(argv=None) -> int:
     default_solver = type(sj.default_solver()).__name__
     results: dict = dict(
         machine=machine_info(),
-        case=dict(rpm=RPM, drive_frequency_Hz=DRIVE[0], drive_voltage_V=DRIVE[1], drive_phase_rad=DRIVE[2],
-                  duration_s=duration, output_dt_s=OUT_DT, n_outputs=len(ts), model="coupled, reaction, lugre",
-                  y0="rest", quick=a.quick, tolerance_note="rtol = atol on the scaled state (sgcmg_jax STATE_SCALE)"),
+        case=dict(
+            rpm=RPM,
+            drive_frequency_Hz=DRIVE[0],
+            drive_voltage_V=DRIVE[1],
+            drive_phase_rad=DRIVE[2],
+            duration_s=duration,
+            output_dt_s=OUT_DT,
+            n_outputs=len(ts),
+            model="coupled, reaction, lugre",
+            y0="rest",
+            quick=a.quick,
+            tolerance_note="rtol = atol on the scaled state (sgcmg_jax STATE_SCALE)",
+        ),
         default=dict(solver=default_solver, rtol=sj.DEFAULT_RTOL, atol=sj.DEFAULT_ATOL),
         target_rel=TARGET_REL,
     )
@@ -361,9 +417,12 @@ def main(argv=None) -> int:
         gimbal_rate_final_rad_s=float(ref_np[-1, 5]),
         rocking_amplitude_rad=float(np.max(np.abs(ref_np[:, 0:2]))),
     )
-    print(f"  {ref_sj_info['accepted_steps']} steps; references differ by "
-          f"{agreement['gimbal_rate_err_rad_s']:.2e} rad/s ({agreement['gimbal_rate_err_rel']:.2e} rel) in the gimbal "
-          f"rate, {agreement['rocking_err_rel']:.2e} rel in the rocking angles", flush=True)
+    print(
+        f"  {ref_sj_info['accepted_steps']} steps; references differ by "
+        f"{agreement['gimbal_rate_err_rad_s']:.2e} rad/s ({agreement['gimbal_rate_err_rel']:.2e} rel) in the gimbal "
+        f"rate, {agreement['rocking_err_rel']:.2e} rel in the rocking angles",
+        flush=True,
+    )
 
     grid = [(n, tol, tol) for n in SOLVERS for tol in TOLERANCES]
     if (default_solver, sj.DEFAULT_RTOL, sj.DEFAULT_ATOL) not in grid and default_solver in SOLVERS:
@@ -371,11 +430,16 @@ def main(argv=None) -> int:
     results["adaptive"] = []
     for name, rtol, atol in grid:
         ys, info = timed_simulate(ts, SOLVERS[name](), rtol=rtol, atol=atol)
-        row = dict(solver=name, rtol=rtol, atol=atol, **info, error=errors(ys, ref_sj), error_vs_scipy=errors(ys, ref_np))
+        row = dict(
+            solver=name, rtol=rtol, atol=atol, **info, error=errors(ys, ref_sj), error_vs_scipy=errors(ys, ref_np)
+        )
         results["adaptive"].append(row)
-        print(f"  {name:6s} tol {rtol:.0e}: {info['accepted_steps']:6d} acc {info['rejected_steps']:5d} rej, "
-              f"{info['wall_s_per_simulated_s'] * 1e3:7.1f} ms/sim-s, compile {info['compile_s']:.2f} s, "
-              f"rate err {row['error']['gimbal_rate_err_rel']:.2e} rel", flush=True)
+        print(
+            f"  {name:6s} tol {rtol:.0e}: {info['accepted_steps']:6d} acc {info['rejected_steps']:5d} rej, "
+            f"{info['wall_s_per_simulated_s'] * 1e3:7.1f} ms/sim-s, compile {info['compile_s']:.2f} s, "
+            f"rate err {row['error']['gimbal_rate_err_rel']:.2e} rel",
+            flush=True,
+        )
 
     results["fixed_step"] = []
     for dt in RK4_STEPS:
@@ -383,16 +447,27 @@ def main(argv=None) -> int:
         info["steps"] = info.pop("accepted_steps")
         row = dict(label="RK4 (diffrax)", dt=dt, **info, error=errors(ys, ref_sj), error_vs_scipy=errors(ys, ref_np))
         results["fixed_step"].append(row)
-        print(f"  RK4 diffrax dt {dt:.0e}: rate err {row['error']['gimbal_rate_err_rel']:.2e} rel, rocking "
-              f"{row['error']['rocking_err_rel']:.2e} rel", flush=True)
+        print(
+            f"  RK4 diffrax dt {dt:.0e}: rate err {row['error']['gimbal_rate_err_rel']:.2e} rel, rocking "
+            f"{row['error']['rocking_err_rel']:.2e} rel",
+            flush=True,
+        )
         ys_np, info_np = numpy_rk4(ts, dt)
-        row_np = dict(label="RK4 (NumPy)", dt=dt, **info_np, error=errors(ys_np, ref_np),
-                      error_vs_diffrax_reference=errors(ys_np, ref_sj), same_map_as_diffrax_rk4=errors(ys_np, ys))
+        row_np = dict(
+            label="RK4 (NumPy)",
+            dt=dt,
+            **info_np,
+            error=errors(ys_np, ref_np),
+            error_vs_diffrax_reference=errors(ys_np, ref_sj),
+            same_map_as_diffrax_rk4=errors(ys_np, ys),
+        )
         results["fixed_step"].append(row_np)
-        print(f"  RK4 NumPy   dt {dt:.0e}: rate err {row_np['error']['gimbal_rate_err_rel']:.2e} rel, rocking "
-              f"{row_np['error']['rocking_err_rel']:.2e} rel; vs diffrax RK4 "
-              f"{row_np['same_map_as_diffrax_rk4']['gimbal_rate_err_rel']:.1e} rel ({info_np['wall_s']:.1f} s)",
-              flush=True)
+        print(
+            f"  RK4 NumPy   dt {dt:.0e}: rate err {row_np['error']['gimbal_rate_err_rel']:.2e} rel, rocking "
+            f"{row_np['error']['rocking_err_rel']:.2e} rel; vs diffrax RK4 "
+            f"{row_np['same_map_as_diffrax_rk4']['gimbal_rate_err_rel']:.1e} rel ({info_np['wall_s']:.1f} s)",
+            flush=True,
+        )
 
     results["recommendation"] = recommend(results)
 

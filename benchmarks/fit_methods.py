@@ -22,21 +22,37 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import jax  # noqa: E402
+from test_fit import TRUTH, _make_logs, _start  # noqa: E402  (the test's scenario, not a copy)
 
 import identification as idn  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
-from test_fit import TRUTH, _make_logs, _start  # noqa: E402  (the test's scenario, not a copy)
 
 
 def run(method, logs, iterations, lr):
     t0 = time.perf_counter()
-    res = idn.fit(logs, list(TRUTH), start=_start(),
-                  options=idn.FitOptions(method=method, max_iterations=iterations, progress=False,
-                                         adam_learning_rate=lr, checkpoint_every=5 if method == "lm" else 50))
+    res = idn.fit(
+        logs,
+        list(TRUTH),
+        start=_start(),
+        options=idn.FitOptions(
+            method=method,
+            max_iterations=iterations,
+            progress=False,
+            adam_learning_rate=lr,
+            checkpoint_every=5 if method == "lm" else 50,
+        ),
+    )
     wall = time.perf_counter() - t0
     errs = {n: float(v / TRUTH[n.split(".")[1]] - 1) for n, v in zip(res.names, res.values)}
-    return dict(method=method, iterations=res.iterations, wall_s=wall, final_cost=res.cost,
-                converged=res.converged, max_rel_error=max(abs(e) for e in errs.values()), rel_errors=errs)
+    return dict(
+        method=method,
+        iterations=res.iterations,
+        wall_s=wall,
+        final_cost=res.cost,
+        converged=res.converged,
+        max_rel_error=max(abs(e) for e in errs.values()),
+        rel_errors=errs,
+    )
 
 
 def main():
@@ -48,10 +64,17 @@ def main():
         logs = _make_logs(pathlib.Path(d), 0.3)
         rows = [run("lm", logs, 40, a.lr), run("adam", logs, a.adam_steps, a.lr)]
     for r in rows:
-        print(f"{r['method']:>5}: {r['iterations']:4d} iterations, {r['wall_s']:7.1f} s, cost {r['final_cost']:.3g}, "
-              f"max relative parameter error {r['max_rel_error']:.2e}")
-    doc = dict(date=datetime.datetime.now().isoformat(timespec="seconds"), machine=platform.platform(),
-               cpus=os.cpu_count(), jax=jax.__version__, rows=rows)
+        print(
+            f"{r['method']:>5}: {r['iterations']:4d} iterations, {r['wall_s']:7.1f} s, cost {r['final_cost']:.3g}, "
+            f"max relative parameter error {r['max_rel_error']:.2e}"
+        )
+    doc = dict(
+        date=datetime.datetime.now().isoformat(timespec="seconds"),
+        machine=platform.platform(),
+        cpus=os.cpu_count(),
+        jax=jax.__version__,
+        rows=rows,
+    )
     out = HERE / "results" / "fit_methods.json"
     sj.atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")

@@ -68,8 +68,11 @@ FIXED = {"preload": 6.0}
 
 
 class CompileClock:
-    EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
-              "/jax/core/compile/backend_compile_duration")
+    EVENTS = (
+        "/jax/core/compile/jaxpr_trace_duration",
+        "/jax/core/compile/jaxpr_to_mlir_module_duration",
+        "/jax/core/compile/backend_compile_duration",
+    )
     _installed = False
     total = 0.0
     by_event: dict = {}
@@ -131,10 +134,14 @@ def case_forward(a) -> dict:
         tr, t = C.timed(ours, reps)
     rec.update(t)
     err = C.errors(np.asarray(tr.ys), ref)
-    rec.update(label=f"ours: sj.simulate Tsit5 rtol=atol={sj.DEFAULT_RTOL:g} (scaled)", accepted_steps=int(tr.num_steps),
-               rejected_steps=int(tr.num_rejected_steps), gimbal_rate_err_rad_s=err["gimbal_rate_err_rad_s"],
-               gimbal_rate_err_rel=err["gimbal_rate_err_rel"], time_per_step_us=rec["run_s"]["median"] /
-               (int(tr.num_steps) + int(tr.num_rejected_steps)) * 1e6)
+    rec.update(
+        label=f"ours: sj.simulate Tsit5 rtol=atol={sj.DEFAULT_RTOL:g} (scaled)",
+        accepted_steps=int(tr.num_steps),
+        rejected_steps=int(tr.num_rejected_steps),
+        gimbal_rate_err_rad_s=err["gimbal_rate_err_rad_s"],
+        gimbal_rate_err_rel=err["gimbal_rate_err_rel"],
+        time_per_step_us=rec["run_s"]["median"] / (int(tr.num_steps) + int(tr.num_rejected_steps)) * 1e6,
+    )
     out["ours"] = rec
     ours_err = err["gimbal_rate_err_rad_s"]
 
@@ -147,12 +154,17 @@ def case_forward(a) -> dict:
         return tr
 
     tr_e, t_e = C.timed(ours_end, reps)
-    out["profile_end_point_only"] = dict(label="ours, same solve, outputs at t0 and t1 only", run_s=t_e["run_s"],
-                                         accepted_steps=int(tr_e.num_steps),
-                                         time_per_step_us=t_e["run_s"]["median"] /
-                                         (int(tr_e.num_steps) + int(tr_e.num_rejected_steps)) * 1e6)
-    print(f"  ours: {rec['run_s']['median'] * 1e3:.1f} ms run, compile {rec['compile_s']:.2f} s, "
-          f"{rec['accepted_steps']} steps, rate err {ours_err:.2e} rad/s", flush=True)
+    out["profile_end_point_only"] = dict(
+        label="ours, same solve, outputs at t0 and t1 only",
+        run_s=t_e["run_s"],
+        accepted_steps=int(tr_e.num_steps),
+        time_per_step_us=t_e["run_s"]["median"] / (int(tr_e.num_steps) + int(tr_e.num_rejected_steps)) * 1e6,
+    )
+    print(
+        f"  ours: {rec['run_s']['median'] * 1e3:.1f} ms run, compile {rec['compile_s']:.2f} s, "
+        f"{rec['accepted_steps']} steps, rate err {ours_err:.2e} rad/s",
+        flush=True,
+    )
 
     # matched-accuracy scan for the scipy methods
     def scan(method, rtols, time_reps):
@@ -160,19 +172,39 @@ def case_forward(a) -> dict:
         for rtol in rtols:
             ys, r = B.forward(method, rtol, duration)
             e = C.errors(ys, ref)
-            rows.append(dict(rtol=rtol, atol=f"{rtol:g} * state scale", wall_s=r["wall_s"], nfev=r["nfev"],
-                             njev=r["njev"], nlu=r["nlu"], gimbal_rate_err_rad_s=e["gimbal_rate_err_rad_s"],
-                             gimbal_rate_err_rel=e["gimbal_rate_err_rel"]))
-            print(f"  {method} rtol {rtol:.0e}: {r['wall_s']:.2f} s, rate err {e['gimbal_rate_err_rad_s']:.2e}",
-                  flush=True)
+            rows.append(
+                dict(
+                    rtol=rtol,
+                    atol=f"{rtol:g} * state scale",
+                    wall_s=r["wall_s"],
+                    nfev=r["nfev"],
+                    njev=r["njev"],
+                    nlu=r["nlu"],
+                    gimbal_rate_err_rad_s=e["gimbal_rate_err_rad_s"],
+                    gimbal_rate_err_rel=e["gimbal_rate_err_rel"],
+                )
+            )
+            print(
+                f"  {method} rtol {rtol:.0e}: {r['wall_s']:.2f} s, rate err {e['gimbal_rate_err_rad_s']:.2e}",
+                flush=True,
+            )
             if e["gimbal_rate_err_rad_s"] <= 2 * ours_err:
                 break
         ok = [r for r in rows if r["gimbal_rate_err_rad_s"] <= 2 * ours_err]
         pick = ok[0] if ok else rows[-1]  # the loosest tolerance that matches
         _, t = C.timed_plain(lambda: B.forward(method, pick["rtol"], duration), time_reps)
-        return dict(scan=rows, matched=bool(ok), rtol=pick["rtol"], atol=pick["atol"], run_s=t["run_s"],
-                    cpu_s=t["cpu_s"], nfev=pick["nfev"], steps_approx=pick["nfev"] // 12 if method == "DOP853" else None,
-                    gimbal_rate_err_rad_s=pick["gimbal_rate_err_rad_s"], gimbal_rate_err_rel=pick["gimbal_rate_err_rel"])
+        return dict(
+            scan=rows,
+            matched=bool(ok),
+            rtol=pick["rtol"],
+            atol=pick["atol"],
+            run_s=t["run_s"],
+            cpu_s=t["cpu_s"],
+            nfev=pick["nfev"],
+            steps_approx=pick["nfev"] // 12 if method == "DOP853" else None,
+            gimbal_rate_err_rad_s=pick["gimbal_rate_err_rad_s"],
+            gimbal_rate_err_rel=pick["gimbal_rate_err_rel"],
+        )
 
     out["dop853"] = scan("DOP853", [1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10, 1e-11], reps)
     out["dop853"]["label"] = "scipy solve_ivp DOP853 (NumPy vector field)"
@@ -186,13 +218,27 @@ def case_forward(a) -> dict:
         ys, info = C.convergence.numpy_rk4(ts, 1e-4)
         runs.append(info["wall_s"])
     e = C.errors(ys, ref)
-    out["rk4_paper"] = dict(label="NumPy RK4 dt=1e-4 (the paper's setting)", dt=1e-4, steps=info["steps"],
-                            run_s=C.stats(runs), gimbal_rate_err_rad_s=e["gimbal_rate_err_rad_s"],
-                            gimbal_rate_err_rel=e["gimbal_rate_err_rel"])
+    out["rk4_paper"] = dict(
+        label="NumPy RK4 dt=1e-4 (the paper's setting)",
+        dt=1e-4,
+        steps=info["steps"],
+        run_s=C.stats(runs),
+        gimbal_rate_err_rad_s=e["gimbal_rate_err_rad_s"],
+        gimbal_rate_err_rel=e["gimbal_rate_err_rel"],
+    )
+
     # the same RK4 map compiled (diffrax, ours), for "what limits the fixed-step baseline"
     def rk4_ours():
-        tr = sj.simulate(params, inputs, ts, solver=C.RK4(), adaptive=False, dt0=1e-4, max_steps=int(duration / 1e-4) + 10,
-                         throw=False)
+        tr = sj.simulate(
+            params,
+            inputs,
+            ts,
+            solver=C.RK4(),
+            adaptive=False,
+            dt0=1e-4,
+            max_steps=int(duration / 1e-4) + 10,
+            throw=False,
+        )
         jax_ready(tr.ys)
         return tr
 
@@ -201,7 +247,9 @@ def case_forward(a) -> dict:
         tr2, t = C.timed(rk4_ours, reps)
     r2.update(t)
     e2 = C.errors(np.asarray(tr2.ys), ref)
-    r2.update(label="diffrax RK4 dt=1e-4 (same discrete map, compiled)", gimbal_rate_err_rad_s=e2["gimbal_rate_err_rad_s"])
+    r2.update(
+        label="diffrax RK4 dt=1e-4 (same discrete map, compiled)", gimbal_rate_err_rad_s=e2["gimbal_rate_err_rad_s"]
+    )
     out["rk4_paper_diffrax"] = r2
 
     m = rec["run_s"]["median"]
@@ -213,12 +261,19 @@ def case_forward(a) -> dict:
         speedup_vs_rk4_paper_incl_compile=C.ratio(out["rk4_paper"]["run_s"]["median"], rec["first_call_s"]),
     )
     out["targets"] = dict(
-        dop853_50x=dict(target=">= 50x faster than DOP853 at matched accuracy", value=out["ratios"]["speedup_vs_dop853"],
-                        met=bool((out["ratios"]["speedup_vs_dop853"] or 0) >= 50)),
+        dop853_50x=dict(
+            target=">= 50x faster than DOP853 at matched accuracy",
+            value=out["ratios"]["speedup_vs_dop853"],
+            met=bool((out["ratios"]["speedup_vs_dop853"] or 0) >= 50),
+        ),
         rk4_faster_and_100x_accurate=dict(
             target="faster than the paper's RK4 while >= 100x more accurate",
             value=[out["ratios"]["speedup_vs_rk4_paper"], out["ratios"]["accuracy_gain_vs_rk4_paper"]],
-            met=bool((out["ratios"]["speedup_vs_rk4_paper"] or 0) > 1 and (out["ratios"]["accuracy_gain_vs_rk4_paper"] or 0) >= 100)),
+            met=bool(
+                (out["ratios"]["speedup_vs_rk4_paper"] or 0) > 1
+                and (out["ratios"]["accuracy_gain_vs_rk4_paper"] or 0) >= 100
+            ),
+        ),
     )
     return out
 
@@ -240,6 +295,7 @@ def worker(name: str, cfg: dict) -> dict:
     rss0 = C.current_rss_mib()
     if name == "sweep_ours":
         import jax
+
         import sgcmg_jax as sj
 
         speeds = sweep_speeds(cfg["n"])
@@ -247,19 +303,31 @@ def worker(name: str, cfg: dict) -> dict:
         rec: dict = dict(rss_after_imports_MiB=C.current_rss_mib())
 
         def run():
-            return sj.sweep(sj.paper_params(), None, speeds, ts=ts, t_stable=cfg["duration"] / 2, chunk_size=cfg["chunk"],
-                            progress=False)
+            return sj.sweep(
+                sj.paper_params(),
+                None,
+                speeds,
+                ts=ts,
+                t_stable=cfg["duration"] / 2,
+                chunk_size=cfg["chunk"],
+                progress=False,
+            )
 
         with C_measure(rec):
             res, t = C.timed(run, cfg["repeats"])
         rec.update(t)
-        rec.update(points=len(res), failed=int(res.failed.size), chunk_size=cfg["chunk"],
-                   steps_total=int(np.sum(res.table["num_steps"])), steps_max=int(np.max(res.table["num_steps"])),
-                   steps_min=int(np.min(res.table["num_steps"])))
+        rec.update(
+            points=len(res),
+            failed=int(res.failed.size),
+            chunk_size=cfg["chunk"],
+            steps_total=int(np.sum(res.table["num_steps"])),
+            steps_max=int(np.max(res.table["num_steps"])),
+            steps_min=int(np.min(res.table["num_steps"])),
+        )
         # lockstep cost in vmap: each chunk runs as many steps as its slowest point
         ch = cfg["chunk"]
         steps = res.table["num_steps"] + res.table["num_rejected_steps"]
-        lock = sum(int(np.max(steps[i:i + ch])) * min(ch, steps.size - i) for i in range(0, steps.size, ch))
+        lock = sum(int(np.max(steps[i : i + ch])) * min(ch, steps.size - i) for i in range(0, steps.size, ch))
         rec["lockstep_efficiency"] = float(np.sum(steps) / lock)
         # accuracy on the check subset: the same per-point solve (sj.simulate, vmap)
         sub = np.asarray(cfg["subset"])
@@ -285,16 +353,17 @@ def worker(name: str, cfg: dict) -> dict:
     elif name == "grad10":
         import jax
         import jax.numpy as jnp
+        from test_fit import TRUTH
 
         import identification as idn
         import sgcmg_jax as sj
-        from test_fit import TRUTH
 
         logs = [idn.load_log(cfg["log"])]  # synthesised by the parent: this process's peak is the loss's
         rec0 = dict(peak_rss_after_load_MiB=C.peak_rss_mib())
         base = sj.set_params(sj.paper_params(), FIXED)
-        pr = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False, max_steps=1_000_000), kind="levels",
-                         forward=False)
+        pr = idn.Problem(
+            logs, FREE, base, options=idn.FitOptions(progress=False, max_steps=1_000_000), kind="levels", forward=False
+        )
         x = jnp.asarray([TRUTH[k] * 1.1 for k in FREE] + [0.3])
         loss = jax.jit(lambda v: 0.5 * jnp.sum(pr._residuals_x(jnp.concatenate([v, x[5:]])) ** 2))
         g = jax.jit(jax.grad(lambda v: 0.5 * jnp.sum(pr._residuals_x(jnp.concatenate([v, x[5:]])) ** 2)))
@@ -320,8 +389,16 @@ def run_worker(name: str, cfg: dict, timeout: float | None = None) -> dict:
     with tempfile.NamedTemporaryFile("r", suffix=".json", delete=False) as fh:
         path = fh.name
     try:
-        cmd = [sys.executable, str(pathlib.Path(__file__).resolve()), "--worker", name, "--worker-cfg", json.dumps(cfg),
-               "--worker-out", path]
+        cmd = [
+            sys.executable,
+            str(pathlib.Path(__file__).resolve()),
+            "--worker",
+            name,
+            "--worker-cfg",
+            json.dumps(cfg),
+            "--worker-out",
+            path,
+        ]
         subprocess.run(cmd, check=True, timeout=timeout)
         with open(path, encoding="utf-8") as fh:
             return json.load(fh)
@@ -336,8 +413,14 @@ def case_sweep(a) -> dict:
     sub = np.unique(np.round(np.linspace(0, n - 1, n_sub)).astype(int)).tolist()
     speeds = sweep_speeds(n)
     ts = C.ts_grid(duration)
-    out: dict = dict(points=n, duration_s=duration, rpm_range=[1000.0, 6000.0], y0="steady rocking orbit",
-                     check_subset=sub, check_subset_rpm=speeds[sub].tolist())
+    out: dict = dict(
+        points=n,
+        duration_s=duration,
+        rpm_range=[1000.0, 6000.0],
+        y0="steady rocking orbit",
+        check_subset=sub,
+        check_subset_rpm=speeds[sub].tolist(),
+    )
     tmp = tempfile.mkdtemp(prefix="sgcmg-bench-")
     # reference on the check subset: scipy DOP853 rtol 1e-12 (atol 1e-15 * state scale... absolute 1e-15)
     p = B.params()
@@ -348,8 +431,9 @@ def case_sweep(a) -> dict:
     print(f"[sweep] reference on {len(sub)} points (DOP853 1e-12)", flush=True)
     for r in speeds[sub]:
         rhs = B.coupled_rhs(p, coef, float(r), *C.DRIVE)
-        sol = solve_ivp(rhs, (0.0, duration), B.steady_state(p, coef, float(r)), method="DOP853", t_eval=ts, rtol=1e-12,
-                        atol=1e-15)
+        sol = solve_ivp(
+            rhs, (0.0, duration), B.steady_state(p, coef, float(r)), method="DOP853", t_eval=ts, rtol=1e-12, atol=1e-15
+        )
         refs.append(sol.y.T)
     refs = np.stack(refs)
 
@@ -369,14 +453,23 @@ def case_sweep(a) -> dict:
         # profile: the same sweep in chunks of 1024 (all points in one vmap): per-op overhead vs lockstep
         cfg2 = dict(cfg, chunk=1024, repeats=1, ys_path=f"{tmp}/ours1024.npy")
         big = run_worker("sweep_ours", cfg2)
-        out["profile_chunk_1024"] = dict(label="ours: sj.sweep chunk_size=1024", run_s=big["run_s"],
-                                         compile_s=big["compile_s"], peak_rss_MiB=big["peak_rss_MiB"],
-                                         lockstep_efficiency=big["lockstep_efficiency"],
-                                         points_per_s=n / big["run_s"]["median"])
-        print(f"  ours, chunk 1024: {big['run_s']['median']:.1f} s run, peak RSS {big['peak_rss_MiB']:.0f} MiB",
-              flush=True)
-    print(f"  ours: {ours['run_s']['median']:.1f} s run ({ours['points_per_s']:.1f} points/s), compile "
-          f"{ours['compile_s']:.1f} s, peak RSS {ours['peak_rss_MiB']:.0f} MiB, err {ours_err:.2e}", flush=True)
+        out["profile_chunk_1024"] = dict(
+            label="ours: sj.sweep chunk_size=1024",
+            run_s=big["run_s"],
+            compile_s=big["compile_s"],
+            peak_rss_MiB=big["peak_rss_MiB"],
+            lockstep_efficiency=big["lockstep_efficiency"],
+            points_per_s=n / big["run_s"]["median"],
+        )
+        print(
+            f"  ours, chunk 1024: {big['run_s']['median']:.1f} s run, peak RSS {big['peak_rss_MiB']:.0f} MiB",
+            flush=True,
+        )
+    print(
+        f"  ours: {ours['run_s']['median']:.1f} s run ({ours['points_per_s']:.1f} points/s), compile "
+        f"{ours['compile_s']:.1f} s, peak RSS {ours['peak_rss_MiB']:.0f} MiB, err {ours_err:.2e}",
+        flush=True,
+    )
 
     # scipy loop over the subset at the forward case's matched rtol (scan here on the subset)
     print("[sweep] scipy DOP853 loop over the subset", flush=True)
@@ -384,8 +477,14 @@ def case_sweep(a) -> dict:
     pick = None
     for rtol in (1e-7, 3e-8, 1e-8, 3e-9, 1e-9, 3e-10, 1e-10):
         t0 = time.perf_counter()
-        ys = np.stack([B.solve(B.coupled_rhs(p, coef, float(r), *C.DRIVE), ts, B.steady_state(p, coef, float(r)),
-                               "DOP853", rtol).y.T for r in speeds[sub]])
+        ys = np.stack(
+            [
+                B.solve(
+                    B.coupled_rhs(p, coef, float(r), *C.DRIVE), ts, B.steady_state(p, coef, float(r)), "DOP853", rtol
+                ).y.T
+                for r in speeds[sub]
+            ]
+        )
         wall = time.perf_counter() - t0
         e = max_err(ys)
         scan.append(dict(rtol=rtol, wall_s=wall, gimbal_rate_err_rad_s_max=e))
@@ -395,16 +494,32 @@ def case_sweep(a) -> dict:
             break
     pick = pick or scan[-1]
     rss0 = C.peak_rss_mib()
-    _, t = C.timed_plain(lambda: [B.solve(B.coupled_rhs(p, coef, float(r), *C.DRIVE), ts,
-                                          B.steady_state(p, coef, float(r)), "DOP853", pick["rtol"]) for r in speeds[sub]],
-                         1 if a.quick else 2)
-    out["scipy_loop"] = dict(label=f"scipy DOP853 loop over a {len(sub)}-point subset", subset_points=len(sub),
-                             rtol=pick["rtol"], atol=f"{pick['rtol']:g} * state scale", scan=scan, run_s=t["run_s"],
-                             points_per_s=len(sub) / t["run_s"]["median"],
-                             gimbal_rate_err_rad_s_max_on_subset=pick["gimbal_rate_err_rad_s_max"],
-                             matched=pick["gimbal_rate_err_rad_s_max"] <= 2 * ours_err,
-                             extrapolated_full_sweep_s=n * t["run_s"]["median"] / len(sub),
-                             peak_rss_MiB_parent=rss0)
+    _, t = C.timed_plain(
+        lambda: [
+            B.solve(
+                B.coupled_rhs(p, coef, float(r), *C.DRIVE),
+                ts,
+                B.steady_state(p, coef, float(r)),
+                "DOP853",
+                pick["rtol"],
+            )
+            for r in speeds[sub]
+        ],
+        1 if a.quick else 2,
+    )
+    out["scipy_loop"] = dict(
+        label=f"scipy DOP853 loop over a {len(sub)}-point subset",
+        subset_points=len(sub),
+        rtol=pick["rtol"],
+        atol=f"{pick['rtol']:g} * state scale",
+        scan=scan,
+        run_s=t["run_s"],
+        points_per_s=len(sub) / t["run_s"]["median"],
+        gimbal_rate_err_rad_s_max_on_subset=pick["gimbal_rate_err_rad_s_max"],
+        matched=pick["gimbal_rate_err_rad_s_max"] <= 2 * ours_err,
+        extrapolated_full_sweep_s=n * t["run_s"]["median"] / len(sub),
+        peak_rss_MiB_parent=rss0,
+    )
 
     # batched NumPy RK4: choose the largest dt (dividing 1 ms) whose subset error matches ours
     print("[sweep] batched NumPy RK4: dt scan on the subset", flush=True)
@@ -425,21 +540,37 @@ def case_sweep(a) -> dict:
     print(f"[sweep] batched NumPy RK4 dt {dt:g} over all {n} points (subprocess)", flush=True)
     rk = run_worker("sweep_rk4", cfg)
     rk["gimbal_rate_err_rad_s_max_on_subset"] = max_err(np.load(cfg["ys_path"]))
-    rk["scan"] = [dict(d, gimbal_rate_err_rad_s_max=(None if not math.isfinite(d["gimbal_rate_err_rad_s_max"]) else
-                                                      d["gimbal_rate_err_rad_s_max"])) for d in rk_scan]
+    rk["scan"] = [
+        dict(
+            d,
+            gimbal_rate_err_rad_s_max=(
+                None if not math.isfinite(d["gimbal_rate_err_rad_s_max"]) else d["gimbal_rate_err_rad_s_max"]
+            ),
+        )
+        for d in rk_scan
+    ]
     rk["matched"] = rk["gimbal_rate_err_rad_s_max_on_subset"] <= 2 * ours_err
     rk["points_per_s"] = n / rk["run_s"]["median"]
     rk["label"] = f"batched NumPy RK4 (all points at once), dt={dt:g}"
     out["rk4_batched"] = rk
-    print(f"  RK4: {rk['run_s']['median']:.1f} s ({rk['points_per_s']:.1f} points/s), peak RSS {rk['peak_rss_MiB']:.0f} MiB",
-          flush=True)
-    out["ratios"] = dict(throughput_vs_scipy_loop=C.ratio(ours["points_per_s"], out["scipy_loop"]["points_per_s"]),
-                         throughput_vs_rk4_batched=C.ratio(ours["points_per_s"], rk["points_per_s"]),
-                         throughput_vs_scipy_loop_incl_compile=C.ratio(ours["points_per_s_incl_compile"],
-                                                                       out["scipy_loop"]["points_per_s"]))
-    out["targets"] = dict(scipy_200x=dict(target=">= 200x the scipy loop's throughput",
-                                          value=out["ratios"]["throughput_vs_scipy_loop"],
-                                          met=bool((out["ratios"]["throughput_vs_scipy_loop"] or 0) >= 200)))
+    print(
+        f"  RK4: {rk['run_s']['median']:.1f} s ({rk['points_per_s']:.1f} points/s), peak RSS {rk['peak_rss_MiB']:.0f} MiB",
+        flush=True,
+    )
+    out["ratios"] = dict(
+        throughput_vs_scipy_loop=C.ratio(ours["points_per_s"], out["scipy_loop"]["points_per_s"]),
+        throughput_vs_rk4_batched=C.ratio(ours["points_per_s"], rk["points_per_s"]),
+        throughput_vs_scipy_loop_incl_compile=C.ratio(
+            ours["points_per_s_incl_compile"], out["scipy_loop"]["points_per_s"]
+        ),
+    )
+    out["targets"] = dict(
+        scipy_200x=dict(
+            target=">= 200x the scipy loop's throughput",
+            value=out["ratios"]["throughput_vs_scipy_loop"],
+            met=bool((out["ratios"]["throughput_vs_scipy_loop"] or 0) >= 200),
+        )
+    )
     return out
 
 
@@ -449,8 +580,11 @@ def case_sweep(a) -> dict:
 
 def _scenarios(duration):
     # those of tests/test_fit.py::_make_logs (name, rpm, drive frequency, reversal time, phase)
-    return [("c4000", 4000.0, 45e3, None, 0.3), ("c6000", 6000.0, 45e3, None, 1.3),
-            ("rev5000", 5000.0, 41e3, duration / 2, 2.0)]
+    return [
+        ("c4000", 4000.0, 45e3, None, 0.3),
+        ("c6000", 6000.0, 45e3, None, 1.3),
+        ("rev5000", 5000.0, 41e3, duration / 2, 2.0),
+    ]
 
 
 def _logs(duration, tmpdir):
@@ -498,28 +632,44 @@ def _matched_rtol(a) -> float:
 
 def _long_log(duration, tmpdir) -> str:
     """One constant-drive log at 4500 rpm, synthesised at rtol 1e-9 (1e-10 needs > 500k steps for 10 s)."""
+    from test_fit import TRUTH
+
     import identification as idn
     import sgcmg_jax as sj
-    from test_fit import TRUTH
 
     truth = sj.set_params(sj.paper_params(), TRUTH)
     ts = np.round(np.arange(0.0, duration, 1e-3), 9)
     inputs = sj.Inputs.constant(4500.0)
-    tr = sj.simulate(truth, inputs, ts, y0=sj.steady_initial_state(truth, inputs, spin_angle=0.3), rtol=1e-9, atol=1e-9,
-                     max_steps=2_000_000)
-    lg = idn.write_log(pathlib.Path(tmpdir) / "c4500_long", t=ts, theta=np.asarray(tr.theta), flywheel_speed_rpm=4500.0,
-                       constant_inputs={"drive_frequency_Hz": 45e3, "drive_voltage_V": 400.0, "drive_phase_rad": math.pi / 2},
-                       sample_period_s=1e-3, label="c4500_long", experiment="custom", synthetic=True)
+    tr = sj.simulate(
+        truth,
+        inputs,
+        ts,
+        y0=sj.steady_initial_state(truth, inputs, spin_angle=0.3),
+        rtol=1e-9,
+        atol=1e-9,
+        max_steps=2_000_000,
+    )
+    lg = idn.write_log(
+        pathlib.Path(tmpdir) / "c4500_long",
+        t=ts,
+        theta=np.asarray(tr.theta),
+        flywheel_speed_rpm=4500.0,
+        constant_inputs={"drive_frequency_Hz": 45e3, "drive_voltage_V": 400.0, "drive_phase_rad": math.pi / 2},
+        sample_period_s=1e-3,
+        label="c4500_long",
+        experiment="custom",
+        synthetic=True,
+    )
     return str(lg.path)
 
 
 def case_gradient(a) -> dict:
     import jax
     import jax.numpy as jnp
+    from test_fit import _start
 
     import identification as idn
     import sgcmg_jax as sj
-    from test_fit import TRUTH, _start
 
     duration = 0.3 if a.quick else 2.0
     reps = 2 if a.quick else 3
@@ -530,8 +680,14 @@ def case_gradient(a) -> dict:
     start = _start()
     x0 = np.array([start[k] for k in FREE])
     phases = np.array([s[4] for s in _scenarios(duration)])
-    out: dict = dict(logs=3, duration_s=duration, parameters=FREE, point="start values (+-50 % of the truth)",
-                     phases="true", repeats=reps)
+    out: dict = dict(
+        logs=3,
+        duration_s=duration,
+        parameters=FREE,
+        point="start values (+-50 % of the truth)",
+        phases="true",
+        repeats=reps,
+    )
     pr_r = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="levels", forward=False)
     pr_f = idn.Problem(logs, FREE, base, options=idn.FitOptions(progress=False), kind="levels", forward=True)
     ph = jnp.asarray(phases)
@@ -569,17 +725,24 @@ def case_gradient(a) -> dict:
 
     gfd, tg = C.timed_plain(fd, 1)
     out["scipy_forward"] = dict(label=f"scipy model loss (DOP853 rtol {rtol:g})", **tf)
-    out["scipy_fd"] = dict(label=f"central FD on the scipy model (10 evaluations, step 1e-4 relative, DOP853 rtol {rtol:g})",
-                           **tg)
+    out["scipy_fd"] = dict(
+        label=f"central FD on the scipy model (10 evaluations, step 1e-4 relative, DOP853 rtol {rtol:g})", **tg
+    )
     rel = lambda g: float(np.max(np.abs(g - vals["reverse"]) / np.maximum(np.abs(vals["reverse"]), 1e-300)))  # noqa: E731
-    out["agreement"] = dict(forward_mode_vs_reverse_rel=rel(vals["forward_mode"]), scipy_fd_vs_reverse_rel=rel(gfd),
-                            gradient=vals["reverse"].tolist(), gradient_fd=gfd.tolist())
+    out["agreement"] = dict(
+        forward_mode_vs_reverse_rel=rel(vals["forward_mode"]),
+        scipy_fd_vs_reverse_rel=rel(gfd),
+        gradient=vals["reverse"].tolist(),
+        gradient_fd=gfd.tolist(),
+    )
     f_med = out["forward"]["run_s"]["median"]
-    out["ratios"] = dict(reverse_over_forward=C.ratio(out["reverse"]["run_s"]["median"], f_med),
-                         forward_mode_over_forward=C.ratio(out["forward_mode"]["run_s"]["median"], f_med),
-                         scipy_fd_over_forward=C.ratio(tg["run_s"]["median"], f_med),
-                         scipy_fd_over_scipy_forward=C.ratio(tg["run_s"]["median"], tf["run_s"]["median"]),
-                         scipy_fd_over_reverse=C.ratio(tg["run_s"]["median"], out["reverse"]["run_s"]["median"]))
+    out["ratios"] = dict(
+        reverse_over_forward=C.ratio(out["reverse"]["run_s"]["median"], f_med),
+        forward_mode_over_forward=C.ratio(out["forward_mode"]["run_s"]["median"], f_med),
+        scipy_fd_over_forward=C.ratio(tg["run_s"]["median"], f_med),
+        scipy_fd_over_scipy_forward=C.ratio(tg["run_s"]["median"], tf["run_s"]["median"]),
+        scipy_fd_over_reverse=C.ratio(tg["run_s"]["median"], out["reverse"]["run_s"]["median"]),
+    )
     print("[gradient] reverse gradient through one 10 s log (subprocess, peak RSS)", flush=True)
     g10 = run_worker("grad10", dict(duration=2.0 if a.quick else 10.0, log=_long_log(2.0 if a.quick else 10.0, tmp)))
     g10["peak_increment_MiB"] = g10["peak_rss_MiB"] - g10["peak_rss_after_load_MiB"]
@@ -587,13 +750,20 @@ def case_gradient(a) -> dict:
     g10["grad_peak_MiB"] = g10["hwm_grad_MiB"] if g10.get("peak_reset_before_grad") else g10["peak_rss_MiB"]
     out["grad_10s_log"] = g10
     out["targets"] = dict(
-        reverse_3x=dict(target="reverse gradient <= 3x a forward solve", value=out["ratios"]["reverse_over_forward"],
-                        met=bool(out["ratios"]["reverse_over_forward"] <= 3)),
-        memory_1GiB=dict(target="peak memory of a gradient through a 10 s log <= 1 GiB (process peak RSS)",
-                         value_MiB=g10["grad_peak_MiB"], met=bool(g10["grad_peak_MiB"] <= 1024) and not a.quick,
-                        note="whole process (python + jax + XLA compile + the solve) while the gradient is "
-                             "compiled and run (VmHWM reset before it); the log loader alone peaked at "
-                             f"{g10['peak_rss_after_load_MiB']:.0f} MiB"))
+        reverse_3x=dict(
+            target="reverse gradient <= 3x a forward solve",
+            value=out["ratios"]["reverse_over_forward"],
+            met=bool(out["ratios"]["reverse_over_forward"] <= 3),
+        ),
+        memory_1GiB=dict(
+            target="peak memory of a gradient through a 10 s log <= 1 GiB (process peak RSS)",
+            value_MiB=g10["grad_peak_MiB"],
+            met=bool(g10["grad_peak_MiB"] <= 1024) and not a.quick,
+            note="whole process (python + jax + XLA compile + the solve) while the gradient is "
+            "compiled and run (VmHWM reset before it); the log loader alone peaked at "
+            f"{g10['peak_rss_after_load_MiB']:.0f} MiB",
+        ),
+    )
     return out
 
 
@@ -606,12 +776,11 @@ class _Cap(Exception):
 
 
 def case_fit(a) -> dict:
-    import jax.numpy as jnp
     from scipy.optimize import least_squares
+    from test_fit import TRUTH, _start
 
     import identification as idn
     import sgcmg_jax as sj
-    from test_fit import TRUTH, _start
 
     duration = 0.3 if a.quick else 2.0
     cap = a.fit_cap if a.fit_cap is not None else (60.0 if a.quick else 900.0)
@@ -620,8 +789,14 @@ def case_fit(a) -> dict:
     logs = _logs(duration, tmp)
     base = sj.set_params(sj.paper_params(), FIXED)
     start = {k: _start()[k] for k in FREE}
-    out: dict = dict(logs=3, duration_s=duration, parameters=FREE, start={k: start[k] / TRUTH[k] for k in FREE},
-                     repeats=1, note="one run each (a fit takes minutes)")
+    out: dict = dict(
+        logs=3,
+        duration_s=duration,
+        parameters=FREE,
+        start={k: start[k] / TRUTH[k] for k in FREE},
+        repeats=1,
+        note="one run each (a fit takes minutes)",
+    )
 
     def perr(vals):
         return {k: float(v / TRUTH[k] - 1) for k, v in zip(FREE, vals)}
@@ -633,13 +808,23 @@ def case_fit(a) -> dict:
         res = idn.fit(logs, FREE, base=base, start=start, options=idn.FitOptions(progress=False))
     wall = time.perf_counter() - t0
     errs = perr(res.values)
-    rec.update(label="ours: identification.fit (LM, forward-mode Jacobian, 2 stages)", wall_s=wall,
-               run_s_excl_compile=wall - rec["compile_events_s"], setup_s=res.compile_time_s,
-               iterations=int(res.iterations), converged=bool(res.converged), final_cost=float(res.cost),
-               rel_errors=errs, max_abs_rel_error=max(abs(e) for e in errs.values()))
+    rec.update(
+        label="ours: identification.fit (LM, forward-mode Jacobian, 2 stages)",
+        wall_s=wall,
+        run_s_excl_compile=wall - rec["compile_events_s"],
+        setup_s=res.compile_time_s,
+        iterations=int(res.iterations),
+        converged=bool(res.converged),
+        final_cost=float(res.cost),
+        rel_errors=errs,
+        max_abs_rel_error=max(abs(e) for e in errs.values()),
+    )
     out["ours"] = rec
-    print(f"  ours: {wall:.1f} s ({rec['compile_events_s']:.1f} s compile), {res.iterations} iterations, max rel err "
-          f"{rec['max_abs_rel_error']:.2e}", flush=True)
+    print(
+        f"  ours: {wall:.1f} s ({rec['compile_events_s']:.1f} s compile), {res.iterations} iterations, max rel err "
+        f"{rec['max_abs_rel_error']:.2e}",
+        flush=True,
+    )
 
     # scipy least_squares on the scipy model; phases started where ours started (its 8-point grid)
     rtol = _matched_rtol(a)
@@ -670,22 +855,37 @@ def case_fit(a) -> dict:
         capped, z_fin = True, best["z"]
     wall_s = time.perf_counter() - t_start
     errs_s = perr(x0 * np.exp(z_fin[:5]))
-    out["scipy"] = dict(label="scipy.optimize.least_squares trf, 2-point FD Jacobian (diff_step 1e-4) on the scipy model",
-                        rtol=rtol, cap_s=cap, wall_s=wall_s, capped=capped,
-                        converged=(not capped) and status is not None and status > 0,
-                        status=status, message=message if not capped else "did not converge within cap",
-                        residual_evaluations=sm.nfev, jacobian_evaluations=nit, best_cost=best["cost"],
-                        rel_errors=errs_s, max_abs_rel_error=max(abs(e) for e in errs_s.values()),
-                        phases_start="ours' 8-point grid (computed by sgcmg, not timed)")
+    out["scipy"] = dict(
+        label="scipy.optimize.least_squares trf, 2-point FD Jacobian (diff_step 1e-4) on the scipy model",
+        rtol=rtol,
+        cap_s=cap,
+        wall_s=wall_s,
+        capped=capped,
+        converged=(not capped) and status is not None and status > 0,
+        status=status,
+        message=message if not capped else "did not converge within cap",
+        residual_evaluations=sm.nfev,
+        jacobian_evaluations=nit,
+        best_cost=best["cost"],
+        rel_errors=errs_s,
+        max_abs_rel_error=max(abs(e) for e in errs_s.values()),
+        phases_start="ours' 8-point grid (computed by sgcmg, not timed)",
+    )
     print(f"  scipy: {wall_s:.1f} s, capped={capped}, max rel err {out['scipy']['max_abs_rel_error']:.2e}", flush=True)
-    out["ratios"] = dict(speedup_vs_scipy=C.ratio(wall_s, wall),
-                         speedup_vs_scipy_excl_compile=C.ratio(wall_s, rec["run_s_excl_compile"]))
+    out["ratios"] = dict(
+        speedup_vs_scipy=C.ratio(wall_s, wall), speedup_vs_scipy_excl_compile=C.ratio(wall_s, rec["run_s_excl_compile"])
+    )
     out["targets"] = dict(
-        scipy_30x=dict(target=">= 30x faster than the scipy fit", value=out["ratios"]["speedup_vs_scipy"],
-                       met=bool(out["ratios"]["speedup_vs_scipy"] >= 30),
-                       note="lower bound when the scipy fit hit its cap" if capped else None),
-        under_30s=dict(target="under 30 s after compile", value=rec["run_s_excl_compile"],
-                       met=bool(rec["run_s_excl_compile"] < 30)))
+        scipy_30x=dict(
+            target=">= 30x faster than the scipy fit",
+            value=out["ratios"]["speedup_vs_scipy"],
+            met=bool(out["ratios"]["speedup_vs_scipy"] >= 30),
+            note="lower bound when the scipy fit hit its cap" if capped else None,
+        ),
+        under_30s=dict(
+            target="under 30 s after compile", value=rec["run_s_excl_compile"], met=bool(rec["run_s_excl_compile"] < 30)
+        ),
+    )
     return out
 
 
@@ -705,18 +905,23 @@ def case_cold(a) -> dict:
     cmd = [exe, "fit", log, "--free", "sigma0,F_S", "--max-iterations", str(iters), "--no-plots"]
     env = {k: v for k, v in os.environ.items() if k not in ("SGCMG_NO_CACHE", "JAX_COMPILATION_CACHE_DIR")}
     cache = tmp / "cache"
-    out: dict = dict(command="sgcmg fit LOG " + " ".join(cmd[3:]) + " --out DIR",
-                     log="one synthetic 0.3 s log (c4000)", cache_dir="fresh temporary SGCMG_CACHE_DIR")
+    out: dict = dict(
+        command="sgcmg fit LOG " + " ".join(cmd[3:]) + " --out DIR",
+        log="one synthetic 0.3 s log (c4000)",
+        cache_dir="fresh temporary SGCMG_CACHE_DIR",
+    )
     runs = {}
     # EQX_ON_ERROR=nan: equinox's runtime checks (eqx.error_if, inside diffrax's solve even with
     # throw=False) become NaNs instead of jax.pure_callback host callbacks; jax does not write
     # programs with host callbacks to the persistent cache, so only this variant caches the big ones.
     nan_cache = tmp / "cache_nan"
-    for label, extra in (("first_run_empty_cache", {"SGCMG_CACHE_DIR": str(cache)}),
-                         ("second_run_warm_cache", {"SGCMG_CACHE_DIR": str(cache)}),
-                         ("cache_disabled", {"SGCMG_NO_CACHE": "1"}),
-                         ("eqx_on_error_nan_first_run", {"SGCMG_CACHE_DIR": str(nan_cache), "EQX_ON_ERROR": "nan"}),
-                         ("eqx_on_error_nan_second_run", {"SGCMG_CACHE_DIR": str(nan_cache), "EQX_ON_ERROR": "nan"})):
+    for label, extra in (
+        ("first_run_empty_cache", {"SGCMG_CACHE_DIR": str(cache)}),
+        ("second_run_warm_cache", {"SGCMG_CACHE_DIR": str(cache)}),
+        ("cache_disabled", {"SGCMG_NO_CACHE": "1"}),
+        ("eqx_on_error_nan_first_run", {"SGCMG_CACHE_DIR": str(nan_cache), "EQX_ON_ERROR": "nan"}),
+        ("eqx_on_error_nan_second_run", {"SGCMG_CACHE_DIR": str(nan_cache), "EQX_ON_ERROR": "nan"}),
+    ):
         t0 = time.perf_counter()
         r = subprocess.run(cmd + ["--out", str(tmp / label)], env={**env, **extra}, capture_output=True, text=True)
         wall = time.perf_counter() - t0
@@ -733,10 +938,18 @@ def case_cold(a) -> dict:
     subprocess.run([sys.executable, "-c", "import sgcmg_jax, identification, sgcmg_cli.main"], check=True, env=env)
     runs["import_only_s"] = time.perf_counter() - t0
     out.update(runs)
-    out["targets"] = dict(cold_20s=dict(target="cold start <= 20 s", value=runs["first_run_empty_cache"]["wall_s"],
-                                        met=bool(runs["first_run_empty_cache"]["wall_s"] <= 20)),
-                          warm_5s=dict(target="warm <= 5 s", value=runs["second_run_warm_cache"]["wall_s"],
-                                       met=bool(runs["second_run_warm_cache"]["wall_s"] <= 5)))
+    out["targets"] = dict(
+        cold_20s=dict(
+            target="cold start <= 20 s",
+            value=runs["first_run_empty_cache"]["wall_s"],
+            met=bool(runs["first_run_empty_cache"]["wall_s"] <= 20),
+        ),
+        warm_5s=dict(
+            target="warm <= 5 s",
+            value=runs["second_run_warm_cache"]["wall_s"],
+            met=bool(runs["second_run_warm_cache"]["wall_s"] <= 5),
+        ),
+    )
     return out
 
 
@@ -758,86 +971,220 @@ def table(record: dict) -> list[list[str]]:
     if "forward" in cs:
         c = cs["forward"]
         o = c["ours"]
-        rows.append(["forward", o["label"], f"{_f(o['run_s']['median'] * 1e3)} ms", _f(o["compile_s"], ".2f") + " s",
-                     f"{o['accepted_steps']} steps; rate err {_f(o['gimbal_rate_err_rad_s'], '.2e')} rad/s", "1"])
+        rows.append(
+            [
+                "forward",
+                o["label"],
+                f"{_f(o['run_s']['median'] * 1e3)} ms",
+                _f(o["compile_s"], ".2f") + " s",
+                f"{o['accepted_steps']} steps; rate err {_f(o['gimbal_rate_err_rad_s'], '.2e')} rad/s",
+                "1",
+            ]
+        )
         for k, key in (("dop853", "speedup_vs_dop853"), ("radau", "speedup_vs_radau")):
             b = c[k]
-            rows.append(["", f"{b['label']} rtol {b['rtol']:g}" + ("" if b["matched"] else " (not matched)"),
-                         f"{_f(b['run_s']['median'] * 1e3)} ms", "-",
-                         f"{b['nfev']} f evals; rate err {_f(b['gimbal_rate_err_rad_s'], '.2e')} rad/s",
-                         f"ours {_f(c['ratios'][key])}x faster"])
+            rows.append(
+                [
+                    "",
+                    f"{b['label']} rtol {b['rtol']:g}" + ("" if b["matched"] else " (not matched)"),
+                    f"{_f(b['run_s']['median'] * 1e3)} ms",
+                    "-",
+                    f"{b['nfev']} f evals; rate err {_f(b['gimbal_rate_err_rad_s'], '.2e')} rad/s",
+                    f"ours {_f(c['ratios'][key])}x faster",
+                ]
+            )
         b = c["rk4_paper"]
-        rows.append(["", b["label"], f"{_f(b['run_s']['median'] * 1e3)} ms", "-",
-                     f"{b['steps']} steps; rate err {_f(b['gimbal_rate_err_rad_s'], '.2e')} rad/s",
-                     f"ours {_f(c['ratios']['speedup_vs_rk4_paper'])}x faster, "
-                     f"{_f(c['ratios']['accuracy_gain_vs_rk4_paper'])}x more accurate"])
+        rows.append(
+            [
+                "",
+                b["label"],
+                f"{_f(b['run_s']['median'] * 1e3)} ms",
+                "-",
+                f"{b['steps']} steps; rate err {_f(b['gimbal_rate_err_rad_s'], '.2e')} rad/s",
+                f"ours {_f(c['ratios']['speedup_vs_rk4_paper'])}x faster, "
+                f"{_f(c['ratios']['accuracy_gain_vs_rk4_paper'])}x more accurate",
+            ]
+        )
         b = c["rk4_paper_diffrax"]
-        rows.append(["", b["label"], f"{_f(b['run_s']['median'] * 1e3)} ms", _f(b["compile_s"], ".2f") + " s",
-                     f"rate err {_f(b['gimbal_rate_err_rad_s'], '.2e')} rad/s", "(for comparison)"])
+        rows.append(
+            [
+                "",
+                b["label"],
+                f"{_f(b['run_s']['median'] * 1e3)} ms",
+                _f(b["compile_s"], ".2f") + " s",
+                f"rate err {_f(b['gimbal_rate_err_rad_s'], '.2e')} rad/s",
+                "(for comparison)",
+            ]
+        )
         if "profile_end_point_only" in c:
             b = c["profile_end_point_only"]
-            rows.append(["", b["label"] + " (profile)", f"{_f(b['run_s']['median'] * 1e3)} ms", "-",
-                         f"{_f(b['time_per_step_us'])} us per step (1 kHz grid: {_f(o['time_per_step_us'])})", ""])
+            rows.append(
+                [
+                    "",
+                    b["label"] + " (profile)",
+                    f"{_f(b['run_s']['median'] * 1e3)} ms",
+                    "-",
+                    f"{_f(b['time_per_step_us'])} us per step (1 kHz grid: {_f(o['time_per_step_us'])})",
+                    "",
+                ]
+            )
     if "sweep" in cs:
         c = cs["sweep"]
         o = c["ours"]
-        rows.append(["sweep", f"{o['label']}, {c['points']} x {c['duration_s']:g} s",
-                     f"{_f(o['run_s']['median'])} s = {_f(o['points_per_s'])} points/s", _f(o["compile_s"], ".1f") + " s",
-                     f"peak RSS {o['peak_rss_MiB']:.0f} MiB; err {_f(o['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}; "
-                     f"lockstep eff. {o['lockstep_efficiency']:.2f}", "1"])
+        rows.append(
+            [
+                "sweep",
+                f"{o['label']}, {c['points']} x {c['duration_s']:g} s",
+                f"{_f(o['run_s']['median'])} s = {_f(o['points_per_s'])} points/s",
+                _f(o["compile_s"], ".1f") + " s",
+                f"peak RSS {o['peak_rss_MiB']:.0f} MiB; err {_f(o['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}; "
+                f"lockstep eff. {o['lockstep_efficiency']:.2f}",
+                "1",
+            ]
+        )
         if "profile_chunk_1024" in c:
             b = c["profile_chunk_1024"]
-            rows.append(["", b["label"] + " (profile)", f"{_f(b['run_s']['median'])} s = {_f(b['points_per_s'])} points/s",
-                         _f(b["compile_s"], ".1f") + " s",
-                         f"peak RSS {b['peak_rss_MiB']:.0f} MiB; lockstep eff. {b['lockstep_efficiency']:.2f}", ""])
+            rows.append(
+                [
+                    "",
+                    b["label"] + " (profile)",
+                    f"{_f(b['run_s']['median'])} s = {_f(b['points_per_s'])} points/s",
+                    _f(b["compile_s"], ".1f") + " s",
+                    f"peak RSS {b['peak_rss_MiB']:.0f} MiB; lockstep eff. {b['lockstep_efficiency']:.2f}",
+                    "",
+                ]
+            )
         b = c["scipy_loop"]
-        rows.append(["", f"{b['label']} rtol {b['rtol']:g}", f"{_f(b['points_per_s'])} points/s", "-",
-                     f"err {_f(b['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}; full sweep ~{b['extrapolated_full_sweep_s']:.0f} s",
-                     f"ours {_f(c['ratios']['throughput_vs_scipy_loop'])}x throughput"])
+        rows.append(
+            [
+                "",
+                f"{b['label']} rtol {b['rtol']:g}",
+                f"{_f(b['points_per_s'])} points/s",
+                "-",
+                f"err {_f(b['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}; full sweep ~{b['extrapolated_full_sweep_s']:.0f} s",
+                f"ours {_f(c['ratios']['throughput_vs_scipy_loop'])}x throughput",
+            ]
+        )
         b = c["rk4_batched"]
-        rows.append(["", b["label"], f"{_f(b['run_s']['median'])} s = {_f(b['points_per_s'])} points/s", "-",
-                     f"peak RSS {b['peak_rss_MiB']:.0f} MiB; err {_f(b['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}",
-                     f"ours {_f(c['ratios']['throughput_vs_rk4_batched'])}x throughput"])
+        rows.append(
+            [
+                "",
+                b["label"],
+                f"{_f(b['run_s']['median'])} s = {_f(b['points_per_s'])} points/s",
+                "-",
+                f"peak RSS {b['peak_rss_MiB']:.0f} MiB; err {_f(b['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}",
+                f"ours {_f(c['ratios']['throughput_vs_rk4_batched'])}x throughput",
+            ]
+        )
     if "gradient" in cs:
         c = cs["gradient"]
         r = c["ratios"]
-        rows.append(["gradient", f"ours: one forward loss evaluation (3 logs x {c['duration_s']:g} s)",
-                     f"{_f(c['forward']['run_s']['median'])} s", _f(c["forward"]["compile_s"], ".1f") + " s", "", "1"])
-        rows.append(["", "ours: jax.grad (reverse, RecursiveCheckpointAdjoint)", f"{_f(c['reverse']['run_s']['median'])} s",
-                     _f(c["reverse"]["compile_s"], ".1f") + " s",
-                     f"10 s log: peak RSS {c['grad_10s_log'].get('grad_peak_MiB', c['grad_10s_log']['peak_rss_MiB']):.0f} MiB", f"{_f(r['reverse_over_forward'])}x forward"])
-        rows.append(["", "ours: jax.jacfwd (diffrax ForwardMode)", f"{_f(c['forward_mode']['run_s']['median'])} s",
-                     _f(c["forward_mode"]["compile_s"], ".1f") + " s",
-                     f"vs reverse {_f(c['agreement']['forward_mode_vs_reverse_rel'], '.1e')} rel",
-                     f"{_f(r['forward_mode_over_forward'])}x forward"])
-        rows.append(["", c["scipy_fd"]["label"], f"{_f(c['scipy_fd']['run_s']['median'])} s", "-",
-                     f"vs reverse {_f(c['agreement']['scipy_fd_vs_reverse_rel'], '.1e')} rel",
-                     f"{_f(r['scipy_fd_over_forward'])}x our forward ({_f(r['scipy_fd_over_reverse'])}x our reverse)"])
+        rows.append(
+            [
+                "gradient",
+                f"ours: one forward loss evaluation (3 logs x {c['duration_s']:g} s)",
+                f"{_f(c['forward']['run_s']['median'])} s",
+                _f(c["forward"]["compile_s"], ".1f") + " s",
+                "",
+                "1",
+            ]
+        )
+        rows.append(
+            [
+                "",
+                "ours: jax.grad (reverse, RecursiveCheckpointAdjoint)",
+                f"{_f(c['reverse']['run_s']['median'])} s",
+                _f(c["reverse"]["compile_s"], ".1f") + " s",
+                f"10 s log: peak RSS {c['grad_10s_log'].get('grad_peak_MiB', c['grad_10s_log']['peak_rss_MiB']):.0f} MiB",
+                f"{_f(r['reverse_over_forward'])}x forward",
+            ]
+        )
+        rows.append(
+            [
+                "",
+                "ours: jax.jacfwd (diffrax ForwardMode)",
+                f"{_f(c['forward_mode']['run_s']['median'])} s",
+                _f(c["forward_mode"]["compile_s"], ".1f") + " s",
+                f"vs reverse {_f(c['agreement']['forward_mode_vs_reverse_rel'], '.1e')} rel",
+                f"{_f(r['forward_mode_over_forward'])}x forward",
+            ]
+        )
+        rows.append(
+            [
+                "",
+                c["scipy_fd"]["label"],
+                f"{_f(c['scipy_fd']['run_s']['median'])} s",
+                "-",
+                f"vs reverse {_f(c['agreement']['scipy_fd_vs_reverse_rel'], '.1e')} rel",
+                f"{_f(r['scipy_fd_over_forward'])}x our forward ({_f(r['scipy_fd_over_reverse'])}x our reverse)",
+            ]
+        )
     if "fit" in cs:
         c = cs["fit"]
         o, s = c["ours"], c["scipy"]
-        rows.append(["fit", o["label"], f"{_f(o['wall_s'])} s", _f(o["compile_events_s"], ".1f") + " s",
-                     f"{o['iterations']} it, converged {o['converged']}; max param err {_f(o['max_abs_rel_error'], '.1e')}",
-                     "1"])
-        rows.append(["", s["label"], f"{_f(s['wall_s'])} s" + (" (cap)" if s["capped"] else ""), "-",
-                     f"{s['residual_evaluations']} residual evals, {s['message']}; max param err "
-                     f"{_f(s['max_abs_rel_error'], '.1e')}",
-                     f"ours {_f(c['ratios']['speedup_vs_scipy'])}x faster" + (" (lower bound)" if s["capped"] else "")])
+        rows.append(
+            [
+                "fit",
+                o["label"],
+                f"{_f(o['wall_s'])} s",
+                _f(o["compile_events_s"], ".1f") + " s",
+                f"{o['iterations']} it, converged {o['converged']}; max param err {_f(o['max_abs_rel_error'], '.1e')}",
+                "1",
+            ]
+        )
+        rows.append(
+            [
+                "",
+                s["label"],
+                f"{_f(s['wall_s'])} s" + (" (cap)" if s["capped"] else ""),
+                "-",
+                f"{s['residual_evaluations']} residual evals, {s['message']}; max param err "
+                f"{_f(s['max_abs_rel_error'], '.1e')}",
+                f"ours {_f(c['ratios']['speedup_vs_scipy'])}x faster" + (" (lower bound)" if s["capped"] else ""),
+            ]
+        )
     if "cold" in cs:
         c = cs["cold"]
-        rows.append(["cold start", c["command"], f"{_f(c['first_run_empty_cache']['wall_s'])} s", "-",
-                     "first run, empty persistent cache", ""])
+        rows.append(
+            [
+                "cold start",
+                c["command"],
+                f"{_f(c['first_run_empty_cache']['wall_s'])} s",
+                "-",
+                "first run, empty persistent cache",
+                "",
+            ]
+        )
         rows.append(["", "", f"{_f(c['second_run_warm_cache']['wall_s'])} s", "-", "second run, warm cache", ""])
         rows.append(["", "", f"{_f(c['cache_disabled']['wall_s'])} s", "-", "SGCMG_NO_CACHE=1", ""])
         if "eqx_on_error_nan_first_run" in c:
-            for k, lab in (("eqx_on_error_nan_first_run", "EQX_ON_ERROR=nan, empty cache"),
-                           ("eqx_on_error_nan_second_run", "EQX_ON_ERROR=nan, warm cache")):
-                rows.append(["", "(profile)", f"{_f(c[k]['wall_s'])} s", "-",
-                             lab + (f" ({c[k]['cache_entries']} entries written)" if "cache_entries" in c[k] else ""), ""])
+            for k, lab in (
+                ("eqx_on_error_nan_first_run", "EQX_ON_ERROR=nan, empty cache"),
+                ("eqx_on_error_nan_second_run", "EQX_ON_ERROR=nan, warm cache"),
+            ):
+                rows.append(
+                    [
+                        "",
+                        "(profile)",
+                        f"{_f(c[k]['wall_s'])} s",
+                        "-",
+                        lab + (f" ({c[k]['cache_entries']} entries written)" if "cache_entries" in c[k] else ""),
+                        "",
+                    ]
+                )
         rows[-3 if "eqx_on_error_nan_first_run" not in c else -5][4] += (
-            f" ({c['first_run_empty_cache'].get('cache_entries')} entries written)")
-        rows.append(["", "python -c 'import sgcmg_jax, identification, sgcmg_cli.main'", f"{_f(c['import_only_s'])} s",
-                     "-", "imports only", ""])
+            f" ({c['first_run_empty_cache'].get('cache_entries')} entries written)"
+        )
+        rows.append(
+            [
+                "",
+                "python -c 'import sgcmg_jax, identification, sgcmg_cli.main'",
+                f"{_f(c['import_only_s'])} s",
+                "-",
+                "imports only",
+                "",
+            ]
+        )
     return rows
 
 
@@ -846,12 +1193,17 @@ HEADER = ["case", "method", "run (median)", "compile", "figures", "ratio"]
 
 def markdown(record: dict) -> str:
     m = record["machine"]
-    lines = [f"Benchmarks ({'quick' if record.get('quick') else 'issue sizes'}): `{record['command']}`; "
-             f"{m['cpu_count']} CPU(s) ({m.get('cpu_model')}), jax {m['jax']}, diffrax {m['diffrax']}, scipy "
-             f"{m['scipy']}, numpy {m['numpy']}; commit {str(m.get('git_commit'))[:10]}; {record['date']}.", ""]
+    lines = [
+        f"Benchmarks ({'quick' if record.get('quick') else 'issue sizes'}): `{record['command']}`; "
+        f"{m['cpu_count']} CPU(s) ({m.get('cpu_model')}), jax {m['jax']}, diffrax {m['diffrax']}, scipy "
+        f"{m['scipy']}, numpy {m['numpy']}; commit {str(m.get('git_commit'))[:10]}; {record['date']}.",
+        "",
+    ]
     for name, c in record["cases"].items():
-        lines.append(f"- {name}: run {c.get('date', '')} at commit {str(c.get('git_commit'))[:10]}, load average before {c.get('load_before')} after "
-                     f"{c.get('load_after')}, {c.get('elapsed_s', 0):.0f} s")
+        lines.append(
+            f"- {name}: run {c.get('date', '')} at commit {str(c.get('git_commit'))[:10]}, load average before {c.get('load_before')} after "
+            f"{c.get('load_after')}, {c.get('elapsed_s', 0):.0f} s"
+        )
     lines += ["", "| " + " | ".join(HEADER) + " |", "|" + "|".join("---" for _ in HEADER) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in table(record)]
     lines += ["", "| target | measured | met |", "|---|---|---|"]
@@ -859,7 +1211,9 @@ def markdown(record: dict) -> str:
         for t in c.get("targets", {}).values():
             v = t.get("value", t.get("value_MiB"))
             vs = ", ".join(_f(x) for x in v) if isinstance(v, list) else _f(v)
-            lines.append(f"| {t['target']} | {vs}{' MiB' if 'value_MiB' in t else ''} | {'yes' if t['met'] else 'no'} |")
+            lines.append(
+                f"| {t['target']} | {vs}{' MiB' if 'value_MiB' in t else ''} | {'yes' if t['met'] else 'no'} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -901,9 +1255,12 @@ def main(argv=None) -> int:
                 record = old
         except (OSError, ValueError):
             pass
-    record.update(machine=C.machine_info(), quick=a.quick,
-                  command="python benchmarks/run.py" + (" --quick" if a.quick else ""),
-                  date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"))
+    record.update(
+        machine=C.machine_info(),
+        quick=a.quick,
+        command="python benchmarks/run.py" + (" --quick" if a.quick else ""),
+        date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    )
     a._record = record
     fns = dict(forward=case_forward, sweep=case_sweep, gradient=case_gradient, fit=case_fit, cold=case_cold)
     for name in CASES:
@@ -911,9 +1268,14 @@ def main(argv=None) -> int:
             continue
         lb, t0 = C.load(), time.perf_counter()
         res = fns[name](a)
-        res.update(load_before=lb, load_after=C.load(), elapsed_s=time.perf_counter() - t0,
-                   date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                   git_commit=record["machine"].get("git_commit"), invocation=" ".join(sys.argv))
+        res.update(
+            load_before=lb,
+            load_after=C.load(),
+            elapsed_s=time.perf_counter() - t0,
+            date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            git_commit=record["machine"].get("git_commit"),
+            invocation=" ".join(sys.argv),
+        )
         record["cases"][name] = res
         record["cases"] = {k: record["cases"][k] for k in CASES if k in record["cases"]}
         out_path.parent.mkdir(parents=True, exist_ok=True)

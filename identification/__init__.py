@@ -17,6 +17,7 @@ driver: stages, checkpoints, resume).
 
 from . import models
 from ._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
+from ._errors import FitSpecError
 from ._experiment import (
     ExperimentError,
     experiment_from_log,
@@ -35,21 +36,54 @@ from ._problem import Problem
 from ._readers import emps_to_log, hsm150_to_log
 from ._result import FitResult, result_document, write_result
 from ._synthesize import mount_response, synthesize
-from ._errors import FitSpecError
 from ._transform import ParameterTransform
 from .models import AxisFitModel, FitModel, SGCMGFitModel, model_for_logs, validate_axis
 
 __all__ = [
     # logs: reading, writing, converting
-    "GimbalLog", "AxisLog", "AXIS_LOG_FORMAT", "load_log", "load_logs", "load_axis_log", "is_axis_log",
-    "write_log", "write_axis_log", "cut_axis_log", "emps_to_log", "hsm150_to_log", "file_sha256",
+    "GimbalLog",
+    "AxisLog",
+    "AXIS_LOG_FORMAT",
+    "load_log",
+    "load_logs",
+    "load_axis_log",
+    "is_axis_log",
+    "write_log",
+    "write_axis_log",
+    "cut_axis_log",
+    "emps_to_log",
+    "hsm150_to_log",
+    "file_sha256",
     # experiments and synthetic data
-    "load_experiment", "parse_experiment", "experiment_inputs", "experiment_times", "experiment_initial_state",
-    "experiment_from_log", "initial_state_from_log", "true_flywheel_speed", "synthesize", "mount_response",
+    "load_experiment",
+    "parse_experiment",
+    "experiment_inputs",
+    "experiment_times",
+    "experiment_initial_state",
+    "experiment_from_log",
+    "initial_state_from_log",
+    "true_flywheel_speed",
+    "synthesize",
+    "mount_response",
     # fitting
-    "fit", "multistart", "FitOptions", "FitResult", "result_document", "write_result", "validate_axis",
+    "fit",
+    "multistart",
+    "FitOptions",
+    "FitResult",
+    "result_document",
+    "write_result",
+    "validate_axis",
     # model plug-ins and the layers a fit is made of
-    "models", "FitModel", "SGCMGFitModel", "AxisFitModel", "model_for_logs", "Problem", "ParameterTransform",
+    "models",
+    "FitModel",
+    "SGCMGFitModel",
+    "AxisFitModel",
+    "model_for_logs",
+    "Problem",
+    "ParameterTransform",
     # errors and warnings
-    "LogError", "LogWarning", "ExperimentError", "FitSpecError",
+    "LogError",
+    "LogWarning",
+    "ExperimentError",
+    "FitSpecError",
 ]

@@ -65,38 +65,62 @@ def _number(fix: str, **kw) -> Key:
 
 # The loop law: command = kv (kp (r - q) - v), force = gain * clip(command, +-saturation).
 _LOOP_SCHEMA = {
-    "kp": _number('write the position gain in 1/s, e.g. "kp": 10.0', required=True, positive=True,
-                  unit="1/s"),
-    "kv": _number('write the velocity gain in command units s/m (or s/rad), e.g. "kv": 100.0',
-                  required=True, positive=True),
-    "gain": _number('write the force per command unit, e.g. "gain": 35.0 (command = kv (kp (r - q) - v), '
-                    "force = gain * command)", required=True, positive=True),
-    "saturation": _number('write the command limit in command units, e.g. "saturation": 10.0, or null for '
-                          "none", positive=True),
+    "kp": _number('write the position gain in 1/s, e.g. "kp": 10.0', required=True, positive=True, unit="1/s"),
+    "kv": _number(
+        'write the velocity gain in command units s/m (or s/rad), e.g. "kv": 100.0', required=True, positive=True
+    ),
+    "gain": _number(
+        'write the force per command unit, e.g. "gain": 35.0 (command = kv (kp (r - q) - v), force = gain * command)',
+        required=True,
+        positive=True,
+    ),
+    "saturation": _number(
+        'write the command limit in command units, e.g. "saturation": 10.0, or null for none', positive=True
+    ),
 }
 _LOOP_KEYS = tuple(_LOOP_SCHEMA)
 # The sidecar schema (docs/log_format.md, "Axis logs"); null means the same as an absent key.
 _SIDECAR_SCHEMA = {
-    "format": format_key(AXIS_LOG_FORMAT, f'set "format": "{AXIS_LOG_FORMAT}" (docs/log_format.md, '
-                                          '"Axis logs"); load_logs reads either format'),
-    "axis": Key("choice", 'add "axis": "linear" (m, N, kg) or "axis": "rotary" (rad, N m, kg m^2)',
-                required=True, choices=AXIS_KINDS),
-    "sample_period_s": _number('add "sample_period_s": 0.001 for 1 kHz', required=True, positive=True,
-                               unit="s"),
-    "encoder_resolution": _number('write the position step of one count, e.g. "encoder_resolution": 1e-6',
-                                  positive=True, unit="m or rad per count"),
-    "loop": Key("object", 'write {"kp": ..., "kv": ..., "gain": ..., "saturation": ...}, or leave it out '
-                "for an open-loop log with a force column", keys=_LOOP_SCHEMA),
-    "disturbance": Key("choice", "'reconstructed': the part of the logged command the loop law does not "
-                       "explain (test pulses); 'none' otherwise", choices=("none", "reconstructed")),
-    "initial": Key("object", 'write "initial": {"velocity": 0.0}',
-                   keys={"velocity": _number('write the velocity at the first sample, e.g. "velocity": 0.0',
-                                             unit="m/s or rad/s")}),
+    "format": format_key(
+        AXIS_LOG_FORMAT,
+        f'set "format": "{AXIS_LOG_FORMAT}" (docs/log_format.md, "Axis logs"); load_logs reads either format',
+    ),
+    "axis": Key(
+        "choice",
+        'add "axis": "linear" (m, N, kg) or "axis": "rotary" (rad, N m, kg m^2)',
+        required=True,
+        choices=AXIS_KINDS,
+    ),
+    "sample_period_s": _number('add "sample_period_s": 0.001 for 1 kHz', required=True, positive=True, unit="s"),
+    "encoder_resolution": _number(
+        'write the position step of one count, e.g. "encoder_resolution": 1e-6',
+        positive=True,
+        unit="m or rad per count",
+    ),
+    "loop": Key(
+        "object",
+        'write {"kp": ..., "kv": ..., "gain": ..., "saturation": ...}, or leave it out '
+        "for an open-loop log with a force column",
+        keys=_LOOP_SCHEMA,
+    ),
+    "disturbance": Key(
+        "choice",
+        "'reconstructed': the part of the logged command the loop law does not explain (test pulses); 'none' otherwise",
+        choices=("none", "reconstructed"),
+    ),
+    "initial": Key(
+        "object",
+        'write "initial": {"velocity": 0.0}',
+        keys={"velocity": _number('write the velocity at the first sample, e.g. "velocity": 0.0', unit="m/s or rad/s")},
+    ),
     "label": Key("string", 'write it in double quotes: "label": "..."'),
     "notes": Key("string", 'write it in double quotes: "notes": "..."'),
     "source": Key("string", 'write it in double quotes: "source": "..."'),
-    "catalogue": Key("object", 'write the manufacturer values as {"name": number, ...}',
-                     values=_number('write the catalogue value as a plain JSON number')),
+    "catalogue": Key(
+        "object",
+        'write the manufacturer values as {"name": number, ...}',
+        values=_number("write the catalogue value as a plain JSON number"),
+    ),
     "role": Key("string", 'write it in double quotes, e.g. "role": "estimation"'),
 }
 AXIS_SIDECAR_KEYS = tuple(_SIDECAR_SCHEMA)
@@ -151,8 +175,10 @@ class AxisLog:
         return int(self.t.size)
 
     def __repr__(self):
-        return (f"AxisLog(label={self.label!r}, axis={self.axis!r}, n_samples={self.n_samples}, "
-                f"closed_loop={self.closed_loop}, path={str(self.path)!r})")
+        return (
+            f"AxisLog(label={self.label!r}, axis={self.axis!r}, n_samples={self.n_samples}, "
+            f"closed_loop={self.closed_loop}, path={str(self.path)!r})"
+        )
 
 
 def is_axis_log(path) -> bool:
@@ -172,28 +198,45 @@ def _check_header(cpath: Path, names: list[str], doc: dict) -> None:
         if name in other.values():
             stem = next(s for s, n in other.items() if n == name)
             kind = "rotary" if axis == "linear" else "linear"
-            raise LogError(cpath, f"column {name!r} is in {kind} units but the sidecar says axis {axis!r}",
-                           f"rename it {cols[stem]!r} (converting the values), or fix the sidecar's axis",
-                           line=1, column=name)
+            raise LogError(
+                cpath,
+                f"column {name!r} is in {kind} units but the sidecar says axis {axis!r}",
+                f"rename it {cols[stem]!r} (converting the values), or fix the sidecar's axis",
+                line=1,
+                column=name,
+            )
         near = nearest(name, known)
-        raise LogError(cpath, f"unknown column {name!r}" + (f" (did you mean {near!r}?)" if near else ""),
-                       f"columns of a {axis} axis log are {', '.join(sorted(known))}, or 'x_'-prefixed "
-                       "extras; values in SI units (convert mm to m, degrees to rad)", line=1, column=name)
+        raise LogError(
+            cpath,
+            f"unknown column {name!r}" + (f" (did you mean {near!r}?)" if near else ""),
+            f"columns of a {axis} axis log are {', '.join(sorted(known))}, or 'x_'-prefixed "
+            "extras; values in SI units (convert mm to m, degrees to rad)",
+            line=1,
+            column=name,
+        )
     for stem in ("time", "position"):
         if cols[stem] not in names:
-            raise LogError(cpath, f"no {cols[stem]!r} column ({_COLUMN_STEMS[stem][2]})",
-                           f"add the column {cols[stem]!r}", line=1)
+            raise LogError(
+                cpath, f"no {cols[stem]!r} column ({_COLUMN_STEMS[stem][2]})", f"add the column {cols[stem]!r}", line=1
+            )
     if doc.get("loop") is not None:
         for stem in ("reference", "command"):
             if cols[stem] not in names:
-                raise LogError(cpath, "the sidecar describes a control loop but the log has no "
-                               f"{cols[stem]!r} column", f"log the loop's {_COLUMN_STEMS[stem][2]} as "
-                               f"{cols[stem]!r}, or drop 'loop' for an open-loop log with a force column",
-                               line=1)
+                raise LogError(
+                    cpath,
+                    f"the sidecar describes a control loop but the log has no {cols[stem]!r} column",
+                    f"log the loop's {_COLUMN_STEMS[stem][2]} as "
+                    f"{cols[stem]!r}, or drop 'loop' for an open-loop log with a force column",
+                    line=1,
+                )
     elif cols["force"] not in names:
-        raise LogError(cpath, f"an open-loop log needs the input column {cols['force']!r}",
-                       f"log the applied {'force in N' if axis == 'linear' else 'torque in N m'}, or "
-                       "describe the control loop in the sidecar's 'loop'", line=1)
+        raise LogError(
+            cpath,
+            f"an open-loop log needs the input column {cols['force']!r}",
+            f"log the applied {'force in N' if axis == 'linear' else 'torque in N m'}, or "
+            "describe the control loop in the sidecar's 'loop'",
+            line=1,
+        )
 
 
 def _check_time(cpath: Path, jpath: Path, t: np.ndarray, lines: np.ndarray, sp: float) -> np.ndarray:
@@ -202,25 +245,34 @@ def _check_time(cpath: Path, jpath: Path, t: np.ndarray, lines: np.ndarray, sp: 
         dt = np.diff(t)
     k = first(dt <= 0)
     if k is not None:
-        raise LogError(cpath, f"time does not increase: {float(t[k + 1])!r} s follows {float(t[k])!r} s",
-                       "sort the rows by time and drop duplicated samples", line=int(lines[k + 1]),
-                       column="time_s")
+        raise LogError(
+            cpath,
+            f"time does not increase: {float(t[k + 1])!r} s follows {float(t[k])!r} s",
+            "sort the rows by time and drop duplicated samples",
+            line=int(lines[k + 1]),
+            column="time_s",
+        )
     med = float(np.median(dt))
     if abs(med - sp) > 0.01 * sp:
-        raise LogError(jpath, f"sample_period_s = {sp} s but the median time step of {cpath.name} is "
-                       f"{med:.6g} s",
-                       "correct sample_period_s (or the time column's unit: it must be seconds)")
+        raise LogError(
+            jpath,
+            f"sample_period_s = {sp} s but the median time step of {cpath.name} is {med:.6g} s",
+            "correct sample_period_s (or the time column's unit: it must be seconds)",
+        )
     k = first(~(dt <= 1.5 * med))
     if k is not None:
         step = float(dt[k])
-        raise LogError(cpath, f"a gap in time: {step:.6g} s between samples, {step / med:.3g} sample periods",
-                       "cut the log at the gap into two logs, or re-record", line=int(lines[k + 1]),
-                       column="time_s")
+        raise LogError(
+            cpath,
+            f"a gap in time: {step:.6g} s between samples, {step / med:.3g} sample periods",
+            "cut the log at the gap into two logs, or re-record",
+            line=int(lines[k + 1]),
+            column="time_s",
+        )
     return dt
 
 
-def _check_speed(cpath: Path, axis: str, q: np.ndarray, dt: np.ndarray, lines: np.ndarray,
-                 column: str) -> None:
+def _check_speed(cpath: Path, axis: str, q: np.ndarray, dt: np.ndarray, lines: np.ndarray, column: str) -> None:
     """The position may not move faster than any plausible axis (a unit error: mm or degrees)."""
     with np.errstate(over="ignore", invalid="ignore"):  # huge positions: an inf speed is too fast
         speed = np.abs(np.diff(q)) / dt
@@ -229,10 +281,14 @@ def _check_speed(cpath: Path, axis: str, q: np.ndarray, dt: np.ndarray, lines: n
         return
     top = float(np.max(speed))
     u = "m/s" if axis == "linear" else "rad/s"
-    raise LogError(cpath, f"the position changes at up to {top:.4g} {u}, beyond any plausible {axis} axis "
-                   f"({MAX_SPEED[axis]:g} {u}): the unit cannot be right",
-                   "write positions in m (divide mm by 1000) or rad (multiply degrees by pi/180)",
-                   line=int(lines[k + 1]), column=column)
+    raise LogError(
+        cpath,
+        f"the position changes at up to {top:.4g} {u}, beyond any plausible {axis} axis "
+        f"({MAX_SPEED[axis]:g} {u}): the unit cannot be right",
+        "write positions in m (divide mm by 1000) or rad (multiply degrees by pi/180)",
+        line=int(lines[k + 1]),
+        column=column,
+    )
 
 
 def _parse(cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, min_samples: int) -> AxisLog:
@@ -241,8 +297,9 @@ def _parse(cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, min_samples: in
     check_sidecar(jpath, doc, _SIDECAR_SCHEMA)
     axis = doc["axis"]
     cols = _columns(axis)
-    table = read_table(cpath, cdata, example=_HEADER_EXAMPLE,
-                       check_names=lambda names: _check_header(cpath, names, doc))
+    table = read_table(
+        cpath, cdata, example=_HEADER_EXAMPLE, check_names=lambda names: _check_header(cpath, names, doc)
+    )
     n = table.lines.size
     if n < min_samples:
         raise LogError(cpath, f"only {n} samples (at least {min_samples} needed)", "log a longer record")
@@ -253,11 +310,23 @@ def _parse(cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, min_samples: in
         _check_speed(cpath, axis, arr[cols["position"]], dt, lines, cols["position"])
     ro = {name: readonly(v) for name, v in arr.items()}
     return AxisLog(
-        path=cpath, sidecar_path=jpath, label=doc.get("label") or cpath.stem, axis=axis, t=ro["time_s"],
-        position=ro[cols["position"]], velocity=ro.get(cols["velocity"]), force=ro.get(cols["force"]),
-        reference=ro.get(cols["reference"]), command=ro.get(cols["command"]), sample_period_s=sp,
-        encoder_resolution=doc.get("encoder_resolution"), loop=doc.get("loop"), metadata=doc,
-        sha256=sha256_hex(cdata), sidecar_sha256=sha256_hex(jdata), columns=tuple(table.names),
+        path=cpath,
+        sidecar_path=jpath,
+        label=doc.get("label") or cpath.stem,
+        axis=axis,
+        t=ro["time_s"],
+        position=ro[cols["position"]],
+        velocity=ro.get(cols["velocity"]),
+        force=ro.get(cols["force"]),
+        reference=ro.get(cols["reference"]),
+        command=ro.get(cols["command"]),
+        sample_period_s=sp,
+        encoder_resolution=doc.get("encoder_resolution"),
+        loop=doc.get("loop"),
+        metadata=doc,
+        sha256=sha256_hex(cdata),
+        sidecar_sha256=sha256_hex(jdata),
+        columns=tuple(table.names),
         extras={name: ro[name] for name in table.names if name.startswith("x_")},
     )
 
@@ -266,15 +335,26 @@ def load_axis_log(path, *, min_samples: int = 100) -> AxisLog:
     """Load and validate one axis log (``path``: the .csv, the .json sidecar or the stem)."""
     cpath, jpath = resolve(path)
     cdata = read_bytes(cpath, "log file", "check the path; a log is NAME.csv plus its sidecar NAME.json")
-    jdata = read_bytes(jpath, "sidecar file",
-                       f"create {jpath.name} next to {cpath.name}, at least {_SIDECAR_TEMPLATE}")
+    jdata = read_bytes(jpath, "sidecar file", f"create {jpath.name} next to {cpath.name}, at least {_SIDECAR_TEMPLATE}")
     return _parse(cpath, cdata, jpath, jdata, min_samples)
 
 
-def write_axis_log(path, *, t, axis: str, position, sample_period_s: float | None = None, velocity=None,
-                   force=None, reference=None, command=None, loop: Mapping[str, float] | None = None,
-                   extras: Mapping[str, Any] | None = None, sidecar: Mapping[str, Any] | None = None,
-                   overwrite: bool = False) -> AxisLog:
+def write_axis_log(
+    path,
+    *,
+    t,
+    axis: str,
+    position,
+    sample_period_s: float | None = None,
+    velocity=None,
+    force=None,
+    reference=None,
+    command=None,
+    loop: Mapping[str, float] | None = None,
+    extras: Mapping[str, Any] | None = None,
+    sidecar: Mapping[str, Any] | None = None,
+    overwrite: bool = False,
+) -> AxisLog:
     """Write ``NAME.csv`` + ``NAME.json`` atomically and return the log as loaded back.
 
     Arrays in SI units (t in s, m or rad, N or N m); ``extras``: further columns, named ``x_...``;
@@ -307,14 +387,15 @@ def write_axis_log(path, *, t, axis: str, position, sample_period_s: float | Non
     ctext, jtext = csv_text(cells), sidecar_text(doc, cpath)
     refuse_overwrite((cpath, jpath), overwrite, "write_axis_log")
     result = checked_before_writing(
-        lambda: _parse(cpath, ctext.encode("utf-8"), jpath, jtext.encode("utf-8"), min_samples=2),
-        "write_axis_log")
+        lambda: _parse(cpath, ctext.encode("utf-8"), jpath, jtext.encode("utf-8"), min_samples=2), "write_axis_log"
+    )
     write_pair(cpath, ctext, jpath, jtext)
     return result
 
 
-def cut_axis_log(log: AxisLog, out_stem, *, t_start: float | None = None, t_end: float | None = None,
-                 overwrite: bool = False) -> AxisLog:
+def cut_axis_log(
+    log: AxisLog, out_stem, *, t_start: float | None = None, t_end: float | None = None, overwrite: bool = False
+) -> AxisLog:
     """Write the window [t_start, t_end] (s) of ``log`` as a new log (the original is untouched).
 
     Time restarts at 0; the sidecar's ``initial.velocity`` becomes the backward-difference velocity
@@ -337,9 +418,18 @@ def cut_axis_log(log: AxisLog, out_stem, *, t_start: float | None = None, t_end:
     side["initial"] = {"velocity": v0}
     side["label"] = f"{log.label}[{t[lo]:g}:{t[hi - 1]:g}s]"
     pick = lambda a: None if a is None else np.asarray(a)[sl]  # noqa: E731
-    return write_axis_log(out_stem, t=t[sl] - t[lo], axis=log.axis, position=q[sl],
-                          velocity=pick(log.velocity), force=pick(log.force), reference=pick(log.reference),
-                          command=pick(log.command),
-                          loop=log.loop, sample_period_s=log.sample_period_s,
-                          extras={k: np.asarray(v)[sl] for k, v in log.extras.items()}, sidecar=side,
-                          overwrite=overwrite)
+    return write_axis_log(
+        out_stem,
+        t=t[sl] - t[lo],
+        axis=log.axis,
+        position=q[sl],
+        velocity=pick(log.velocity),
+        force=pick(log.force),
+        reference=pick(log.reference),
+        command=pick(log.command),
+        loop=log.loop,
+        sample_period_s=log.sample_period_s,
+        extras={k: np.asarray(v)[sl] for k, v in log.extras.items()},
+        sidecar=side,
+        overwrite=overwrite,
+    )

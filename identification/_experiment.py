@@ -65,10 +65,19 @@ SPEED_NOISE_OF_RIPPLE = 0.25
 # this fraction of the sample intervals (mean run of at least 20 samples).
 STEPS_MAX_CHANGE_FRACTION = 0.05
 
-_TOP_KEYS = ("label", "experiment", "duration_s", "sample_period_s", "flywheel_speed_rpm", "drive",
-             "speed_loop", "initial", "measurement", "notes")
-_DRIVE_TO_INPUT = {"frequency_Hz": "drive_frequency_Hz", "voltage_V": "drive_voltage_V",
-                   "phase_rad": "drive_phase_rad"}
+_TOP_KEYS = (
+    "label",
+    "experiment",
+    "duration_s",
+    "sample_period_s",
+    "flywheel_speed_rpm",
+    "drive",
+    "speed_loop",
+    "initial",
+    "measurement",
+    "notes",
+)
+_DRIVE_TO_INPUT = {"frequency_Hz": "drive_frequency_Hz", "voltage_V": "drive_voltage_V", "phase_rad": "drive_phase_rad"}
 _INPUT_NAMES = ("flywheel_speed_rpm", "drive_frequency_Hz", "drive_voltage_V", "drive_phase_rad")
 # "did you mean" needs a closer match here than for log columns (0.5): the keys are short words
 _HINT_CUTOFF = 0.6
@@ -106,22 +115,35 @@ def _unknown_keys(src, where: str, doc: Mapping, allowed, extensions: bool) -> N
         key = f"{where}.{k}" if where else k
         hint = f"did you mean {near!r}? " if near else ""
         more = " (or an x_-prefixed extension key)" if extensions else ""
-        raise ExperimentError(src, key, f"unknown key; allowed here: {', '.join(allowed)}{more}",
-                              f"{hint}rename or remove it")
+        raise ExperimentError(
+            src, key, f"unknown key; allowed here: {', '.join(allowed)}{more}", f"{hint}rename or remove it"
+        )
 
 
 def _number(src, key: str, v, *, lo=None, hi=None, lo_open=False, unit: str = "", hint: str = "") -> float:
     if not is_finite_number(v):
-        raise ExperimentError(src, key, f"must be a finite number{f' in {unit}' if unit else ''}, not {v!r}",
-                              f"write a plain JSON number, e.g. \"{key.split('.')[-1]}\": 1.0")
+        raise ExperimentError(
+            src,
+            key,
+            f"must be a finite number{f' in {unit}' if unit else ''}, not {v!r}",
+            f'write a plain JSON number, e.g. "{key.split(".")[-1]}": 1.0',
+        )
     v = float(v)
     if lo is not None and (v <= lo if lo_open else v < lo):
         rel = ">" if lo_open else ">="
-        raise ExperimentError(src, key, f"{v!r} is out of range: must be {rel} {lo!r}{f' {unit}' if unit else ''}",
-                              hint or "correct the value")
+        raise ExperimentError(
+            src,
+            key,
+            f"{v!r} is out of range: must be {rel} {lo!r}{f' {unit}' if unit else ''}",
+            hint or "correct the value",
+        )
     if hi is not None and v > hi:
-        raise ExperimentError(src, key, f"{v!r} is out of range: must be <= {hi!r}{f' {unit}' if unit else ''}",
-                              hint or "correct the value")
+        raise ExperimentError(
+            src,
+            key,
+            f"{v!r} is out of range: must be <= {hi!r}{f' {unit}' if unit else ''}",
+            hint or "correct the value",
+        )
     return v
 
 
@@ -134,8 +156,9 @@ def _signal_spec(src, key: str, v, duration: float, check) -> float | dict:
         steps = v.get("steps")
         example = f'"{key.split(".")[-1]}": {{"steps": [[0.0, a], [0.5, b]]}}'
         if not isinstance(steps, list) or not steps:
-            raise ExperimentError(src, f"{key}.steps", "must be a non-empty list of [time_s, value] pairs",
-                                  f"write e.g. {example}")
+            raise ExperimentError(
+                src, f"{key}.steps", "must be a non-empty list of [time_s, value] pairs", f"write e.g. {example}"
+            )
         out = []
         for i, pair in enumerate(steps):
             k = f"{key}.steps[{i}]"
@@ -144,20 +167,34 @@ def _signal_spec(src, key: str, v, duration: float, check) -> float | dict:
             t = _number(src, k + "[0]", pair[0], unit="s")
             out.append([t, check(k + "[1]", pair[1])])
         if out[0][0] != 0.0:
-            raise ExperimentError(src, f"{key}.steps[0]", f"the first step starts at {out[0][0]!r} s, not at 0",
-                                  "start the steps at t = 0 (the first value holds from the start)")
+            raise ExperimentError(
+                src,
+                f"{key}.steps[0]",
+                f"the first step starts at {out[0][0]!r} s, not at 0",
+                "start the steps at t = 0 (the first value holds from the start)",
+            )
         for i in range(1, len(out)):
             if not out[i][0] > out[i - 1][0]:
-                raise ExperimentError(src, f"{key}.steps[{i}]",
-                                      f"step times must be strictly increasing; {out[i][0]!r} s follows "
-                                      f"{out[i - 1][0]!r} s", "sort the steps by time and drop duplicates")
+                raise ExperimentError(
+                    src,
+                    f"{key}.steps[{i}]",
+                    f"step times must be strictly increasing; {out[i][0]!r} s follows {out[i - 1][0]!r} s",
+                    "sort the steps by time and drop duplicates",
+                )
             if out[i][0] >= duration:
-                raise ExperimentError(src, f"{key}.steps[{i}]",
-                                      f"step at {out[i][0]!r} s is not before the end of the experiment "
-                                      f"(duration_s = {duration!r})", "drop it or lengthen duration_s")
+                raise ExperimentError(
+                    src,
+                    f"{key}.steps[{i}]",
+                    f"step at {out[i][0]!r} s is not before the end of the experiment (duration_s = {duration!r})",
+                    "drop it or lengthen duration_s",
+                )
         return {"steps": out}
-    raise ExperimentError(src, key, f"must be a number or {{\"steps\": [[t, value], ...]}}, not {v!r}",
-                          "give a constant as a number, or steps as {\"steps\": [[0.0, a], [0.5, b]]}")
+    raise ExperimentError(
+        src,
+        key,
+        f'must be a number or {{"steps": [[t, value], ...]}}, not {v!r}',
+        'give a constant as a number, or steps as {"steps": [[0.0, a], [0.5, b]]}',
+    )
 
 
 def _spec_values(spec) -> list[float]:
@@ -172,152 +209,285 @@ def parse_experiment(doc: Mapping[str, Any], *, source="<experiment>") -> dict:
     """
     src = source
     if not isinstance(doc, Mapping):
-        raise ExperimentError(src, None, f"an experiment description must be a JSON object, not {type(doc).__name__}",
-                              'write {"experiment": "constant_rate", "duration_s": 1.0, "flywheel_speed_rpm": 4000}')
+        raise ExperimentError(
+            src,
+            None,
+            f"an experiment description must be a JSON object, not {type(doc).__name__}",
+            'write {"experiment": "constant_rate", "duration_s": 1.0, "flywheel_speed_rpm": 4000}',
+        )
     if "seed" in doc:
-        raise ExperimentError(src, "seed", "the seed belongs in the measurement block",
-                              'move it: "measurement": {"seed": N}')
+        raise ExperimentError(
+            src, "seed", "the seed belongs in the measurement block", 'move it: "measurement": {"seed": N}'
+        )
     _unknown_keys(src, "", doc, _TOP_KEYS, extensions=True)
     out: dict[str, Any] = {}
 
     kind = doc.get("experiment")
     if kind is None:
-        raise ExperimentError(src, "experiment", "is missing", f"add \"experiment\": one of {', '.join(EXPERIMENT_KINDS)}")
+        raise ExperimentError(
+            src, "experiment", "is missing", f'add "experiment": one of {", ".join(EXPERIMENT_KINDS)}'
+        )
     if kind not in EXPERIMENT_KINDS:
         near = nearest(str(kind), EXPERIMENT_KINDS, cutoff=_HINT_CUTOFF)
-        raise ExperimentError(src, "experiment", f"{kind!r} is not a known experiment kind",
-                              (f"did you mean {near!r}? " if near else "")
-                              + f"use one of {', '.join(EXPERIMENT_KINDS)} (custom: anything else)")
-    label = doc.get("label", kind if not isinstance(source, (str, os.PathLike)) or source == "<experiment>"
-                    else Path(source).stem)
+        raise ExperimentError(
+            src,
+            "experiment",
+            f"{kind!r} is not a known experiment kind",
+            (f"did you mean {near!r}? " if near else "")
+            + f"use one of {', '.join(EXPERIMENT_KINDS)} (custom: anything else)",
+        )
+    label = doc.get(
+        "label", kind if not isinstance(source, (str, os.PathLike)) or source == "<experiment>" else Path(source).stem
+    )
     if not isinstance(label, str) or not label:
-        raise ExperimentError(src, "label", f"must be a non-empty string, not {label!r}", 'write e.g. "label": "reversal at 4500 rpm"')
+        raise ExperimentError(
+            src, "label", f"must be a non-empty string, not {label!r}", 'write e.g. "label": "reversal at 4500 rpm"'
+        )
     out["label"] = label
     out["experiment"] = kind
 
     if "duration_s" not in doc:
         raise ExperimentError(src, "duration_s", "is missing", 'add the experiment length in s, e.g. "duration_s": 1.0')
-    duration = _number(src, "duration_s", doc["duration_s"], lo=0.0, lo_open=True, unit="s",
-                       hint="give the experiment length in s (> 0)")
-    dt = _number(src, "sample_period_s", doc.get("sample_period_s", DEFAULT_SAMPLE_PERIOD_S), lo=0.0,
-                 lo_open=True, unit="s", hint="give the sample period in s, e.g. 0.001 (1 kHz, the paper's DSP)")
+    duration = _number(
+        src,
+        "duration_s",
+        doc["duration_s"],
+        lo=0.0,
+        lo_open=True,
+        unit="s",
+        hint="give the experiment length in s (> 0)",
+    )
+    dt = _number(
+        src,
+        "sample_period_s",
+        doc.get("sample_period_s", DEFAULT_SAMPLE_PERIOD_S),
+        lo=0.0,
+        lo_open=True,
+        unit="s",
+        hint="give the sample period in s, e.g. 0.001 (1 kHz, the paper's DSP)",
+    )
     if dt > 0.1:
-        raise ExperimentError(src, "sample_period_s", f"{dt!r} s is implausibly long: is it in ms?",
-                              "give the period in s (1 kHz sampling: 0.001)")
+        raise ExperimentError(
+            src,
+            "sample_period_s",
+            f"{dt!r} s is implausibly long: is it in ms?",
+            "give the period in s (1 kHz sampling: 0.001)",
+        )
     n = duration / dt
     if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-        raise ExperimentError(src, "duration_s", f"{duration!r} s is not a whole number of sample periods "
-                              f"({dt!r} s)", f"use a multiple of sample_period_s, e.g. {round(n) * dt:.12g}")
+        raise ExperimentError(
+            src,
+            "duration_s",
+            f"{duration!r} s is not a whole number of sample periods ({dt!r} s)",
+            f"use a multiple of sample_period_s, e.g. {round(n) * dt:.12g}",
+        )
     if round(n) > 10_000_000:
         raise ExperimentError(src, "duration_s", f"{round(n)} samples is too many", "shorten the experiment")
     out["duration_s"] = duration
     out["sample_period_s"] = dt
 
     def rpm(key, v):
-        return _number(src, key, v, lo=0.0, hi=30000.0, unit="rpm",
-                       hint="give the flywheel speed in rpm (rad/s * 60 / (2 pi)), 0..30000")
+        return _number(
+            src,
+            key,
+            v,
+            lo=0.0,
+            hi=30000.0,
+            unit="rpm",
+            hint="give the flywheel speed in rpm (rad/s * 60 / (2 pi)), 0..30000",
+        )
 
     if "flywheel_speed_rpm" not in doc:
-        raise ExperimentError(src, "flywheel_speed_rpm", "is missing",
-                              'add the flywheel speed, e.g. "flywheel_speed_rpm": 4000')
+        raise ExperimentError(
+            src, "flywheel_speed_rpm", "is missing", 'add the flywheel speed, e.g. "flywheel_speed_rpm": 4000'
+        )
     out["flywheel_speed_rpm"] = _signal_spec(src, "flywheel_speed_rpm", doc["flywheel_speed_rpm"], duration, rpm)
 
     drive = doc.get("drive", {}) or {}
     if not isinstance(drive, Mapping):
-        raise ExperimentError(src, "drive", f"must be an object, not {drive!r}",
-                              'write e.g. "drive": {"frequency_Hz": 45000, "voltage_V": 400, "phase_rad": 1.5708}')
+        raise ExperimentError(
+            src,
+            "drive",
+            f"must be an object, not {drive!r}",
+            'write e.g. "drive": {"frequency_Hz": 45000, "voltage_V": 400, "phase_rad": 1.5708}',
+        )
     _unknown_keys(src, "drive", drive, tuple(DEFAULT_DRIVE), extensions=False)
 
     def freq(key, v):
-        v = _number(src, key, v, lo=1000.0, hi=1e6, unit="Hz",
-                    hint="give the drive frequency in Hz (Table 2: 45000); is it in kHz? multiply by 1000")
+        v = _number(
+            src,
+            key,
+            v,
+            lo=1000.0,
+            hi=1e6,
+            unit="Hz",
+            hint="give the drive frequency in Hz (Table 2: 45000); is it in kHz? multiply by 1000",
+        )
         return v
 
     def volt(key, v):
-        return _number(src, key, v, lo=0.0, hi=2000.0, unit="V",
-                       hint="give the drive voltage amplitude in V, >= 0 (reverse with the phase, not the sign)")
+        return _number(
+            src,
+            key,
+            v,
+            lo=0.0,
+            hi=2000.0,
+            unit="V",
+            hint="give the drive voltage amplitude in V, >= 0 (reverse with the phase, not the sign)",
+        )
 
     def phase(key, v):
-        return _number(src, key, v, lo=-math.pi, hi=math.pi, unit="rad",
-                       hint="give the phase in rad within [-pi, pi]; is it in degrees? multiply by pi/180")
+        return _number(
+            src,
+            key,
+            v,
+            lo=-math.pi,
+            hi=math.pi,
+            unit="rad",
+            hint="give the phase in rad within [-pi, pi]; is it in degrees? multiply by pi/180",
+        )
 
     checks = {"frequency_Hz": freq, "voltage_V": volt, "phase_rad": phase}
-    out["drive"] = {k: _signal_spec(src, f"drive.{k}", drive.get(k, DEFAULT_DRIVE[k]), duration, checks[k])
-                    for k in DEFAULT_DRIVE}
+    out["drive"] = {
+        k: _signal_spec(src, f"drive.{k}", drive.get(k, DEFAULT_DRIVE[k]), duration, checks[k]) for k in DEFAULT_DRIVE
+    }
     if kind == "motor_off" and any(v != 0.0 for v in _spec_values(out["drive"]["voltage_V"])):
-        raise ExperimentError(src, "drive.voltage_V", "a motor_off experiment needs the drive voltage 0",
-                              'set "drive": {"voltage_V": 0}, or use "experiment": "custom"')
+        raise ExperimentError(
+            src,
+            "drive.voltage_V",
+            "a motor_off experiment needs the drive voltage 0",
+            'set "drive": {"voltage_V": 0}, or use "experiment": "custom"',
+        )
 
     loop = doc.get("speed_loop")
     if loop is None:
         out["speed_loop"] = None
     else:
         if not isinstance(loop, Mapping):
-            raise ExperimentError(src, "speed_loop", f"must be an object or null, not {loop!r}",
-                                  'write e.g. "speed_loop": {"reference_rad_s": 0.1047, "kp": 5, "ki": 200}')
+            raise ExperimentError(
+                src,
+                "speed_loop",
+                f"must be an object or null, not {loop!r}",
+                'write e.g. "speed_loop": {"reference_rad_s": 0.1047, "kp": 5, "ki": 200}',
+            )
         _unknown_keys(src, "speed_loop", loop, ("reference_rad_s", "kp", "ki", "actuator"), extensions=False)
         for k in ("reference_rad_s", "kp", "ki"):
             if k not in loop:
-                raise ExperimentError(src, f"speed_loop.{k}", "is missing",
-                                      'give reference_rad_s (rad/s), kp and ki, e.g. '
-                                      '{"reference_rad_s": 0.1047, "kp": 5, "ki": 200}')
+                raise ExperimentError(
+                    src,
+                    f"speed_loop.{k}",
+                    "is missing",
+                    'give reference_rad_s (rad/s), kp and ki, e.g. {"reference_rad_s": 0.1047, "kp": 5, "ki": 200}',
+                )
 
         def ref(key, v):
-            return _number(src, key, v, lo=-100.0, hi=100.0, unit="rad/s",
-                           hint="give the reference gimbal rate in rad/s (6 deg/s = 0.10472 rad/s)")
+            return _number(
+                src,
+                key,
+                v,
+                lo=-100.0,
+                hi=100.0,
+                unit="rad/s",
+                hint="give the reference gimbal rate in rad/s (6 deg/s = 0.10472 rad/s)",
+            )
 
         actuator = loop.get("actuator", "phase")
         if actuator not in ("phase", "frequency"):
-            raise ExperimentError(src, "speed_loop.actuator", f"{actuator!r} is not an actuator",
-                                  'use "phase" or "frequency"')
+            raise ExperimentError(
+                src, "speed_loop.actuator", f"{actuator!r} is not an actuator", 'use "phase" or "frequency"'
+            )
         out["speed_loop"] = {
             "reference_rad_s": _signal_spec(src, "speed_loop.reference_rad_s", loop["reference_rad_s"], duration, ref),
-            "kp": _number(src, "speed_loop.kp", loop["kp"], lo=0.0, hint="the gain must be >= 0 (the sign is built in)"),
-            "ki": _number(src, "speed_loop.ki", loop["ki"], lo=0.0, hint="the gain must be >= 0 (the sign is built in)"),
+            "kp": _number(
+                src, "speed_loop.kp", loop["kp"], lo=0.0, hint="the gain must be >= 0 (the sign is built in)"
+            ),
+            "ki": _number(
+                src, "speed_loop.ki", loop["ki"], lo=0.0, hint="the gain must be >= 0 (the sign is built in)"
+            ),
             "actuator": actuator,
         }
 
     init = doc.get("initial", {}) or {}
     if not isinstance(init, Mapping):
-        raise ExperimentError(src, "initial", f"must be an object, not {init!r}",
-                              'write e.g. "initial": {"gimbal_rate_rad_s": 0.0}')
+        raise ExperimentError(
+            src, "initial", f"must be an object, not {init!r}", 'write e.g. "initial": {"gimbal_rate_rad_s": 0.0}'
+        )
     _unknown_keys(src, "initial", init, tuple(DEFAULT_INITIAL), extensions=False)
     out["initial"] = {k: _number(src, f"initial.{k}", init.get(k, d)) for k, d in DEFAULT_INITIAL.items()}
 
     meas = doc.get("measurement", {}) or {}
     if not isinstance(meas, Mapping):
-        raise ExperimentError(src, "measurement", f"must be an object, not {meas!r}",
-                              'write e.g. "measurement": {"seed": 1}')
+        raise ExperimentError(
+            src, "measurement", f"must be an object, not {meas!r}", 'write e.g. "measurement": {"seed": 1}'
+        )
     _unknown_keys(src, "measurement", meas, tuple(DEFAULT_MEASUREMENT), extensions=False)
     m = {**DEFAULT_MEASUREMENT, **meas}
     cpr = m["encoder_counts_per_rev"]
     if not (isinstance(cpr, int) and not isinstance(cpr, bool)) or cpr <= 0 or cpr > 2**40:
-        raise ExperimentError(src, "measurement.encoder_counts_per_rev",
-                              f"must be a positive integer (counts per revolution), not {cpr!r}",
-                              "write e.g. 524288 (2**19, a 19-bit absolute encoder)")
+        raise ExperimentError(
+            src,
+            "measurement.encoder_counts_per_rev",
+            f"must be a positive integer (counts per revolution), not {cpr!r}",
+            "write e.g. 524288 (2**19, a 19-bit absolute encoder)",
+        )
     seed = m["seed"]
     if not (isinstance(seed, int) and not isinstance(seed, bool)) or seed < 0:
-        raise ExperimentError(src, "measurement.seed", f"must be an integer >= 0, not {seed!r}",
-                              'write e.g. "seed": 1')
+        raise ExperimentError(src, "measurement.seed", f"must be an integer >= 0, not {seed!r}", 'write e.g. "seed": 1')
     mount = m["mount_resonance_Hz"]
     if mount is not None:
-        mount = _number(src, "measurement.mount_resonance_Hz", mount, lo=0.0, lo_open=True, unit="Hz",
-                        hint="give the mount resonance in Hz (the paper's flexible mounting: 66), or null for none")
+        mount = _number(
+            src,
+            "measurement.mount_resonance_Hz",
+            mount,
+            lo=0.0,
+            lo_open=True,
+            unit="Hz",
+            hint="give the mount resonance in Hz (the paper's flexible mounting: 66), or null for none",
+        )
         if mount >= 0.5 / dt:
-            raise ExperimentError(src, "measurement.mount_resonance_Hz",
-                                  f"{mount!r} Hz is not below the Nyquist frequency {0.5 / dt!r} Hz",
-                                  "use a lower resonance or a shorter sample_period_s")
+            raise ExperimentError(
+                src,
+                "measurement.mount_resonance_Hz",
+                f"{mount!r} Hz is not below the Nyquist frequency {0.5 / dt!r} Hz",
+                "use a lower resonance or a shorter sample_period_s",
+            )
     out["measurement"] = {
         "encoder_counts_per_rev": cpr,
-        "angle_noise_rad": _number(src, "measurement.angle_noise_rad", m["angle_noise_rad"], lo=0.0, hi=0.1,
-                                   unit="rad", hint="give the white-noise standard deviation in rad (default 2e-6)"),
-        "speed_ripple_fraction": _number(src, "measurement.speed_ripple_fraction", m["speed_ripple_fraction"],
-                                         lo=0.0, hi=0.1, hint="a fraction, not percent: 0.1 % is 1e-3"),
+        "angle_noise_rad": _number(
+            src,
+            "measurement.angle_noise_rad",
+            m["angle_noise_rad"],
+            lo=0.0,
+            hi=0.1,
+            unit="rad",
+            hint="give the white-noise standard deviation in rad (default 2e-6)",
+        ),
+        "speed_ripple_fraction": _number(
+            src,
+            "measurement.speed_ripple_fraction",
+            m["speed_ripple_fraction"],
+            lo=0.0,
+            hi=0.1,
+            hint="a fraction, not percent: 0.1 % is 1e-3",
+        ),
         "mount_resonance_Hz": mount,
-        "mount_damping_ratio": _number(src, "measurement.mount_damping_ratio", m["mount_damping_ratio"], lo=0.0,
-                                       lo_open=True, hi=1.0, hint="a damping ratio in (0, 1], e.g. 0.05"),
-        "mount_gain": _number(src, "measurement.mount_gain", m["mount_gain"], lo=0.0, hi=10.0,
-                              hint="a dimensionless ratio >= 0 (gimbal inertia / mount inertia), e.g. 0.1"),
+        "mount_damping_ratio": _number(
+            src,
+            "measurement.mount_damping_ratio",
+            m["mount_damping_ratio"],
+            lo=0.0,
+            lo_open=True,
+            hi=1.0,
+            hint="a damping ratio in (0, 1], e.g. 0.05",
+        ),
+        "mount_gain": _number(
+            src,
+            "measurement.mount_gain",
+            m["mount_gain"],
+            lo=0.0,
+            hi=10.0,
+            hint="a dimensionless ratio >= 0 (gimbal inertia / mount inertia), e.g. 0.1",
+        ),
         "seed": seed,
     }
     if "notes" in doc:
@@ -349,9 +519,13 @@ def load_experiment(path) -> dict:
     except DuplicateKey as e:
         raise ExperimentError(p, e.args[0], "is given twice", "keep one of the two entries") from None
     except json.JSONDecodeError as e:
-        raise ExperimentError(p, None, f"not valid JSON (line {e.lineno}, column {e.colno}): {e.msg}",
-                              "correct the JSON syntax (double quotes, no trailing commas, no comments)") from None
-    return parse_experiment(doc, source=p)
+        raise ExperimentError(
+            p,
+            None,
+            f"not valid JSON (line {e.lineno}, column {e.colno}): {e.msg}",
+            "correct the JSON syntax (double quotes, no trailing commas, no comments)",
+        ) from None
+    return parse_experiment(doc, source=str(p))
 
 
 def _as_desc(desc) -> dict:
@@ -432,8 +606,9 @@ def _inputs(d: dict, speed: np.ndarray | None) -> sj.Inputs:
         sl = d["speed_loop"]
         loop = sj.SpeedLoop(_spec_signal(sl["reference_rad_s"]), sl["kp"], sl["ki"], sl["actuator"])
     dr = d["drive"]
-    return sj.Inputs(fly, _spec_signal(dr["frequency_Hz"]), _spec_signal(dr["voltage_V"]),
-                     _spec_signal(dr["phase_rad"]), loop)
+    return sj.Inputs(
+        fly, _spec_signal(dr["frequency_Hz"]), _spec_signal(dr["voltage_V"]), _spec_signal(dr["phase_rad"]), loop
+    )
 
 
 def experiment_inputs(desc) -> sj.Inputs:
@@ -498,27 +673,41 @@ def experiment_from_log(log) -> sj.Inputs:
     if sl:
         for k in ("kp", "ki"):
             if not is_finite_number(sl.get(k)):
-                raise _log_error(log, f"speed_loop.{k}", f"must be a number, not {sl.get(k)!r}",
-                                 'write the PI gains, e.g. "speed_loop": {"kp": 5, "ki": 200, "actuator": "phase", '
-                                 '"reference_rad_s": 0.1047}')
+                raise _log_error(
+                    log,
+                    f"speed_loop.{k}",
+                    f"must be a number, not {sl.get(k)!r}",
+                    'write the PI gains, e.g. "speed_loop": {"kp": 5, "ki": 200, "actuator": "phase", '
+                    '"reference_rad_s": 0.1047}',
+                )
         actuator = sl.get("actuator", "phase")
         if actuator not in ("phase", "frequency"):
-            raise _log_error(log, "speed_loop.actuator", f"{actuator!r} is not an actuator", 'use "phase" or "frequency"')
+            raise _log_error(
+                log, "speed_loop.actuator", f"{actuator!r} is not an actuator", 'use "phase" or "frequency"'
+            )
         if "reference_rate_rad_s" in cols and log.reference_rate is not None:
             ref = _column_signal(t, log.reference_rate)
         elif "reference_rad_s" in sl:
             src = getattr(log, "sidecar_path", None) or "<log>"
-            spec = _signal_spec(src, "speed_loop.reference_rad_s", sl["reference_rad_s"],
-                                float(t[-1]) + float(log.sample_period_s),
-                                lambda k, v: _number(src, k, v, unit="rad/s"))
+            spec = _signal_spec(
+                src,
+                "speed_loop.reference_rad_s",
+                sl["reference_rad_s"],
+                float(t[-1]) + float(log.sample_period_s),
+                lambda k, v: _number(src, k, v, unit="rad/s"),
+            )
             ref = _spec_signal(spec)
         else:
-            raise _log_error(log, "speed_loop.reference_rad_s",
-                             "the speed loop is on but its reference rate is neither in the sidecar nor a column",
-                             'add "reference_rad_s" to speed_loop, or log the column reference_rate_rad_s')
+            raise _log_error(
+                log,
+                "speed_loop.reference_rad_s",
+                "the speed loop is on but its reference rate is neither in the sidecar nor a column",
+                'add "reference_rad_s" to speed_loop, or log the column reference_rate_rad_s',
+            )
         loop = sj.SpeedLoop(ref, float(sl["kp"]), float(sl["ki"]), actuator)
-    return sj.Inputs(sig["flywheel_speed_rpm"], sig["drive_frequency_Hz"], sig["drive_voltage_V"],
-                     sig["drive_phase_rad"], loop)
+    return sj.Inputs(
+        sig["flywheel_speed_rpm"], sig["drive_frequency_Hz"], sig["drive_voltage_V"], sig["drive_phase_rad"], loop
+    )
 
 
 def initial_state_from_log(log):
@@ -531,5 +720,8 @@ def initial_state_from_log(log):
     init = (d or {}).get("initial") if isinstance(d, Mapping) else None
     if not init:
         return sj.initial_state()
-    return sj.initial_state(gimbal_rate=float(init.get("gimbal_rate_rad_s", 0.0)), xi=float(init.get("xi_rad", 0.0)),
-                            spin_angle=float(init.get("spin_angle_rad", 0.0)))
+    return sj.initial_state(
+        gimbal_rate=float(init.get("gimbal_rate_rad_s", 0.0)),
+        xi=float(init.get("xi_rad", 0.0)),
+        spin_angle=float(init.get("spin_angle_rad", 0.0)),
+    )

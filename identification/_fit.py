@@ -21,11 +21,11 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from ._errors import FitSpecError
 from ._optimisers import RUNNERS
 from ._options import FitOptions
 from ._problem import Problem
 from ._result import FitResult, atomic_json
-from ._errors import FitSpecError
 from ._uncertainty import uncertainty
 from .models import FitModel, model_for_logs
 
@@ -64,8 +64,9 @@ class FitState:
     def from_json(cls, doc: Mapping, path) -> FitState:
         fields = {f.name for f in dataclasses.fields(cls)}
         if not isinstance(doc, Mapping) or set(doc) != fields:
-            raise FitSpecError(f"checkpoint {path} is not a checkpoint of this version of the fitter; "
-                               "delete it or drop --resume")
+            raise FitSpecError(
+                f"checkpoint {path} is not a checkpoint of this version of the fitter; delete it or drop --resume"
+            )
         return cls(**doc)
 
 
@@ -79,8 +80,9 @@ def _load_checkpoint(path, names, method) -> FitState | None:
             raise FitSpecError(f"checkpoint {path} is not valid JSON; delete it or drop --resume") from None
     state = FitState.from_json(doc, path)
     if state.names != names or state.method != method:
-        raise FitSpecError(f"checkpoint {path} belongs to another fit (free parameters or method differ); "
-                           "delete it or drop --resume")
+        raise FitSpecError(
+            f"checkpoint {path} belongs to another fit (free parameters or method differ); delete it or drop --resume"
+        )
     return state
 
 
@@ -140,8 +142,11 @@ def fit(
         base = model.start_params(logs, options)
     names = [model.resolve_name(n) for n in (model.default_free if free is None else free)]
     start_vals = _start_values(model, base, names, start)
-    box = {n: (start_vals[n] / DEFAULT_RANGE, start_vals[n] * DEFAULT_RANGE) for n in names
-           if n not in model.ratio_pairs and n not in model.signed}
+    box = {
+        n: (start_vals[n] / DEFAULT_RANGE, start_vals[n] * DEFAULT_RANGE)
+        for n in names
+        if n not in model.ratio_pairs and n not in model.signed
+    }
     box.update({model.resolve_name(k): v for k, v in (bounds or {}).items()})
     scales = {n: abs(start_vals[n]) or 1.0 for n in names if n in model.signed}
     runner_type = RUNNERS[options.method]
@@ -149,10 +154,15 @@ def fit(
     t_start = time.perf_counter()
     # one Problem per stage; the error bars come from the last stage's residuals, simulated in
     # forward mode (the covariance needs a Jacobian) whatever the optimiser
-    stages = [Problem(logs, names, base, box, options, kind=kd, forward=runner_type.forward, model=model,
-                      scales=scales) for kd in model.stages]
-    problem = stages[-1] if runner_type.forward else Problem(logs, names, base, box, options,
-                                                             kind=model.stages[-1], model=model, scales=scales)
+    stages = [
+        Problem(logs, names, base, box, options, kind=kd, forward=runner_type.forward, model=model, scales=scales)
+        for kd in model.stages
+    ]
+    problem = (
+        stages[-1]
+        if runner_type.forward
+        else Problem(logs, names, base, box, options, kind=model.stages[-1], model=model, scales=scales)
+    )
     t0 = time.perf_counter()
     if state is None:
         u_phys = stages[0].transform.to_unconstrained(start_vals, base)
@@ -174,8 +184,11 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
         k = state.stage
         pr = stages[k]
         # the first stages get half the budget each; the last gets whatever is left
-        budget = (options.max_iterations // 2 if k < len(stages) - 1
-                  else options.max_iterations - (state.iterations - state.stage_iterations))
+        budget = (
+            options.max_iterations // 2
+            if k < len(stages) - 1
+            else options.max_iterations - (state.iterations - state.stage_iterations)
+        )
         if state.normaliser is None:
             cost0 = pr.cost(u)
             state.normaliser = 1.0 / math.sqrt(2 * cost0) if cost0 > 0 else 1.0
@@ -212,22 +225,42 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
     # rms of the fitted residuals (of the samples or of their increments), per channel, in its unit
     r_all = np.asarray(problem.residuals_u(jnp.asarray(u)))
     offs = np.cumsum([0] + problem.n_per_log)
-    per = [r_all[offs[i]:offs[i + 1]].reshape(len(problem.channels), -1) for i in range(problem.n_logs)]
-    rms = {c: float(np.sqrt(np.mean(np.square(np.concatenate([p_[j] for p_ in per])))) * problem.scales[c])
-           for j, (c, _) in enumerate(problem.channels)}
+    per = [r_all[offs[i] : offs[i + 1]].reshape(len(problem.channels), -1) for i in range(problem.n_logs)]
+    rms = {
+        c: float(np.sqrt(np.mean(np.square(np.concatenate([p_[j] for p_ in per])))) * problem.scales[c])
+        for j, (c, _) in enumerate(problem.channels)
+    }
     names = state.names
     identifiability = dict(
-        condition=unc["condition"], weak=unc["weak"], poorly=unc["poorly"], correlated=unc["correlated"],
-        residual_std=math.sqrt(unc["s2"]), residual_rms=rms, autocorrelation_time=unc["tau"],
+        condition=unc["condition"],
+        weak=unc["weak"],
+        poorly=unc["poorly"],
+        correlated=unc["correlated"],
+        residual_std=math.sqrt(unc["s2"]),
+        residual_rms=rms,
+        autocorrelation_time=unc["tau"],
         error_bar_inflation=math.sqrt(unc["inflation"]),
-        stderr_white=dict(zip(names, unc["se_white"][:p].tolist())), dof=unc["dof"])
+        stderr_white=dict(zip(names, unc["se_white"][:p].tolist())),
+        dof=unc["dof"],
+    )
     identifiability.update(problem.model.report_entries(math.sqrt(unc["s2"]), problem.scales))
     return FitResult(
-        names=names, values=vals, stderr=se, ci95=np.stack([vals - _T95 * se, vals + _T95 * se], axis=1),
-        correlation=unc["corr"][:p, :p], phases=unc["x"][p:], cost=state.history[-1],
-        iterations=state.iterations, converged=bool(state.converged), history=state.history,
-        identifiability=identifiability, start=start_vals, problem=problem, u=u,
-        wall_time_s=time.perf_counter() - t_start, compile_time_s=setup_time,
+        names=names,
+        values=vals,
+        stderr=se,
+        ci95=np.stack([vals - _T95 * se, vals + _T95 * se], axis=1),
+        correlation=unc["corr"][:p, :p],
+        phases=unc["x"][p:],
+        cost=state.history[-1],
+        iterations=state.iterations,
+        converged=bool(state.converged),
+        history=state.history,
+        identifiability=identifiability,
+        start=start_vals,
+        problem=problem,
+        u=u,
+        wall_time_s=time.perf_counter() - t_start,
+        compile_time_s=setup_time,
     )
 
 

@@ -91,22 +91,66 @@ _QUANTITY_PREFIXES: dict[str, tuple[str, str]] = {
 _PI = math.pi
 # unit kind -> {unit spelling: (unit as printed, factor to the format's unit)}
 _UNIT_FACTORS: dict[str, dict[str, tuple[str, float]]] = {
-    "time": {"s": ("s", 1.0), "sec": ("s", 1.0), "ms": ("ms", 1e-3), "us": ("us", 1e-6),
-             "ns": ("ns", 1e-9), "min": ("min", 60.0), "h": ("h", 3600.0)},
-    "angle": {"rad": ("rad", 1.0), "deg": ("deg", _PI / 180), "degree": ("deg", _PI / 180),
-              "degrees": ("deg", _PI / 180), "mrad": ("mrad", 1e-3), "urad": ("urad", 1e-6),
-              "arcsec": ("arcsec", _PI / 648000), "arcmin": ("arcmin", _PI / 10800),
-              "rev": ("rev", 2 * _PI), "counts": ("counts", float("nan")), "count": ("counts", float("nan")),
-              "cnt": ("counts", float("nan")), "ticks": ("counts", float("nan"))},
-    "rate": {"rad_s": ("rad/s", 1.0), "rad_per_s": ("rad/s", 1.0), "rads": ("rad/s", 1.0),
-             "deg_s": ("deg/s", _PI / 180), "deg_per_s": ("deg/s", _PI / 180), "dps": ("deg/s", _PI / 180),
-             "mrad_s": ("mrad/s", 1e-3), "rpm": ("rpm", 2 * _PI / 60), "hz": ("rev/s", 2 * _PI)},
-    "speed": {"rpm": ("rpm", 1.0), "rad_s": ("rad/s", 60 / (2 * _PI)), "rad_per_s": ("rad/s", 60 / (2 * _PI)),
-              "hz": ("rev/s", 60.0), "rps": ("rev/s", 60.0), "krpm": ("krpm", 1000.0)},
-    "frequency": {"Hz": ("Hz", 1.0), "kHz": ("kHz", 1e3), "MHz": ("MHz", 1e6), "mHz": ("mHz", 1e-3),
-                  "hz": ("Hz", 1.0), "khz": ("kHz", 1e3)},
-    "voltage": {"V": ("V", 1.0), "mV": ("mV", 1e-3), "kV": ("kV", 1e3), "v": ("V", 1.0),
-                "mv": ("mV", 1e-3), "kv": ("kV", 1e3), "vpp": ("V", 1.0)},
+    "time": {
+        "s": ("s", 1.0),
+        "sec": ("s", 1.0),
+        "ms": ("ms", 1e-3),
+        "us": ("us", 1e-6),
+        "ns": ("ns", 1e-9),
+        "min": ("min", 60.0),
+        "h": ("h", 3600.0),
+    },
+    "angle": {
+        "rad": ("rad", 1.0),
+        "deg": ("deg", _PI / 180),
+        "degree": ("deg", _PI / 180),
+        "degrees": ("deg", _PI / 180),
+        "mrad": ("mrad", 1e-3),
+        "urad": ("urad", 1e-6),
+        "arcsec": ("arcsec", _PI / 648000),
+        "arcmin": ("arcmin", _PI / 10800),
+        "rev": ("rev", 2 * _PI),
+        "counts": ("counts", float("nan")),
+        "count": ("counts", float("nan")),
+        "cnt": ("counts", float("nan")),
+        "ticks": ("counts", float("nan")),
+    },
+    "rate": {
+        "rad_s": ("rad/s", 1.0),
+        "rad_per_s": ("rad/s", 1.0),
+        "rads": ("rad/s", 1.0),
+        "deg_s": ("deg/s", _PI / 180),
+        "deg_per_s": ("deg/s", _PI / 180),
+        "dps": ("deg/s", _PI / 180),
+        "mrad_s": ("mrad/s", 1e-3),
+        "rpm": ("rpm", 2 * _PI / 60),
+        "hz": ("rev/s", 2 * _PI),
+    },
+    "speed": {
+        "rpm": ("rpm", 1.0),
+        "rad_s": ("rad/s", 60 / (2 * _PI)),
+        "rad_per_s": ("rad/s", 60 / (2 * _PI)),
+        "hz": ("rev/s", 60.0),
+        "rps": ("rev/s", 60.0),
+        "krpm": ("krpm", 1000.0),
+    },
+    "frequency": {
+        "Hz": ("Hz", 1.0),
+        "kHz": ("kHz", 1e3),
+        "MHz": ("MHz", 1e6),
+        "mHz": ("mHz", 1e-3),
+        "hz": ("Hz", 1.0),
+        "khz": ("kHz", 1e3),
+    },
+    "voltage": {
+        "V": ("V", 1.0),
+        "mV": ("mV", 1e-3),
+        "kV": ("kV", 1e3),
+        "v": ("V", 1.0),
+        "mv": ("mV", 1e-3),
+        "kv": ("kV", 1e3),
+        "vpp": ("V", 1.0),
+    },
 }
 
 
@@ -122,7 +166,7 @@ def unit_hint(name: str) -> tuple[str, str] | None:
             )
         if not lname.startswith(prefix + "_"):
             continue
-        unit = name[len(prefix) + 1:]
+        unit = name[len(prefix) + 1 :]
         table = _UNIT_FACTORS[kind]
         found = table.get(unit) or table.get(unit.lower())
         if found is None:
@@ -163,27 +207,45 @@ def _constant_input_hint(key: str) -> tuple[str, str] | None:
 # --------------------------------------------------------------------------------------------------
 
 SIDECAR_SCHEMA: dict[str, Key] = {
-    "format": format_key(LOG_FORMAT, f'set "format": "{LOG_FORMAT}" if the file follows this format '
-                                     "(docs/log_format.md), or convert the log (load_logs reads either "
-                                     "format)"),
-    "sample_period_s": Key("number", 'write the encoder sample period in seconds, e.g. '
-                                     '"sample_period_s": 0.001 for 1 kHz',
-                           required=True, positive=True, unit="s"),
+    "format": format_key(
+        LOG_FORMAT,
+        f'set "format": "{LOG_FORMAT}" if the file follows this format '
+        "(docs/log_format.md), or convert the log (load_logs reads either "
+        "format)",
+    ),
+    "sample_period_s": Key(
+        "number",
+        'write the encoder sample period in seconds, e.g. "sample_period_s": 0.001 for 1 kHz',
+        required=True,
+        positive=True,
+        unit="s",
+    ),
     # up to 2**40 counts per revolution: 2 pi / counts stays a normal float64
-    "encoder_counts_per_rev": Key("integer", 'write the encoder counts per revolution as an integer, e.g. '
-                                             '"encoder_counts_per_rev": 4096', positive=True, most=2.0**40),
+    "encoder_counts_per_rev": Key(
+        "integer",
+        'write the encoder counts per revolution as an integer, e.g. "encoder_counts_per_rev": 4096',
+        positive=True,
+        most=2.0**40,
+    ),
     "label": Key("string", 'write it in double quotes: "label": "..."'),
     "experiment": Key("string", 'write it in double quotes: "experiment": "..."'),
     "notes": Key("string", 'write it in double quotes: "notes": "..."'),
     "constant_inputs": Key(
-        "object", 'write it as {"drive_frequency_Hz": 45000, ...}',
-        keys={name: Key("number", f"write the value as a plain JSON number in the unit of {name}")
-              for name in CONSTANT_INPUTS},
-        unknown=_constant_input_hint),
+        "object",
+        'write it as {"drive_frequency_Hz": 45000, ...}',
+        keys={
+            name: Key("number", f"write the value as a plain JSON number in the unit of {name}")
+            for name in CONSTANT_INPUTS
+        },
+        unknown=_constant_input_hint,
+    ),
     "synthetic": Key("bool", 'write "synthetic": true or false'),
     "true_params": Key("object", 'write it as {"name": value, ...} or leave it out'),
-    "speed_loop": Key("object", 'write the PI settings, e.g. "speed_loop": {"kp": 0.5, "ki": 2.0, '
-                                '"actuator": "phase"}, or null when the speed loop was off'),
+    "speed_loop": Key(
+        "object",
+        'write the PI settings, e.g. "speed_loop": {"kp": 0.5, "ki": 2.0, '
+        '"actuator": "phase"}, or null when the speed loop was off',
+    ),
 }
 SIDECAR_KEYS: tuple[str, ...] = tuple(SIDECAR_SCHEMA)
 
@@ -201,32 +263,47 @@ def check_header(cpath: Path, names: list[str], doc: dict) -> None:
     header_fix = f"the first line must be the header, e.g. {HEADER_EXAMPLE}"
     ci = doc.get("constant_inputs") or {}
     if "time_s" not in names:
-        raise LogError(cpath, "required column time_s is missing", f"add the column time_s ({header_fix})",
-                       line=1)
+        raise LogError(cpath, "required column time_s is missing", f"add the column time_s ({header_fix})", line=1)
     has_rad, has_counts = "gimbal_angle_rad" in names, "gimbal_angle_counts" in names
     if has_rad and has_counts:
-        raise LogError(cpath, "both gimbal_angle_rad and gimbal_angle_counts are given; the format takes "
-                       "exactly one",
-                       "keep one of them (the raw counts, if you have them)", line=1,
-                       column="gimbal_angle_counts")
+        raise LogError(
+            cpath,
+            "both gimbal_angle_rad and gimbal_angle_counts are given; the format takes exactly one",
+            "keep one of them (the raw counts, if you have them)",
+            line=1,
+            column="gimbal_angle_counts",
+        )
     if not (has_rad or has_counts):
-        raise LogError(cpath, "required gimbal angle column is missing (gimbal_angle_rad or "
-                       "gimbal_angle_counts)", "add the encoder angle as gimbal_angle_rad (rad) or "
-                       "gimbal_angle_counts (integer counts)", line=1)
+        raise LogError(
+            cpath,
+            "required gimbal angle column is missing (gimbal_angle_rad or gimbal_angle_counts)",
+            "add the encoder angle as gimbal_angle_rad (rad) or gimbal_angle_counts (integer counts)",
+            line=1,
+        )
     for name in CONSTANT_INPUTS:
         if name in names and name in ci:
-            raise LogError(cpath, f"{name} is given twice: as a column and in the sidecar's constant_inputs",
-                           f"remove either the column or constant_inputs.{name}", line=1, column=name)
+            raise LogError(
+                cpath,
+                f"{name} is given twice: as a column and in the sidecar's constant_inputs",
+                f"remove either the column or constant_inputs.{name}",
+                line=1,
+                column=name,
+            )
         if name not in names and name not in ci:
-            raise LogError(cpath, f"required input {name} ({COLUMN_INFO[name]}) is neither a column nor in "
-                           "the sidecar's constant_inputs",
-                           f"add a column {name}, or, if it was constant, "
-                           f'"constant_inputs": {{"{name}": <value>}} to the sidecar', line=1)
+            raise LogError(
+                cpath,
+                f"required input {name} ({COLUMN_INFO[name]}) is neither a column nor in the sidecar's constant_inputs",
+                f'add a column {name}, or, if it was constant, "constant_inputs": {{"{name}": <value>}} to the sidecar',
+                line=1,
+            )
     if has_counts and doc.get("encoder_counts_per_rev") is None:
-        raise LogError(cpath, "the angle is logged in counts (gimbal_angle_counts) but the sidecar has no "
-                       "encoder_counts_per_rev",
-                       'add "encoder_counts_per_rev": <counts per revolution> to the sidecar',
-                       line=1, column="gimbal_angle_counts")
+        raise LogError(
+            cpath,
+            "the angle is logged in counts (gimbal_angle_counts) but the sidecar has no encoder_counts_per_rev",
+            'add "encoder_counts_per_rev": <counts per revolution> to the sidecar',
+            line=1,
+            column="gimbal_angle_counts",
+        )
 
 
 def _unknown_column(cpath: Path, n: str) -> None:
@@ -260,19 +337,30 @@ def check_time(cpath: Path, t: np.ndarray, lines: np.ndarray, sp: float, jpath: 
     if k is not None:
         a, b = int(lines[k]), int(lines[k + 1])
         if dt[k] == 0:
-            raise LogError(cpath, f"duplicate time stamp: t = {float(t[k + 1])!r} s here and on line {a}",
-                           "remove the repeated sample (each time stamp once; a logger that writes a sample "
-                           "twice?)", line=b, column="time_s")
-        raise LogError(cpath, f"time is not strictly increasing: t = {float(t[k + 1])!r} s here after "
-                       f"t = {float(t[k])!r} s on line {a}",
-                       "sort the rows by time, or split the log where the clock was reset", line=b,
-                       column="time_s")
+            raise LogError(
+                cpath,
+                f"duplicate time stamp: t = {float(t[k + 1])!r} s here and on line {a}",
+                "remove the repeated sample (each time stamp once; a logger that writes a sample twice?)",
+                line=b,
+                column="time_s",
+            )
+        raise LogError(
+            cpath,
+            f"time is not strictly increasing: t = {float(t[k + 1])!r} s here after t = {float(t[k])!r} s on line {a}",
+            "sort the rows by time, or split the log where the clock was reset",
+            line=b,
+            column="time_s",
+        )
     k = first(~np.isfinite(dt))
     if k is not None:
-        raise LogError(cpath, f"the step from t = {float(t[k])!r} s (line {int(lines[k])}) to "
-                       f"t = {float(t[k + 1])!r} s overflows float64: not plausible time stamps",
-                       "write time_s in seconds from the start of the log", line=int(lines[k + 1]),
-                       column="time_s")
+        raise LogError(
+            cpath,
+            f"the step from t = {float(t[k])!r} s (line {int(lines[k])}) to "
+            f"t = {float(t[k + 1])!r} s overflows float64: not plausible time stamps",
+            "write time_s in seconds from the start of the log",
+            line=int(lines[k + 1]),
+            column="time_s",
+        )
     med = float(np.median(dt))
     k = first((dt > GAP_FACTOR * med) | (dt < SHORT_STEP_FACTOR * med))  # the first non-uniform step
     if k is not None:
@@ -281,16 +369,24 @@ def check_time(cpath: Path, t: np.ndarray, lines: np.ndarray, sp: float, jpath: 
         if step > GAP_FACTOR * med:
             missing = f"about {round(ratio - 1)}" if math.isfinite(ratio) else "countless"
             plural = "s" if not math.isfinite(ratio) or round(ratio - 1) != 1 else ""
-            raise LogError(cpath, f"gap in the time stamps: {fmt(step)} s between line {int(lines[k])} and "
-                           f"this line, {ratio:.3g} times the median sample period {fmt(med)} s "
-                           f"({missing} missing sample{plural})",
-                           "the format needs a uniform sample period: split the log at the gap into two "
-                           "logs, or re-record", line=int(lines[k + 1]), column="time_s")
-        raise LogError(cpath, f"irregular sampling: a step of {fmt(step)} s from line {int(lines[k])}, less "
-                       f"than half the median sample period {fmt(med)} s",
-                       "the format needs a uniform sample period: resample the log onto a uniform time grid "
-                       "or remove the extra sample",
-                       line=int(lines[k + 1]), column="time_s")
+            raise LogError(
+                cpath,
+                f"gap in the time stamps: {fmt(step)} s between line {int(lines[k])} and "
+                f"this line, {ratio:.3g} times the median sample period {fmt(med)} s "
+                f"({missing} missing sample{plural})",
+                "the format needs a uniform sample period: split the log at the gap into two logs, or re-record",
+                line=int(lines[k + 1]),
+                column="time_s",
+            )
+        raise LogError(
+            cpath,
+            f"irregular sampling: a step of {fmt(step)} s from line {int(lines[k])}, less "
+            f"than half the median sample period {fmt(med)} s",
+            "the format needs a uniform sample period: resample the log onto a uniform time grid "
+            "or remove the extra sample",
+            line=int(lines[k + 1]),
+            column="time_s",
+        )
     _check_period(cpath, med, sp, jpath)
 
 
@@ -299,20 +395,25 @@ def _check_period(cpath: Path, med: float, sp: float, jpath: Path) -> None:
     if abs(ratio - 1) <= PERIOD_RTOL:
         return
     hint = ""
-    fix = ("make time_s seconds and sample_period_s the true sample period in seconds; if the logger's "
-           "period really drifted, resample onto a uniform grid")
+    fix = (
+        "make time_s seconds and sample_period_s the true sample period in seconds; if the logger's "
+        "period really drifted, resample onto a uniform grid"
+    )
     for factor, what in ((1e3, "ms"), (1e6, "us")):
         if abs(ratio / factor - 1) < 0.05:
             hint = f" The ratio is ~{factor:g}: a unit mistake? Is time_s in {what} but labelled s?"
             fix = f"convert time_s to seconds (divide {what} by {factor:g})"
         elif abs(ratio * factor - 1) < 0.05:
-            hint = (f" The ratio is ~1/{factor:g}: a unit mistake? Is sample_period_s given in {what} "
-                    "instead of s?")
+            hint = f" The ratio is ~1/{factor:g}: a unit mistake? Is sample_period_s given in {what} instead of s?"
             fix = f"give sample_period_s in seconds (divide {what} by {factor:g}): {med:.6g}"
-    raise LogError(cpath, f"the median sample period of time_s is {fmt(med)} s but the sidecar {jpath.name} "
-                   f"says sample_period_s = {sp!r} s (ratio {ratio:.6g}, more than {PERIOD_RTOL:.0%} "
-                   f"off).{hint}",
-                   fix, column="time_s")
+    raise LogError(
+        cpath,
+        f"the median sample period of time_s is {fmt(med)} s but the sidecar {jpath.name} "
+        f"says sample_period_s = {sp!r} s (ratio {ratio:.6g}, more than {PERIOD_RTOL:.0%} "
+        f"off).{hint}",
+        fix,
+        column="time_s",
+    )
 
 
 # --------------------------------------------------------------------------------------------------
@@ -349,28 +450,46 @@ def _check_angle_rate(cpath, lines, t, theta, counts_used, cpr, max_rate) -> Non
     turns = wrap_turns(jump)
     if turns is not None:
         single = abs(turns) == 1
-        why = (f"the angle jumps by {jump:.6g} rad (about {turns} turn{'' if single else 's'}) in one step: "
-               f"a wrap of {'a single-turn encoder' if single else 'the encoder (or its turn counter)'}?")
-        fix = ("log the continuous (unwrapped, multi-turn) angle, e.g. numpy.unwrap(theta), or unwrap the "
-               "counts")
+        why = (
+            f"the angle jumps by {jump:.6g} rad (about {turns} turn{'' if single else 's'}) in one step: "
+            f"a wrap of {'a single-turn encoder' if single else 'the encoder (or its turn counter)'}?"
+        )
+        fix = "log the continuous (unwrapped, multi-turn) angle, e.g. numpy.unwrap(theta), or unwrap the counts"
     elif counts_used:
-        why = (f"the angle moves {jump:.6g} rad in one step of {step:.6g} s = {speed:.6g} rad/s "
-               f"({math.degrees(speed):.6g} deg/s), more than max_rate_rad_s = {max_rate:g}: "
-               f"is encoder_counts_per_rev = {cpr} right?")
-        fix = ("correct encoder_counts_per_rev in the sidecar (counts per full revolution, after any "
-               "quadrature multiplication), or pass max_rate_rad_s=... if the gimbal really moved that fast")
+        why = (
+            f"the angle moves {jump:.6g} rad in one step of {step:.6g} s = {speed:.6g} rad/s "
+            f"({math.degrees(speed):.6g} deg/s), more than max_rate_rad_s = {max_rate:g}: "
+            f"is encoder_counts_per_rev = {cpr} right?"
+        )
+        fix = (
+            "correct encoder_counts_per_rev in the sidecar (counts per full revolution, after any "
+            "quadrature multiplication), or pass max_rate_rad_s=... if the gimbal really moved that fast"
+        )
     else:
-        why = (f"the angle moves {jump:.6g} rad in one step of {step:.6g} s = {speed:.6g} rad/s "
-               f"({math.degrees(speed):.6g} deg/s), more than max_rate_rad_s = {max_rate:g} rad/s: "
-               "is the angle in degrees or counts but labelled rad?")
-        fix = ("convert degrees with numpy.deg2rad, or write raw counts as gimbal_angle_counts with "
-               "encoder_counts_per_rev in the sidecar; pass max_rate_rad_s=... only if the gimbal "
-               "really moved that fast")
+        why = (
+            f"the angle moves {jump:.6g} rad in one step of {step:.6g} s = {speed:.6g} rad/s "
+            f"({math.degrees(speed):.6g} deg/s), more than max_rate_rad_s = {max_rate:g} rad/s: "
+            "is the angle in degrees or counts but labelled rad?"
+        )
+        fix = (
+            "convert degrees with numpy.deg2rad, or write raw counts as gimbal_angle_counts with "
+            "encoder_counts_per_rev in the sidecar; pass max_rate_rad_s=... only if the gimbal "
+            "really moved that fast"
+        )
     raise LogError(cpath, why, fix, line=int(lines[k + 1]), column=angle_col)
 
 
-def _check_range(values: np.ndarray, lines: np.ndarray, bad: np.ndarray, cpath: Path, jpath: Path,
-                 name: str, is_column: bool, problem, fix: str) -> None:
+def _check_range(
+    values: np.ndarray,
+    lines: np.ndarray,
+    bad: np.ndarray,
+    cpath: Path,
+    jpath: Path,
+    name: str,
+    is_column: bool,
+    problem,
+    fix: str,
+) -> None:
     """Raise for the first bad sample of an input; ``problem(value)`` builds the sentence."""
     k = first(bad)
     if k is None:
@@ -387,60 +506,135 @@ def check_units(cpath, jpath, lines, t, theta, counts_used, cpr, arrays, is_col,
 
     w = arrays["flywheel_speed_rpm"]
     col = is_col["flywheel_speed_rpm"]
-    _check_range(w, lines, w < 0, cpath, jpath, "flywheel_speed_rpm", col,
-                 lambda v: f"negative flywheel speed {v:.6g} rpm: the format wants the speed magnitude "
-                           "in rpm (0..30000)",
-                 "log the speed magnitude in rpm (abs of a signed hall reading); a reversed spin direction "
-                 "belongs in the notes")
-    _check_range(w, lines, w > FLYWHEEL_MAX_RPM, cpath, jpath, "flywheel_speed_rpm", col,
-                 lambda v: f"flywheel speed {v:.6g} rpm is above {FLYWHEEL_MAX_RPM:g} rpm: not a plausible "
-                           "speed in rpm",
-                 "check the unit (hall pulses per second? rpm x 10?) and convert to rpm")
+    _check_range(
+        w,
+        lines,
+        w < 0,
+        cpath,
+        jpath,
+        "flywheel_speed_rpm",
+        col,
+        lambda v: f"negative flywheel speed {v:.6g} rpm: the format wants the speed magnitude in rpm (0..30000)",
+        "log the speed magnitude in rpm (abs of a signed hall reading); a reversed spin direction belongs in the notes",
+    )
+    _check_range(
+        w,
+        lines,
+        w > FLYWHEEL_MAX_RPM,
+        cpath,
+        jpath,
+        "flywheel_speed_rpm",
+        col,
+        lambda v: f"flywheel speed {v:.6g} rpm is above {FLYWHEEL_MAX_RPM:g} rpm: not a plausible speed in rpm",
+        "check the unit (hall pulses per second? rpm x 10?) and convert to rpm",
+    )
     _warn_rad_s(cpath if col else jpath, w)
 
     f = arrays["drive_frequency_Hz"]
     v_drive = arrays["drive_voltage_V"]
     col = is_col["drive_frequency_Hz"]
-    _check_range(f, lines, f < 0, cpath, jpath, "drive_frequency_Hz", col,
-                 lambda v: f"negative drive frequency {v:.6g} Hz",
-                 "log the drive frequency in Hz as a positive number (tens of kHz for this USM)")
+    _check_range(
+        f,
+        lines,
+        f < 0,
+        cpath,
+        jpath,
+        "drive_frequency_Hz",
+        col,
+        lambda v: f"negative drive frequency {v:.6g} Hz",
+        "log the drive frequency in Hz as a positive number (tens of kHz for this USM)",
+    )
     off = (f == 0) & (v_drive == 0)
-    _check_range(f, lines, (f < DRIVE_FREQUENCY_MIN_HZ) & ~off, cpath, jpath, "drive_frequency_Hz", col,
-                 lambda v: f"drive frequency {v:.6g} Hz is below {DRIVE_FREQUENCY_MIN_HZ:g} Hz; an "
-                           "ultrasonic motor is driven at tens of kHz: is it in kHz but labelled Hz?",
-                 "multiply kHz by 1000 (45 kHz is 45000 Hz); 0 Hz is accepted only with drive_voltage_V = 0 "
-                 "(drive off)")
-    _check_range(f, lines, f > DRIVE_FREQUENCY_MAX_HZ, cpath, jpath, "drive_frequency_Hz", col,
-                 lambda v: f"drive frequency {v:.6g} Hz is above {DRIVE_FREQUENCY_MAX_HZ:g} Hz: not a "
-                           "plausible ultrasonic-motor drive frequency",
-                 "check the unit and write the drive frequency in Hz")
+    _check_range(
+        f,
+        lines,
+        (f < DRIVE_FREQUENCY_MIN_HZ) & ~off,
+        cpath,
+        jpath,
+        "drive_frequency_Hz",
+        col,
+        lambda v: (
+            f"drive frequency {v:.6g} Hz is below {DRIVE_FREQUENCY_MIN_HZ:g} Hz; an "
+            "ultrasonic motor is driven at tens of kHz: is it in kHz but labelled Hz?"
+        ),
+        "multiply kHz by 1000 (45 kHz is 45000 Hz); 0 Hz is accepted only with drive_voltage_V = 0 (drive off)",
+    )
+    _check_range(
+        f,
+        lines,
+        f > DRIVE_FREQUENCY_MAX_HZ,
+        cpath,
+        jpath,
+        "drive_frequency_Hz",
+        col,
+        lambda v: (
+            f"drive frequency {v:.6g} Hz is above {DRIVE_FREQUENCY_MAX_HZ:g} Hz: not a "
+            "plausible ultrasonic-motor drive frequency"
+        ),
+        "check the unit and write the drive frequency in Hz",
+    )
 
     col = is_col["drive_voltage_V"]
-    _check_range(v_drive, lines, v_drive < 0, cpath, jpath, "drive_voltage_V", col,
-                 lambda v: f"negative drive voltage {v:.6g} V: the format wants the voltage amplitude (>= 0)",
-                 "log the drive voltage amplitude in V; the direction of motion is set by drive_phase_rad")
-    _check_range(v_drive, lines, v_drive > DRIVE_VOLTAGE_MAX_V, cpath, jpath, "drive_voltage_V", col,
-                 lambda v: f"drive voltage {v:.6g} V is above {DRIVE_VOLTAGE_MAX_V:g} V: is it in mV but "
-                           "labelled V?",
-                 "divide mV by 1000")
+    _check_range(
+        v_drive,
+        lines,
+        v_drive < 0,
+        cpath,
+        jpath,
+        "drive_voltage_V",
+        col,
+        lambda v: f"negative drive voltage {v:.6g} V: the format wants the voltage amplitude (>= 0)",
+        "log the drive voltage amplitude in V; the direction of motion is set by drive_phase_rad",
+    )
+    _check_range(
+        v_drive,
+        lines,
+        v_drive > DRIVE_VOLTAGE_MAX_V,
+        cpath,
+        jpath,
+        "drive_voltage_V",
+        col,
+        lambda v: f"drive voltage {v:.6g} V is above {DRIVE_VOLTAGE_MAX_V:g} V: is it in mV but labelled V?",
+        "divide mV by 1000",
+    )
 
     ph = arrays["drive_phase_rad"]
     col = is_col["drive_phase_rad"]
     lim = math.pi * (1 + 1e-12)
-    _check_range(ph, lines, np.abs(ph) > lim, cpath, jpath, "drive_phase_rad", col,
-                 lambda v: f"drive phase {v:.6g} rad is outside [-pi, pi]" +
-                           (": is it in degrees but labelled rad?" if abs(v) > 2 * math.pi else ""),
-                 "convert degrees with numpy.deg2rad; wrap a phase in rad into [-pi, pi] with "
-                 "numpy.angle(numpy.exp(1j * phase))")
+    _check_range(
+        ph,
+        lines,
+        np.abs(ph) > lim,
+        cpath,
+        jpath,
+        "drive_phase_rad",
+        col,
+        lambda v: (
+            f"drive phase {v:.6g} rad is outside [-pi, pi]"
+            + (": is it in degrees but labelled rad?" if abs(v) > 2 * math.pi else "")
+        ),
+        "convert degrees with numpy.deg2rad; wrap a phase in rad into [-pi, pi] with "
+        "numpy.angle(numpy.exp(1j * phase))",
+    )
 
     for name in ("gimbal_rate_rad_s", "reference_rate_rad_s"):
         if name in arrays:
             r = arrays[name]
-            _check_range(r, lines, np.abs(r) > max_rate, cpath, jpath, name, True,
-                         lambda v: f"rate {v:.6g} rad/s exceeds max_rate_rad_s = {max_rate:g} rad/s: is it "
-                                   "in deg/s but labelled rad/s?",
-                         "convert deg/s with numpy.deg2rad (or rpm with * 2*pi/60); pass max_rate_rad_s=... "
-                         "only if the gimbal really moved that fast")
+            _check_range(
+                r,
+                lines,
+                np.abs(r) > max_rate,
+                cpath,
+                jpath,
+                name,
+                True,
+                lambda v: (
+                    f"rate {v:.6g} rad/s exceeds max_rate_rad_s = {max_rate:g} rad/s: is it "
+                    "in deg/s but labelled rad/s?"
+                ),
+                "convert deg/s with numpy.deg2rad (or rpm with * 2*pi/60); pass max_rate_rad_s=... "
+                "only if the gimbal really moved that fast",
+            )
 
 
 def _warn_rad_s(path: Path, w: np.ndarray) -> None:
@@ -452,6 +646,9 @@ def _warn_rad_s(path: Path, w: np.ndarray) -> None:
     target = round(as_rpm / 100) * 100
     if target > 0 and abs(as_rpm - target) <= 1e-3 * target and abs(m - 10 * round(m / 10)) > 0.5:
         # stacklevel 5: the caller of load_log (_warn_rad_s <- check_units <- _parse <- load_log <- caller)
-        warnings.warn(f"{path}: flywheel_speed_rpm has a median of {m:.6g}, which is {target} rpm in rad/s; "
-                      "is the speed in rad/s but labelled rpm? (multiply rad/s by 60/(2*pi))",
-                      LogWarning, stacklevel=5)
+        warnings.warn(
+            f"{path}: flywheel_speed_rpm has a median of {m:.6g}, which is {target} rpm in rad/s; "
+            "is the speed in rad/s but labelled rpm? (multiply rad/s by 60/(2*pi))",
+            LogWarning,
+            stacklevel=5,
+        )

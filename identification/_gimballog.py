@@ -59,12 +59,21 @@ from ._logio import (
 __all__ = ["LOG_FORMAT", "COLUMNS", "CONSTANT_INPUTS", "SIDECAR_KEYS", "GimbalLog", "load_log", "write_log"]
 
 _DRIVE = ("drive_frequency_Hz", "drive_voltage_V", "drive_phase_rad")
-_DRIVE_ALIASES = {"frequency_Hz": "drive_frequency_Hz", "voltage_V": "drive_voltage_V",
-                  "phase_rad": "drive_phase_rad"}
+_DRIVE_ALIASES = {"frequency_Hz": "drive_frequency_Hz", "voltage_V": "drive_voltage_V", "phase_rad": "drive_phase_rad"}
 # write_log's sidecar key order.  It is not the schema's (documented) order because the committed
 # synthetic logs in data/ were written in this one, and a regenerated log must keep their bytes.
-_WRITE_ORDER = ("format", "label", "experiment", "notes", "sample_period_s", "encoder_counts_per_rev",
-                "constant_inputs", "synthetic", "true_params", "speed_loop")
+_WRITE_ORDER = (
+    "format",
+    "label",
+    "experiment",
+    "notes",
+    "sample_period_s",
+    "encoder_counts_per_rev",
+    "constant_inputs",
+    "synthetic",
+    "true_params",
+    "speed_loop",
+)
 assert set(_WRITE_ORDER) == set(SIDECAR_SCHEMA)
 
 
@@ -132,35 +141,47 @@ def _angle(cpath: Path, table, cpr: int | None) -> tuple[np.ndarray, np.ndarray 
         k = first(np.abs(theta) > ANGLE_MAX_RAD)
         if k is not None:
             cell = table.cells["gimbal_angle_rad"][k].strip()
-            raise LogError(cpath, f"the angle {cell} rad is out of range: not a plausible gimbal angle "
-                           f"(|angle| > {ANGLE_MAX_RAD:g} rad, {ANGLE_MAX_RAD / (2 * math.pi):.3g} turns)",
-                           "fix or drop the sample (a logger fault?); log the angle in rad from a reference "
-                           "near the start, or raw counts as gimbal_angle_counts with encoder_counts_per_rev",
-                           line=int(lines[k]), column="gimbal_angle_rad")
+            raise LogError(
+                cpath,
+                f"the angle {cell} rad is out of range: not a plausible gimbal angle "
+                f"(|angle| > {ANGLE_MAX_RAD:g} rad, {ANGLE_MAX_RAD / (2 * math.pi):.3g} turns)",
+                "fix or drop the sample (a logger fault?); log the angle in rad from a reference "
+                "near the start, or raw counts as gimbal_angle_counts with encoder_counts_per_rev",
+                line=int(lines[k]),
+                column="gimbal_angle_rad",
+            )
         return theta, None
     c = values["gimbal_angle_counts"]
     k = first(c != np.round(c))
     if k is not None:
-        raise LogError(cpath, f"encoder counts must be integers; the cell reads "
-                       f"{table.cells['gimbal_angle_counts'][k].strip()!r}",
-                       "write whole counts, or, if the angle is already converted, name the column "
-                       "gimbal_angle_rad (in rad)", line=int(lines[k]), column="gimbal_angle_counts")
+        raise LogError(
+            cpath,
+            f"encoder counts must be integers; the cell reads {table.cells['gimbal_angle_counts'][k].strip()!r}",
+            "write whole counts, or, if the angle is already converted, name the column gimbal_angle_rad (in rad)",
+            line=int(lines[k]),
+            column="gimbal_angle_counts",
+        )
     k = first(np.abs(c) > 2.0**53)
     if k is not None:
-        raise LogError(cpath, "encoder count beyond 2**53 cannot be represented exactly",
-                       "subtract the initial count (log counts relative to the start)",
-                       line=int(lines[k]), column="gimbal_angle_counts")
+        raise LogError(
+            cpath,
+            "encoder count beyond 2**53 cannot be represented exactly",
+            "subtract the initial count (log counts relative to the start)",
+            line=int(lines[k]),
+            column="gimbal_angle_counts",
+        )
     counts = c.astype(np.int64)
+    assert cpr is not None, "the header check admits counts only with encoder_counts_per_rev"
     return counts * (2 * math.pi / cpr), counts
 
 
-def _parse(cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, *, min_samples: int,
-           max_rate_rad_s: float) -> GimbalLog:
+def _parse(
+    cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, *, min_samples: int, max_rate_rad_s: float
+) -> GimbalLog:
     """Check and load the bytes of a log (shared by load_log and write_log's check before writing)."""
     doc = parse_sidecar(jpath, jdata, SIDECAR_TEMPLATE)
     check_sidecar(jpath, doc, SIDECAR_SCHEMA)
-    table = read_table(cpath, cdata, example=HEADER_EXAMPLE,
-                       check_names=lambda names: check_header(cpath, names, doc))
+    table = read_table(cpath, cdata, example=HEADER_EXAMPLE, check_names=lambda names: check_header(cpath, names, doc))
     values, lines = table.values, table.lines
     n = lines.size
     sp = float(doc["sample_period_s"])
@@ -183,9 +204,12 @@ def _parse(cpath: Path, cdata: bytes, jpath: Path, jdata: bytes, *, min_samples:
     check_time(cpath, t, lines, sp, jpath)
     check_units(cpath, jpath, lines, t, theta, counts is not None, cpr, arrays, is_col, float(max_rate_rad_s))
     if n < min_samples:
-        raise LogError(cpath, f"the log has only {n} samples ({float(t[-1]) - float(t[0]):.6g} s); fitting "
-                       f"needs at least min_samples = {min_samples}",
-                       "record a longer log, or pass a smaller min_samples= if you know the fit can cope")
+        raise LogError(
+            cpath,
+            f"the log has only {n} samples ({float(t[-1]) - float(t[0]):.6g} s); fitting "
+            f"needs at least min_samples = {min_samples}",
+            "record a longer log, or pass a smaller min_samples= if you know the fit can cope",
+        )
 
     return GimbalLog(
         path=cpath,
@@ -220,13 +244,17 @@ def load_log(path, *, min_samples: int = 200, max_rate_rad_s: float = 100.0) -> 
     ``load_logs``.
     """
     if Path(os.fspath(path)).is_dir():
-        raise LogError(path, "this is a folder, not a log",
-                       "pass a log's NAME.csv (or NAME.json, or the stem NAME), or load every log in the "
-                       "folder with load_logs(folder)")
+        raise LogError(
+            path,
+            "this is a folder, not a log",
+            "pass a log's NAME.csv (or NAME.json, or the stem NAME), or load every log in the "
+            "folder with load_logs(folder)",
+        )
     cpath, jpath = resolve(path)
     cdata = read_bytes(cpath, "log file", "check the path; a log is NAME.csv plus its sidecar NAME.json")
-    jdata = read_bytes(jpath, "sidecar file",
-                       f"create the sidecar {jpath.name} next to {cpath.name}, at least {SIDECAR_TEMPLATE}")
+    jdata = read_bytes(
+        jpath, "sidecar file", f"create the sidecar {jpath.name} next to {cpath.name}, at least {SIDECAR_TEMPLATE}"
+    )
     return _parse(cpath, cdata, jpath, jdata, min_samples=min_samples, max_rate_rad_s=max_rate_rad_s)
 
 
@@ -245,14 +273,24 @@ def _as_number(name: str, v) -> float | int:
 def _columns_of_log(log: GimbalLog) -> dict[str, np.ndarray]:
     """A loaded log's columns, as it was logged (its header, else every array it has)."""
     source = {
-        "time_s": log.t, "gimbal_angle_rad": log.theta, "gimbal_angle_counts": log.theta_counts,
-        "flywheel_speed_rpm": log.flywheel_speed_rpm, "drive_frequency_Hz": log.drive_frequency_Hz,
-        "drive_voltage_V": log.drive_voltage_V, "drive_phase_rad": log.drive_phase_rad,
-        "gimbal_rate_rad_s": log.gimbal_rate, "reference_rate_rad_s": log.reference_rate,
+        "time_s": log.t,
+        "gimbal_angle_rad": log.theta,
+        "gimbal_angle_counts": log.theta_counts,
+        "flywheel_speed_rpm": log.flywheel_speed_rpm,
+        "drive_frequency_Hz": log.drive_frequency_Hz,
+        "drive_voltage_V": log.drive_voltage_V,
+        "drive_phase_rad": log.drive_phase_rad,
+        "gimbal_rate_rad_s": log.gimbal_rate,
+        "reference_rate_rad_s": log.reference_rate,
     }
     constants = log.metadata.get("constant_inputs") or {}
-    names = log.columns or tuple(n for n in COLUMNS if n not in constants and source[n] is not None
-                                 and not (n == "gimbal_angle_rad" and log.theta_counts is not None))
+    names = log.columns or tuple(
+        n
+        for n in COLUMNS
+        if n not in constants
+        and source[n] is not None
+        and not (n == "gimbal_angle_rad" and log.theta_counts is not None)
+    )
     return {name: np.asarray(source[name]) for name in names}
 
 
@@ -277,7 +315,7 @@ class _ArrayColumns:
         self.columns: dict[str, np.ndarray] = {"time_s": t}
         self.consts: dict[str, float | int] = {}
 
-    def column(self, name: str, a, dtype=np.float64) -> np.ndarray:
+    def column(self, name: str, a, dtype: type | None = np.float64) -> np.ndarray:
         a = np.asarray(a)
         if a.shape != self.t.shape:
             raise ValueError(f"{name} must have the shape of t ({self.t.size},), got {a.shape}")
@@ -312,8 +350,9 @@ class _ArrayColumns:
         for k, v in drive.items():
             name = _DRIVE_ALIASES.get(k, k)
             if name not in _DRIVE:
-                raise ValueError(f"unknown drive input {k!r}; allowed: {', '.join(_DRIVE)} "
-                                 f"(or {', '.join(_DRIVE_ALIASES)})")
+                raise ValueError(
+                    f"unknown drive input {k!r}; allowed: {', '.join(_DRIVE)} (or {', '.join(_DRIVE_ALIASES)})"
+                )
             if v is not None:
                 self.input(name, v)
 
@@ -347,9 +386,14 @@ def _new_sidecar(meta: Mapping[str, Any], consts: Mapping[str, Any], t: np.ndarr
 
 
 def _csv_of(columns: Mapping[str, np.ndarray]) -> str:
-    cells = {name: ([str(int(x)) for x in np.asarray(a, dtype=np.int64).tolist()]
-                    if name == "gimbal_angle_counts" else float_cells(a))
-             for name, a in columns.items()}
+    cells = {
+        name: (
+            [str(int(x)) for x in np.asarray(a, dtype=np.int64).tolist()]
+            if name == "gimbal_angle_counts"
+            else float_cells(a)
+        )
+        for name, a in columns.items()
+    }
     return csv_text(cells)
 
 
@@ -396,19 +440,32 @@ def write_log(
     """
     cpath, jpath = resolve(path)
     # the metadata keywords, in the order a loaded log's sidecar gains the ones it lacks
-    meta = dict(label=label, experiment=experiment, notes=notes, synthetic=synthetic, true_params=true_params,
-                speed_loop=speed_loop, sample_period_s=sample_period_s,
-                encoder_counts_per_rev=encoder_counts_per_rev)
-    data = dict(t=t, theta=theta, theta_counts=theta_counts, flywheel_speed_rpm=flywheel_speed_rpm,
-                drive=drive, constant_inputs=constant_inputs, gimbal_rate=gimbal_rate,
-                reference_rate=reference_rate)
+    meta = dict(
+        label=label,
+        experiment=experiment,
+        notes=notes,
+        synthetic=synthetic,
+        true_params=true_params,
+        speed_loop=speed_loop,
+        sample_period_s=sample_period_s,
+        encoder_counts_per_rev=encoder_counts_per_rev,
+    )
+    data = dict(
+        t=t,
+        theta=theta,
+        theta_counts=theta_counts,
+        flywheel_speed_rpm=flywheel_speed_rpm,
+        drive=drive,
+        constant_inputs=constant_inputs,
+        gimbal_rate=gimbal_rate,
+        reference_rate=reference_rate,
+    )
     if log is not None:
         if not isinstance(log, GimbalLog):
             raise TypeError(f"the second positional argument must be a GimbalLog, got {type(log).__name__}")
         given = [k for k, v in data.items() if v is not None]
         if given:
-            raise TypeError(f"write_log got a GimbalLog and data arguments ({', '.join(given)}); "
-                            "pass one or the other")
+            raise TypeError(f"write_log got a GimbalLog and data arguments ({', '.join(given)}); pass one or the other")
         columns, sidecar = _columns_of_log(log), _sidecar_of_log(log, meta)
     else:
         columns, consts, t_arr = _columns_of_arrays(data, encoder_counts_per_rev)
@@ -423,7 +480,10 @@ def write_log(
     ctext, jtext = _csv_of(columns), sidecar_text(sidecar, cpath)
     refuse_overwrite((cpath, jpath), overwrite, "write_log")
     result = checked_before_writing(
-        lambda: _parse(cpath, ctext.encode("utf-8"), jpath, jtext.encode("utf-8"), min_samples=0,
-                       max_rate_rad_s=max_rate_rad_s), "write_log")
+        lambda: _parse(
+            cpath, ctext.encode("utf-8"), jpath, jtext.encode("utf-8"), min_samples=0, max_rate_rad_s=max_rate_rad_s
+        ),
+        "write_log",
+    )
     write_pair(cpath, ctext, jpath, jtext)
     return result

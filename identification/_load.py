@@ -30,14 +30,26 @@ def _folder_logs(folder: Path) -> list[Path]:
         others = sorted(p.name for p in folder.iterdir())
     except OSError:  # an unreadable folder: glob found nothing either
         others = []
-    held = "it is empty" if not others else (
-        f"it holds {len(others)} other entr{'y' if len(others) == 1 else 'ies'}: {', '.join(others[:5])}"
-        + (", ..." if len(others) > 5 else ""))
+    held = (
+        "it is empty"
+        if not others
+        else (
+            f"it holds {len(others)} other entr{'y' if len(others) == 1 else 'ies'}: {', '.join(others[:5])}"
+            + (", ..." if len(others) > 5 else "")
+        )
+    )
     misspelt = [n for n in others if n.lower().endswith(".csv")]
-    fix = (f"file names are case-sensitive: rename {misspelt[0]} to end in .csv" if misspelt else
-           "pass the folder that holds the logs, or the logs' .csv files themselves")
-    raise LogError(folder, f"the folder holds no logs: looked for {_LOG_PATTERN} files (each log is NAME.csv "
-                   f"with its sidecar NAME.json) and found none; {held}", fix)
+    fix = (
+        f"file names are case-sensitive: rename {misspelt[0]} to end in .csv"
+        if misspelt
+        else "pass the folder that holds the logs, or the logs' .csv files themselves"
+    )
+    raise LogError(
+        folder,
+        f"the folder holds no logs: looked for {_LOG_PATTERN} files (each log is NAME.csv "
+        f"with its sidecar NAME.json) and found none; {held}",
+        fix,
+    )
 
 
 def _expand(paths) -> list[Path]:
@@ -58,5 +70,4 @@ def load_logs(paths, **kwargs) -> list:
     names it).  A log whose sidecar declares "axis-log/1" is loaded with ``load_axis_log`` (an
     ``AxisLog``), any other with ``load_log`` (a ``GimbalLog``).
     """
-    return [load_axis_log(p) if sidecar_format(p) == AXIS_LOG_FORMAT else load_log(p, **kwargs)
-            for p in _expand(paths)]
+    return [load_axis_log(p) if sidecar_format(p) == AXIS_LOG_FORMAT else load_log(p, **kwargs) for p in _expand(paths)]

@@ -28,15 +28,39 @@ import os
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, overload
 
 import numpy as np
 
 __all__ = [
-    "LogError", "LogWarning", "Key", "Table", "file_sha256", "sha256_hex", "resolve", "read_bytes",
-    "NUMBER", "bad_cell", "read_table", "is_number", "is_finite_number", "nearest", "first", "fmt",
-    "DuplicateKey", "no_duplicates", "parse_sidecar", "sidecar_format", "format_key", "check_sidecar",
-    "readonly", "float_cells", "csv_text", "sidecar_text", "refuse_overwrite", "checked_before_writing",
+    "LogError",
+    "LogWarning",
+    "Key",
+    "Table",
+    "file_sha256",
+    "sha256_hex",
+    "resolve",
+    "read_bytes",
+    "NUMBER",
+    "bad_cell",
+    "read_table",
+    "is_number",
+    "is_finite_number",
+    "nearest",
+    "first",
+    "fmt",
+    "DuplicateKey",
+    "no_duplicates",
+    "parse_sidecar",
+    "sidecar_format",
+    "format_key",
+    "check_sidecar",
+    "readonly",
+    "float_cells",
+    "csv_text",
+    "sidecar_text",
+    "refuse_overwrite",
+    "checked_before_writing",
     "write_pair",
 ]
 
@@ -119,6 +143,10 @@ def fmt(x: float) -> str:
     return f"{x:.6g}"
 
 
+@overload
+def readonly(a: np.ndarray) -> np.ndarray: ...
+@overload
+def readonly(a: None) -> None: ...
 def readonly(a: np.ndarray | None) -> np.ndarray | None:
     """Mark an array read-only (a loaded log is immutable); None passes through."""
     if a is not None:
@@ -163,16 +191,16 @@ def resolve(path) -> tuple[Path, Path]:
 def read_bytes(path: Path, what: str, fix: str) -> bytes:
     """The whole file; a folder, a missing file or an unreadable one raises :class:`LogError`."""
     if path.is_dir():
-        raise LogError(path, f"{what} is a folder, not a file",
-                       "pass the log's .csv file (or use load_logs(folder))")
+        raise LogError(path, f"{what} is a folder, not a file", "pass the log's .csv file (or use load_logs(folder))")
     try:
         with open(path, "rb") as fh:
             return fh.read()
     except FileNotFoundError:
         raise LogError(path, f"{what} not found", fix) from None
     except OSError as e:
-        raise LogError(path, f"cannot read {what}: {e.strerror or e}",
-                       "check the path and the file's permissions") from None
+        raise LogError(
+            path, f"cannot read {what}: {e.strerror or e}", "check the path and the file's permissions"
+        ) from None
 
 
 def refuse_overwrite(paths: Iterable[Path], overwrite: bool, writer: str) -> None:
@@ -181,8 +209,10 @@ def refuse_overwrite(paths: Iterable[Path], overwrite: bool, writer: str) -> Non
         return
     for p in paths:
         if os.path.lexists(p):
-            raise FileExistsError(f"{p} already exists; {writer} does not overwrite logs. Fix: choose "
-                                  "another name, delete the old files, or pass overwrite=True")
+            raise FileExistsError(
+                f"{p} already exists; {writer} does not overwrite logs. Fix: choose "
+                "another name, delete the old files, or pass overwrite=True"
+            )
 
 
 def checked_before_writing(parse: Callable[[], Any], writer: str):
@@ -216,23 +246,37 @@ def bad_cell(cpath: Path, line: int, column: str, cell: str) -> LogError:
     """The error for a cell that is not a plain number (NaN, inf, empty, text), naming what it reads."""
     s = cell.strip().lower()
     if s in _NAN_TEXT:
-        return LogError(cpath, f"missing value (NaN): the cell reads {cell!r}",
-                        "every cell must hold a finite number: drop the row (the time step must stay "
-                        "uniform, so re-record or cut the log there) or fill the value in",
-                        line=line, column=column)
+        return LogError(
+            cpath,
+            f"missing value (NaN): the cell reads {cell!r}",
+            "every cell must hold a finite number: drop the row (the time step must stay "
+            "uniform, so re-record or cut the log there) or fill the value in",
+            line=line,
+            column=column,
+        )
     if s in _INF_TEXT:
-        return LogError(cpath, f"infinite value: the cell reads {cell!r}",
-                        "every cell must hold a finite number: fix the value (a sensor overflow?)",
-                        line=line, column=column)
+        return LogError(
+            cpath,
+            f"infinite value: the cell reads {cell!r}",
+            "every cell must hold a finite number: fix the value (a sensor overflow?)",
+            line=line,
+            column=column,
+        )
     if not s:
-        return LogError(cpath, "empty cell", "every cell must hold a number: fill it in or remove the row",
-                        line=line, column=column)
+        return LogError(
+            cpath, "empty cell", "every cell must hold a number: fill it in or remove the row", line=line, column=column
+        )
     extra = ""
     if "," in cell or ";" in cell:
         extra = " (decimal comma or wrong delimiter?)"
-    return LogError(cpath, f"not a number: the cell reads {cell!r}{extra}",
-                    "write plain decimal numbers with a '.' decimal point (e.g. 0.0125 or 1.25e-2), "
-                    "no units, quotes or thousands separators", line=line, column=column)
+    return LogError(
+        cpath,
+        f"not a number: the cell reads {cell!r}{extra}",
+        "write plain decimal numbers with a '.' decimal point (e.g. 0.0125 or 1.25e-2), "
+        "no units, quotes or thousands separators",
+        line=line,
+        column=column,
+    )
 
 
 class Table(NamedTuple):
@@ -255,14 +299,21 @@ def read_table(cpath: Path, data: bytes, *, example: str, check_names: Callable[
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise LogError(cpath, f"the file is not UTF-8 text (undecodable byte at offset {e.start})",
-                       "save the log as plain UTF-8 (or ASCII) CSV",
-                       line=_line_of_offset(data, e.start)) from None
+        raise LogError(
+            cpath,
+            f"the file is not UTF-8 text (undecodable byte at offset {e.start})",
+            "save the log as plain UTF-8 (or ASCII) CSV",
+            line=_line_of_offset(data, e.start),
+        ) from None
     if not text.strip():
         raise LogError(cpath, "the file is empty", f"write a header row (e.g. {example}) and the data rows")
     if "\x00" in text:
-        raise LogError(cpath, "the file contains NUL bytes (binary data?)",
-                       "export the log as plain text CSV", line=text.count("\n", 0, text.index("\x00")) + 1)
+        raise LogError(
+            cpath,
+            "the file contains NUL bytes (binary data?)",
+            "export the log as plain text CSV",
+            line=text.count("\n", 0, text.index("\x00")) + 1,
+        )
 
     reader = csv.reader(io.StringIO(text, newline=""), strict=True)
     try:
@@ -274,37 +325,50 @@ def read_table(cpath: Path, data: bytes, *, example: str, check_names: Callable[
     check_names(names)
     cells, lines = _read_rows(cpath, reader, names)
     if not lines:
-        raise LogError(cpath, "the file has a header but no data rows",
-                       "add the logged samples below the header", line=2)
+        raise LogError(
+            cpath, "the file has a header but no data rows", "add the logged samples below the header", line=2
+        )
     values = _numbers(cpath, names, cells, lines)
     return Table(names, values, {n: cells[j] for j, n in enumerate(names)}, np.asarray(lines, dtype=np.int64))
 
 
 def _csv_syntax(cpath: Path, e: csv.Error, line: int) -> LogError:
-    return LogError(cpath, f"CSV syntax error: {e}",
-                    "check the quoting on that line (plain numbers need no quotes)", line=line)
+    return LogError(
+        cpath, f"CSV syntax error: {e}", "check the quoting on that line (plain numbers need no quotes)", line=line
+    )
 
 
 def _check_header_syntax(cpath: Path, names: list[str], example: str) -> None:
     header_fix = f"the first line must be the header, e.g. {example}"
     if not names:
-        raise LogError(cpath, "the first line is empty", f"remove the empty line(s) at the top: {header_fix}",
-                       line=1)
+        raise LogError(cpath, "the first line is empty", f"remove the empty line(s) at the top: {header_fix}", line=1)
     if len(names) == 1 and any(d in names[0] for d in (";", "\t", "|")):
-        raise LogError(cpath, f"the header {names[0]!r} is not comma-separated", "use ',' as the delimiter",
-                       line=1)
+        raise LogError(cpath, f"the header {names[0]!r} is not comma-separated", "use ',' as the delimiter", line=1)
     if all(NUMBER.fullmatch(n) for n in names):
-        raise LogError(cpath, "the first line looks like data, not a header row of column names",
-                       f"insert a header row: {header_fix}", line=1)
+        raise LogError(
+            cpath,
+            "the first line looks like data, not a header row of column names",
+            f"insert a header row: {header_fix}",
+            line=1,
+        )
     for k, n in enumerate(names):
         if not n:
-            raise LogError(cpath, f"header cell {k + 1} is empty (a column without a name)",
-                           "name the column or remove it (and a trailing comma, if any)", line=1)
+            raise LogError(
+                cpath,
+                f"header cell {k + 1} is empty (a column without a name)",
+                "name the column or remove it (and a trailing comma, if any)",
+                line=1,
+            )
     seen: dict[str, int] = {}
     for k, n in enumerate(names):
         if n in seen:
-            raise LogError(cpath, f"duplicate column name: {n!r} is both header cell {seen[n] + 1} and "
-                           f"{k + 1}", "keep one of the two columns (each quantity once)", line=1, column=n)
+            raise LogError(
+                cpath,
+                f"duplicate column name: {n!r} is both header cell {seen[n] + 1} and {k + 1}",
+                "keep one of the two columns (each quantity once)",
+                line=1,
+                column=n,
+            )
         seen[n] = k
 
 
@@ -329,22 +393,27 @@ def _read_rows(cpath: Path, reader, names: list[str]) -> tuple[list[list[str]], 
                 blank_line = line
             continue
         if blank_line is not None:
-            raise LogError(cpath, "empty line in the middle of the data",
-                           "remove the empty line (only trailing empty lines are allowed)", line=blank_line)
+            raise LogError(
+                cpath,
+                "empty line in the middle of the data",
+                "remove the empty line (only trailing empty lines are allowed)",
+                line=blank_line,
+            )
         if len(row) != ncol:
             hint = " (a trailing comma?)" if len(row) > ncol and row[-1].strip() == "" else ""
-            raise LogError(cpath, f"the row has {len(row)} cells but the header has {ncol} columns "
-                           f"({', '.join(names)}){hint}",
-                           "give every row exactly one value per header column, separated by commas",
-                           line=line)
+            raise LogError(
+                cpath,
+                f"the row has {len(row)} cells but the header has {ncol} columns ({', '.join(names)}){hint}",
+                "give every row exactly one value per header column, separated by commas",
+                line=line,
+            )
         for j, c in enumerate(row):
             cells[j].append(c)
         lines.append(line)
     return cells, lines
 
 
-def _numbers(cpath: Path, names: list[str], cells: list[list[str]], lines: list[int]
-             ) -> dict[str, np.ndarray]:
+def _numbers(cpath: Path, names: list[str], cells: list[list[str]], lines: list[int]) -> dict[str, np.ndarray]:
     # Strict syntax first (so that '1_0', 'nan', '' are reported with their text; float() would take
     # some of them), the first bad cell in file order; then finite (1e999 parses but overflows).
     first_bad = None  # (row index, column index)
@@ -369,8 +438,13 @@ def _numbers(cpath: Path, names: list[str], cells: list[list[str]], lines: list[
         values[name] = arr
     if first_inf is not None:
         i, j = first_inf
-        raise LogError(cpath, f"the number {cells[j][i].strip()!r} overflows to infinity",
-                       "write a finite float64 value (|x| < 1.8e308)", line=lines[i], column=names[j])
+        raise LogError(
+            cpath,
+            f"the number {cells[j][i].strip()!r} overflows to infinity",
+            "write a finite float64 value (|x| < 1.8e308)",
+            line=lines[i],
+            column=names[j],
+        )
     return values
 
 
@@ -417,29 +491,42 @@ def parse_sidecar(jpath: Path, data: bytes, template: str) -> dict:
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise LogError(jpath, f"the sidecar is not UTF-8 text (undecodable byte at offset {e.start})",
-                       "save the sidecar as UTF-8 JSON", line=_line_of_offset(data, e.start)) from None
+        raise LogError(
+            jpath,
+            f"the sidecar is not UTF-8 text (undecodable byte at offset {e.start})",
+            "save the sidecar as UTF-8 JSON",
+            line=_line_of_offset(data, e.start),
+        ) from None
     if not text.strip():
-        raise LogError(jpath, "the sidecar file is empty",
-                       f"write a JSON object into it, at least {template}")
+        raise LogError(jpath, "the sidecar file is empty", f"write a JSON object into it, at least {template}")
     try:
         doc = json.loads(text, object_pairs_hook=no_duplicates, parse_constant=_reject_constant)
     except DuplicateKey as e:
-        raise LogError(jpath, f"the sidecar gives the key {e.args[0]!r} twice",
-                       "keep one of the two entries") from None
+        raise LogError(jpath, f"the sidecar gives the key {e.args[0]!r} twice", "keep one of the two entries") from None
     except json.JSONDecodeError as e:
-        raise LogError(jpath, f"the sidecar is not valid JSON: {e.msg}",
-                       "correct the JSON syntax there (keys and strings in double quotes, no trailing "
-                       "commas, no comments)", line=e.lineno, column=e.colno) from None
+        raise LogError(
+            jpath,
+            f"the sidecar is not valid JSON: {e.msg}",
+            "correct the JSON syntax there (keys and strings in double quotes, no trailing commas, no comments)",
+            line=e.lineno,
+            column=e.colno,
+        ) from None
     except ValueError as e:  # NaN / Infinity constants
-        raise LogError(jpath, f"the sidecar is not valid JSON: {e}",
-                       "write finite numbers only (or strings for notes)") from None
+        raise LogError(
+            jpath, f"the sidecar is not valid JSON: {e}", "write finite numbers only (or strings for notes)"
+        ) from None
     except RecursionError:
-        raise LogError(jpath, "the sidecar nests objects or arrays too deeply to read",
-                       f"write a flat JSON object, at least {template}") from None
+        raise LogError(
+            jpath,
+            "the sidecar nests objects or arrays too deeply to read",
+            f"write a flat JSON object, at least {template}",
+        ) from None
     if not isinstance(doc, dict):
-        raise LogError(jpath, f"the sidecar must be a JSON object, not a {type(doc).__name__}",
-                       f"wrap the settings in {{...}}, at least {template}")
+        raise LogError(
+            jpath,
+            f"the sidecar must be a JSON object, not a {type(doc).__name__}",
+            f"wrap the settings in {{...}}, at least {template}",
+        )
     return doc
 
 
@@ -545,8 +632,13 @@ class Key:
 
 def format_key(name: str, fix: str) -> Key:
     """The required ``format`` key of a format whose format string is ``name``."""
-    return Key("choice", fix, required=True, choices=(name,),
-               problem="the sidecar's format is {value!r}; this loader reads {want} only")
+    return Key(
+        "choice",
+        fix,
+        required=True,
+        choices=(name,),
+        problem="the sidecar's format is {value!r}; this loader reads {want} only",
+    )
 
 
 def _shown(v) -> str:
@@ -573,10 +665,12 @@ def check_sidecar(jpath: Path, doc: Mapping[str, Any], schema: Mapping[str, Key]
         for k in unknown:
             near = nearest(k, schema)
             hints.append(f"{k!r}" + (f" (did you mean {near!r}?)" if near else ""))
-        raise LogError(jpath, f"unknown sidecar key{'s' if len(unknown) > 1 else ''} {', '.join(hints)}; "
-                       f"allowed keys: {', '.join(schema)}, and any key starting with 'x_'",
-                       "rename the key to an allowed one, or prefix your own keys with 'x_' "
-                       "(for example 'x_operator')")
+        raise LogError(
+            jpath,
+            f"unknown sidecar key{'s' if len(unknown) > 1 else ''} {', '.join(hints)}; "
+            f"allowed keys: {', '.join(schema)}, and any key starting with 'x_'",
+            "rename the key to an allowed one, or prefix your own keys with 'x_' (for example 'x_operator')",
+        )
     for name, key in schema.items():
         _check_value(jpath, doc, name, key, name)
 
@@ -605,7 +699,7 @@ def _check_value(jpath: Path, parent: Mapping, name: str, key: Key, dotted: str)
 
 
 def _unknown_nested(jpath: Path, dotted: str, k: str, key: Key) -> None:
-    allowed = tuple(key.keys)
+    allowed = tuple(key.keys or ())
     text = f"{dotted} has an unknown key {k!r}; allowed: {', '.join(allowed)}"
     hint = key.unknown(k) if key.unknown else None
     if hint:

@@ -75,10 +75,14 @@ class AdamRunner:
         state = self.opt.init(u)
         if saved_state is not None:
             leaves, tdef = jax.tree_util.tree_flatten(state)
-            state = jax.tree_util.tree_unflatten(tdef, [jnp.asarray(x, dtype=l.dtype) for x, l in zip(saved_state, leaves)])
+            state = jax.tree_util.tree_unflatten(
+                tdef, [jnp.asarray(x, dtype=leaf.dtype) for x, leaf in zip(saved_state, leaves)]
+            )
         prev = None
         converged = False
-        for k in range(steps):
+        done = 0
+        for _ in range(steps):
+            done += 1
             val, g = self._vg(u, a)
             upd, state = self._upd(g, state, u)
             u = optax.apply_updates(u, upd)
@@ -87,7 +91,7 @@ class AdamRunner:
                 break
             prev = float(val)
         saved = [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(state)]
-        return np.asarray(u), saved, k + 1, converged
+        return np.asarray(u), saved, done, converged
 
 
 RUNNERS: dict[str, type[LMRunner] | type[AdamRunner]] = {"lm": LMRunner, "adam": AdamRunner}

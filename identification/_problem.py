@@ -11,13 +11,14 @@ share a structure are batched with ``jax.vmap``.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._options import FitOptions
 from ._errors import FitSpecError
+from ._options import FitOptions
 from ._transform import ParameterTransform
 from .models import FitModel, LogData, model_for_logs
 
@@ -37,14 +38,24 @@ def _group(datas: Sequence[LogData]) -> list[list[int]]:
 class Problem:
     """Logs + free parameters + base parameters + a model plug-in: the residual function of the fit.
 
-    ``kind``: "levels" (the samples) or "increments" (sample-to-sample differences).  ``model``: a ``identification.models.FitModel`` (default:
+    ``kind``: "levels" (the samples) or "increments" (sample-to-sample differences).
+    ``model``: a ``identification.models.FitModel`` (default:
     the plug-in the logs call for).  ``scales``: typical magnitudes of signed parameters.
     """
 
-    def __init__(self, logs: Sequence, free: Sequence[str], base,
-                 bounds: Mapping[str, tuple[float, float]] | None = None, options: FitOptions | None = None,
-                 kind: str = "levels", forward: bool = True, *, model: FitModel | None = None,
-                 scales: Mapping[str, float] | None = None):
+    def __init__(
+        self,
+        logs: Sequence,
+        free: Sequence[str],
+        base,
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+        options: FitOptions | None = None,
+        kind: str = "levels",
+        forward: bool = True,
+        *,
+        model: FitModel | None = None,
+        scales: Mapping[str, float] | None = None,
+    ):
         # forward: forward-mode sensitivities (Gauss-Newton Jacobians); False: reverse mode (the
         # gradient-based optax path), since diffrax's ForwardMode adjoint cannot be reversed.
         self.forward = forward
@@ -86,6 +97,7 @@ class Problem:
         self.residuals_u = jax.jit(self._residuals_u)
         self.residuals_x = jax.jit(self._residuals_x)
         self._predict_u = jax.jit(self._predictions_u)
+
         # one function object for the optimiser, so that its compiled solve is reused across chunks
         # Levenberg-Marquardt linearises the residuals (jax.linearize); through diffrax's while
         # loop that would re-run the solve once per Jacobian column.  The custom JVP computes the
@@ -122,11 +134,11 @@ class Problem:
         return jnp.reshape(flat, (self.n_logs, self.n_nuis))
 
     def _per_group(self, fn, nuis):
-        out = [None] * self.n_logs
+        out: list[Any] = [None] * self.n_logs
         for g, (inp, ts, tg, init) in zip(self.groups, self._stacked):
             r = jax.vmap(fn)(inp, ts, tg, init, nuis[jnp.asarray(g)])
             for k, idx in enumerate(g):
-                out[idx] = jax.tree_util.tree_map(lambda x: x[k], r)
+                out[idx] = jax.tree_util.tree_map(lambda x, k=k: x[k], r)
         return out
 
     def _residuals_params(self, params, nuis_flat):
@@ -135,13 +147,14 @@ class Problem:
 
     def _residuals_u(self, u):
         params = self.transform.apply(u[: self.n_phys], self.base)
-        return self._residuals_params(params, u[self.n_phys:])
+        return self._residuals_params(params, u[self.n_phys :])
 
     def _predictions_u(self, u):
         params = self.transform.apply(u[: self.n_phys], self.base)
         return self._per_group(
             lambda i, t, y, w, n: self.model.predict(params, i, t, w, n, options=self.options, forward=self.forward),
-            self._nuis(u[self.n_phys:]))
+            self._nuis(u[self.n_phys :]),
+        )
 
     def _value_and_jac_u(self, u):
         """Residuals and their Jacobian in u, exploiting its block structure: each log depends on
@@ -168,7 +181,7 @@ class Problem:
         """Residuals as a function of the physical values (for the covariance)."""
         vals = {n: x[i] for i, n in enumerate(self.transform.names)}
         params = self.model.set_params(self.base, vals)
-        return self._residuals_params(params, x[self.n_phys:])
+        return self._residuals_params(params, x[self.n_phys :])
 
     def cost(self, u) -> float:
         r = self.residuals_u(jnp.asarray(u))
@@ -187,7 +200,7 @@ class Problem:
         for j, ph in enumerate(grid):
             r = np.asarray(self.residuals_u(jnp.asarray(np.concatenate([u_phys, np.full(self.n_logs, ph)]))))
             for i in range(self.n_logs):
-                costs[i, j] = np.sum(r[offs[i]:offs[i + 1]] ** 2)
+                costs[i, j] = np.sum(r[offs[i] : offs[i + 1]] ** 2)
         return grid[np.argmin(costs, axis=1)]
 
     def channel_results(self, u) -> list[dict[str, dict[str, np.ndarray]]]:

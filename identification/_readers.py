@@ -21,8 +21,10 @@ import numpy as np
 from ._axislog import AxisLog, write_axis_log
 from ._logio import LogError
 
-EMPS_SOURCE = ("EMPS benchmark: A. Janot, M. Gautier, M. Brunot, 'Data set and reference models of EMPS', "
-               "Nonlinear System Identification Benchmarks, 2019")
+EMPS_SOURCE = (
+    "EMPS benchmark: A. Janot, M. Gautier, M. Brunot, 'Data set and reference models of EMPS', "
+    "Nonlinear System Identification Benchmarks, 2019"
+)
 HSM150_SOURCE = "HSM150 servo, GitHub malik-robert/HSM150-data, folder Data/Identification"
 EMPS_SATURATION_V = 10.0
 # the loop law leaves this much of the command unexplained (rms, V) before we call it a disturbance
@@ -40,17 +42,22 @@ def _loadmat(path, needed):
     try:
         d = loadmat(path)
     except Exception as e:  # noqa: BLE001 - scipy raises several types for a bad file
-        raise LogError(path, f"not a readable MATLAB file ({e})",
-                       "pass an original .mat file of the data set") from None
+        raise LogError(
+            path, f"not a readable MATLAB file ({e})", "pass an original .mat file of the data set"
+        ) from None
     missing = [k for k in needed if k not in d]
     if missing:
-        raise LogError(path, f"the file lacks the variable(s) {missing}",
-                       f"pass a file of this data set (variables {', '.join(needed)})")
+        raise LogError(
+            path,
+            f"the file lacks the variable(s) {missing}",
+            f"pass a file of this data set (variables {', '.join(needed)})",
+        )
     return d
 
 
-def emps_to_log(mat_path, out_stem, *, role: str | None = None, disturbance: str | None = None,
-                overwrite: bool = False) -> AxisLog:
+def emps_to_log(
+    mat_path, out_stem, *, role: str | None = None, disturbance: str | None = None, overwrite: bool = False
+) -> AxisLog:
     """Convert an EMPS ``.mat`` file to an axis log ``out_stem.csv`` + ``.json``.
 
     Columns: time_s, position_m (qm), reference_m (qg), command_V (vir).  Sidecar: the loop
@@ -71,20 +78,40 @@ def emps_to_log(mat_path, out_stem, *, role: str | None = None, disturbance: str
     dq = np.abs(np.diff(qm))
     res = float(np.min(dq[dq > 0])) if np.any(dq > 0) else None
     sidecar = dict(
-        label=name, source=EMPS_SOURCE,
+        label=name,
+        source=EMPS_SOURCE,
         role=role or ("validation" if "PULSES" in name.upper() else "estimation"),
-        encoder_resolution=res, disturbance=disturbance,
-        notes=(f"converted from {Path(mat_path).name}; force = gain * command; the loop law leaves "
-               f"{unexplained:.3g} V rms of the logged command unexplained"),
+        encoder_resolution=res,
+        disturbance=disturbance,
+        notes=(
+            f"converted from {Path(mat_path).name}; force = gain * command; the loop law leaves "
+            f"{unexplained:.3g} V rms of the logged command unexplained"
+        ),
         initial={"velocity": 0.0},
     )
-    return write_axis_log(out_stem, t=t - t[0], axis="linear", position=qm, reference=qg, command=vir,
-                          loop=dict(kp=kp, kv=kv, gain=gtau, saturation=EMPS_SATURATION_V),
-                          sample_period_s=float(np.median(np.diff(t))), sidecar=sidecar, overwrite=overwrite)
+    return write_axis_log(
+        out_stem,
+        t=t - t[0],
+        axis="linear",
+        position=qm,
+        reference=qg,
+        command=vir,
+        loop=dict(kp=kp, kv=kv, gain=gtau, saturation=EMPS_SATURATION_V),
+        sample_period_s=float(np.median(np.diff(t))),
+        sidecar=sidecar,
+        overwrite=overwrite,
+    )
 
 
-HSM150_COLUMNS = ("time_s", "reference_rad", "position_rad", "velocity_rad_s", "input_torque_Nm",
-                  "measured_torque_Nm", "current_A")
+HSM150_COLUMNS = (
+    "time_s",
+    "reference_rad",
+    "position_rad",
+    "velocity_rad_s",
+    "input_torque_Nm",
+    "measured_torque_Nm",
+    "current_A",
+)
 HSM150_COUNTS_PER_REV = 10000
 
 
@@ -99,8 +126,11 @@ def hsm150_to_log(mat_path, out_stem, *, overwrite: bool = False) -> AxisLog:
     d = _loadmat(mat_path, ("data",))
     data = np.asarray(d["data"], np.float64)
     if data.ndim != 2 or data.shape[1] != 7:
-        raise LogError(mat_path, f"'data' has shape {data.shape}, expected (n, 7)",
-                       f"pass an HSM150 identification file (columns {', '.join(HSM150_COLUMNS)})")
+        raise LogError(
+            mat_path,
+            f"'data' has shape {data.shape}, expected (n, 7)",
+            f"pass an HSM150 identification file (columns {', '.join(HSM150_COLUMNS)})",
+        )
     t, ref, pos, vel, tin, tmeas, cur = data.T
     cat = {}
     for k, v in d.items():
@@ -108,13 +138,27 @@ def hsm150_to_log(mat_path, out_stem, *, overwrite: bool = False) -> AxisLog:
         if a is not None and a.size == 1 and np.issubdtype(a.dtype, np.number):
             cat[k] = float(a.ravel()[0])
     name = Path(mat_path).stem
-    sidecar = dict(label=name, source=HSM150_SOURCE, role="identification",
-                   encoder_resolution=2 * math.pi / HSM150_COUNTS_PER_REV, catalogue=cat,
-                   initial={"velocity": float(vel[0])},
-                   notes=f"converted from {Path(mat_path).name}; catalogue J in kg m^2, B in N m s/rad")
-    return write_axis_log(out_stem, t=t - t[0], axis="rotary", position=pos, velocity=vel, force=tin,
-                          extras=dict(x_measured_torque_Nm=tmeas, x_current_A=cur, x_reference_rad=ref),
-                          sample_period_s=float(np.median(np.diff(t))), sidecar=sidecar, overwrite=overwrite)
+    sidecar = dict(
+        label=name,
+        source=HSM150_SOURCE,
+        role="identification",
+        encoder_resolution=2 * math.pi / HSM150_COUNTS_PER_REV,
+        catalogue=cat,
+        initial={"velocity": float(vel[0])},
+        notes=f"converted from {Path(mat_path).name}; catalogue J in kg m^2, B in N m s/rad",
+    )
+    return write_axis_log(
+        out_stem,
+        t=t - t[0],
+        axis="rotary",
+        position=pos,
+        velocity=vel,
+        force=tin,
+        extras=dict(x_measured_torque_Nm=tmeas, x_current_A=cur, x_reference_rad=ref),
+        sample_period_s=float(np.median(np.diff(t))),
+        sidecar=sidecar,
+        overwrite=overwrite,
+    )
 
 
 def convert(kind: str, mat_path, out_stem, **kw) -> AxisLog:

@@ -54,14 +54,18 @@ class FitResult:
         lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}"]
         for i, n in enumerate(self.names):
             lo, hi = self.ci95[i]
-            lines.append(f"{n:<18}{self.values[i]:>14.6g}{self.stderr[i]:>13.3g}   [{lo:>11.6g}, {hi:>11.6g}]"
-                         f"{self.start[n]:>12.6g}")
+            lines.append(
+                f"{n:<18}{self.values[i]:>14.6g}{self.stderr[i]:>13.3g}   [{lo:>11.6g}, {hi:>11.6g}]"
+                f"{self.start[n]:>12.6g}"
+            )
         lines.append(f"cost {self.cost:.6g}  iterations {self.iterations}  converged {self.converged}")
         for w in self.identifiability["weak"]:
             lines.append(f"weakly determined: {w['combination']} -> try {w['suggested_experiment']}")
         for c in self.identifiability.get("correlated", []):
-            lines.append(f"only a combination determined: {c['pair'][0]} and {c['pair'][1]} (correlation "
-                         f"{c['correlation']:+.3f}) -> try {c['suggested_experiment']}")
+            lines.append(
+                f"only a combination determined: {c['pair'][0]} and {c['pair'][1]} (correlation "
+                f"{c['correlation']:+.3f}) -> try {c['suggested_experiment']}"
+            )
         if self.identifiability["poorly"]:
             lines.append("poorly determined (std. error > 50 %): " + ", ".join(self.identifiability["poorly"]))
         return "\n".join(lines)
@@ -71,10 +75,14 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
     """The content of fit.json."""
     params = {}
     for i, n in enumerate(res.names):
-        params[n] = dict(value=float(res.values[i]), stderr=float(res.stderr[i]),
-                         ci95=[float(res.ci95[i, 0]), float(res.ci95[i, 1])],
-                         stderr_white=float(res.identifiability["stderr_white"][n]),
-                         unit=res.problem.model.unit(n), start=res.start[n])
+        params[n] = dict(
+            value=float(res.values[i]),
+            stderr=float(res.stderr[i]),
+            ci95=[float(res.ci95[i, 0]), float(res.ci95[i, 1])],
+            stderr_white=float(res.identifiability["stderr_white"][n]),
+            unit=res.problem.model.unit(n),
+            start=res.start[n],
+        )
     truth = {}
     for d in res.problem.datas:
         tp = d.log.metadata.get("true_params") if isinstance(d.log.metadata, dict) else None
@@ -86,17 +94,25 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
         correlation=dict(names=res.names, matrix=res.correlation.tolist()),
         model=res.problem.model.name,
         nuisances=_nuisance_doc(res),
-        cost=res.cost, cost_history=res.history, iterations=res.iterations,
+        cost=res.cost,
+        cost_history=res.history,
+        iterations=res.iterations,
         status="converged" if res.converged else "not converged (max iterations reached)",
         method=res.problem.options.method,
         identifiability=res.identifiability,
         true_params_in_logs=truth or None,
-        data=[dict(path=str(d.log.path), sha256=d.log.sha256, sidecar_sha256=d.log.sidecar_sha256)
-              for d in res.problem.datas],
+        data=[
+            dict(path=str(d.log.path), sha256=d.log.sha256, sidecar_sha256=d.log.sidecar_sha256)
+            for d in res.problem.datas
+        ],
         fixed={n: v for n, v in res.problem.model.params_to_dict(res.problem.base).items() if n not in res.names},
-        software=dict(sgcmg_jax=sj.__version__, jax=jax.__version__, diffrax=diffrax.__version__,
-                      optimistix=optx.__version__ if hasattr(optx, "__version__") else "?",
-                      python=sys.version.split()[0]),
+        software=dict(
+            sgcmg_jax=sj.__version__,
+            jax=jax.__version__,
+            diffrax=diffrax.__version__,
+            optimistix=optx.__version__ if hasattr(optx, "__version__") else "?",
+            python=sys.version.split()[0],
+        ),
         command=command,
         wall_time_s=res.wall_time_s,
         # the start: phase grid (8 residual evaluations) including the first compile of the model

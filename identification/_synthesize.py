@@ -170,8 +170,13 @@ def synthesize(
     theta = theta_sim[::k]
     reading = theta.copy()
     if mount:
-        m = mount_response(ts_sim, theta_sim, np.asarray(traj.omega, np.float64),
-                           meas["mount_resonance_Hz"], meas["mount_damping_ratio"])
+        m = mount_response(
+            ts_sim,
+            theta_sim,
+            np.asarray(traj.omega, np.float64),
+            meas["mount_resonance_Hz"],
+            meas["mount_damping_ratio"],
+        )
         reading = reading + meas["mount_gain"] * m[::k]
     reading = reading + meas["angle_noise_rad"] * rng.standard_normal(n)
     cpr = meas["encoder_counts_per_rev"]
@@ -198,17 +203,29 @@ def synthesize(
 
     generator = {
         "program": "identification.synthesize",
-        "versions": {"sgcmg_jax": sj.__version__, "jax": _version("jax"), "diffrax": _version("diffrax"),
-                     "numpy": np.__version__},
-        "solver": {"name": type(sj.default_solver()).__name__, "rtol": sj.DEFAULT_RTOL, "atol": sj.DEFAULT_ATOL,
-                   "max_steps": max_steps, "num_steps": int(traj.num_steps)},
+        "versions": {
+            "sgcmg_jax": sj.__version__,
+            "jax": _version("jax"),
+            "diffrax": _version("diffrax"),
+            "numpy": np.__version__,
+        },
+        "solver": {
+            "name": type(sj.default_solver()).__name__,
+            "rtol": sj.DEFAULT_RTOL,
+            "atol": sj.DEFAULT_ATOL,
+            "max_steps": max_steps,
+            "num_steps": int(traj.num_steps),
+        },
         "quantization": "round (nearest count)",
         "hall_resolution_rpm": HALL_RESOLUTION_RPM,
         "mount_oversample": k,
     }
-    notes = ("SYNTHETIC: simulated with sgcmg_jax and measured by identification.synthesize "
-             "(encoder quantization, white angle noise, BLDC speed ripple"
-             + (", flexible mount" if mount else "") + "); not a bench measurement.")
+    notes = (
+        "SYNTHETIC: simulated with sgcmg_jax and measured by identification.synthesize "
+        "(encoder quantization, white angle noise, BLDC speed ripple"
+        + (", flexible mount" if mount else "")
+        + "); not a bench measurement."
+    )
     out_stem = os.fspath(out_stem)
     return write_log(
         out_stem,

@@ -29,8 +29,14 @@ class ParameterTransform:
     typical magnitudes of signed parameters (default 1).
     """
 
-    def __init__(self, free: Sequence[str], bounds: Mapping[str, tuple[float, float]] | None = None, *,
-                 model: FitModel | None = None, scales: Mapping[str, float] | None = None):
+    def __init__(
+        self,
+        free: Sequence[str],
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+        *,
+        model: FitModel | None = None,
+        scales: Mapping[str, float] | None = None,
+    ):
         if model is None:
             model = SGCMGFitModel()
         self.model = model

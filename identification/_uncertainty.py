@@ -40,7 +40,7 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
     data carry model error, which is never white, and white-noise error bars would then be too
     narrow by sqrt(tau).  Both are reported (``se`` and ``se_white``)."""
     x_phys = problem.transform.to_physical(jnp.asarray(u[: problem.n_phys]), problem.base)
-    x = np.concatenate([[float(x_phys[n]) for n in problem.transform.names], u[problem.n_phys:]])
+    x = np.concatenate([[float(x_phys[n]) for n in problem.transform.names], u[problem.n_phys :]])
     jac = np.asarray(jax.jacfwd(problem.residuals_x)(jnp.asarray(x)))
     r = np.asarray(problem.residuals_x(jnp.asarray(x)))
     n, p = jac.shape
@@ -49,7 +49,7 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
     offs = np.cumsum([0] + problem.n_per_log)
     segments = []
     for i in range(problem.n_logs):
-        ri = r[offs[i]:offs[i + 1]].reshape(len(problem.channels), -1)
+        ri = r[offs[i] : offs[i + 1]].reshape(len(problem.channels), -1)
         segments.extend(list(ri))
     tau = _integrated_autocorrelation_time(segments)
     inflate = max(tau, 1.0) if problem.options.coloured_residuals else 1.0
@@ -60,7 +60,7 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
     for i, nm in enumerate(names):
         if nm in signed:  # an offset near 0 has no relative scale: its typical magnitude instead
             colscale[i] = max(abs(x[i]), problem.transform.scales.get(nm, 1.0))
-    colscale[problem.n_phys:] = 1.0
+    colscale[problem.n_phys :] = 1.0
     js = jac * colscale
     fisher = js.T @ js
     evals, evecs = np.linalg.eigh(fisher)
@@ -80,16 +80,21 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
         rel_sd = math.sqrt(s2 * inflate / evals[k]) if evals[k] > 0 else math.inf
         if rel_sd > 0.5 or evals[k] / evals.max() < 1e-12:
             v = evecs[:, k]
-            comp = [(names[i] if i < problem.n_phys else nuis_names[i - problem.n_phys], float(v[i]))
-                    for i in np.argsort(-np.abs(v)) if abs(v[i]) > 0.2]
+            comp = [
+                (names[i] if i < problem.n_phys else nuis_names[i - problem.n_phys], float(v[i]))
+                for i in np.argsort(-np.abs(v))
+                if abs(v[i]) > 0.2
+            ]
             lead = [c for c, _ in comp if c in suggestions]
-            report.append({
-                "eigenvalue_ratio": float(evals[k] / evals.max()),
-                "relative_std": rel_sd,
-                "combination": {c: round(w, 4) for c, w in comp},
-                "meaning": "the data constrain this combination of relative changes only weakly",
-                "suggested_experiment": "; ".join(suggestions[c] for c in lead) or "more varied excitation",
-            })
+            report.append(
+                {
+                    "eigenvalue_ratio": float(evals[k] / evals.max()),
+                    "relative_std": rel_sd,
+                    "combination": {c: round(w, 4) for c, w in comp},
+                    "meaning": "the data constrain this combination of relative changes only weakly",
+                    "suggested_experiment": "; ".join(suggestions[c] for c in lead) or "more varied excitation",
+                }
+            )
     # relative to the value, except for signed ones (an offset consistent with 0 is determined)
     poorly = [names[i] for i in range(problem.n_phys) if names[i] not in signed and se[i] > 0.5 * abs(x[i])]
     # pairs the data cannot tell apart: only a combination of the two is determined
@@ -98,12 +103,28 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
         for j in range(i + 1, problem.n_phys):
             if abs(corr[i, j]) > 0.99:
                 lead = [n for n in (names[i], names[j]) if n in suggestions]
-                correlated.append({
-                    "pair": [names[i], names[j]], "correlation": float(corr[i, j]),
-                    "meaning": "only a combination of these two is determined by the data",
-                    "suggested_experiment": "; ".join(dict.fromkeys(suggestions[n] for n in lead)) or "more varied excitation",
-                })
-    return dict(x=x, se=se, se_white=se_white, cov=cov, corr=corr, s2=s2, dof=dof, tau=tau, inflation=inflate,
-                condition=cond, weak=report, poorly=poorly,
-                correlated=correlated,
-                jac_rank=int(np.sum(evals > evals.max() * 1e-12)))
+                correlated.append(
+                    {
+                        "pair": [names[i], names[j]],
+                        "correlation": float(corr[i, j]),
+                        "meaning": "only a combination of these two is determined by the data",
+                        "suggested_experiment": "; ".join(dict.fromkeys(suggestions[n] for n in lead))
+                        or "more varied excitation",
+                    }
+                )
+    return dict(
+        x=x,
+        se=se,
+        se_white=se_white,
+        cov=cov,
+        corr=corr,
+        s2=s2,
+        dof=dof,
+        tau=tau,
+        inflation=inflate,
+        condition=cond,
+        weak=report,
+        poorly=poorly,
+        correlated=correlated,
+        jac_rank=int(np.sum(evals > evals.max() * 1e-12)),
+    )

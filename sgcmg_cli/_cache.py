@@ -54,7 +54,7 @@ def enable_compilation_cache() -> str | None:
         return None
     import jax
 
-    current = jax.config.jax_compilation_cache_dir
+    current = jax.config.jax_compilation_cache_dir  # pyright: ignore[reportAttributeAccessIssue]  (a flag)
     if current and not os.environ.get(ENV_DIR):
         return str(current)  # the user configured jax's own option: keep it
     path = default_cache_dir()

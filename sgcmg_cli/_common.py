@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import io
 import os
+from collections.abc import Mapping
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class UsageError(ValueError):
     """A command-line value that cannot be used; the message names the option and the fix."""
 
 
-def write_csv(path: str, columns: dict[str, np.ndarray]) -> None:
+def write_csv(path: str, columns: Mapping[str, ArrayLike]) -> None:
     from sgcmg_jax import atomic_write_text
 
     names = list(columns)

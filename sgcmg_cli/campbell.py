@@ -18,7 +18,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--n", type=int, default=121)
     c.add_argument("--gimbal-rate-deg-s", type=float, default=120.0, help="gimbal rate for the coupled stiffness")
     c.add_argument("--stiffness", choices=["coupled", "constant"], default="coupled")
-    c.add_argument("--form", choices=["corrected", "printed"], default="corrected", help="Eq. 25 corrected or as printed")
+    c.add_argument(
+        "--form", choices=["corrected", "printed"], default="corrected", help="Eq. 25 corrected or as printed"
+    )
     c.add_argument("--out", default="campbell.csv")
     c.add_argument("--plot")
     c.set_defaults(func=cmd_campbell)

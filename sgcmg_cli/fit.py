@@ -24,14 +24,26 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "and OUT/*.png.",
     )
     f.add_argument("logs", nargs="+", metavar="LOG", help="log CSV files (or their stems, or a folder)")
-    f.add_argument("--free", default=None,
-                   help="comma-separated free parameters (gimbal: dotted or short names, default "
-                   "sigma0,sigma1,F_S,F_C,omega_s,preload; axis: default by --friction)")
-    f.add_argument("--friction", choices=["none", "coulomb", "stribeck", "lugre"], default=None,
-                   help="axis logs only: the friction law (default coulomb; none = the no-friction baseline)")
-    f.add_argument("--validate", nargs="+", default=[], metavar="LOG",
-                   help="axis logs only: held-out logs to simulate with the fitted parameters; their errors "
-                   "go to fit.json under 'validation'")
+    f.add_argument(
+        "--free",
+        default=None,
+        help="comma-separated free parameters (gimbal: dotted or short names, default "
+        "sigma0,sigma1,F_S,F_C,omega_s,preload; axis: default by --friction)",
+    )
+    f.add_argument(
+        "--friction",
+        choices=["none", "coulomb", "stribeck", "lugre"],
+        default=None,
+        help="axis logs only: the friction law (default coulomb; none = the no-friction baseline)",
+    )
+    f.add_argument(
+        "--validate",
+        nargs="+",
+        default=[],
+        metavar="LOG",
+        help="axis logs only: held-out logs to simulate with the fitted parameters; their errors "
+        "go to fit.json under 'validation'",
+    )
     f.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE", help="fix a parameter (SI units)")
     f.add_argument("--params", help="base parameter file (JSON); default: the paper's Table 1")
     f.add_argument("--start", help="JSON file of start values for free parameters")
@@ -41,8 +53,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     f.add_argument("--max-iterations", type=int, default=60)
     f.add_argument("--out", default="fit_out", help="output folder (default fit_out)")
     f.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
-    f.add_argument("--multistart", type=int, default=1, metavar="N",
-                   help="N seeded starts within a factor 2 of the start; keeps the lowest cost (no checkpoints)")
+    f.add_argument(
+        "--multistart",
+        type=int,
+        default=1,
+        metavar="N",
+        help="N seeded starts within a factor 2 of the start; keeps the lowest cost (no checkpoints)",
+    )
     f.add_argument("--seed", type=int, default=0, help="seed of the multistart draws")
     f.add_argument("--no-plots", action="store_true")
     f.set_defaults(func=cmd_fit)
@@ -69,8 +86,9 @@ def cmd_fit(a: argparse.Namespace) -> int:
     logs = load_logs(a.logs)  # files, stems or folders (every log in them)
     model = model_for_logs(logs, friction=a.friction)
     if a.validate and not model.validates:
-        raise UsageError(f"--validate is not offered for the {model.name} model's logs; compare fits on held-out "
-                         "logs by hand")
+        raise UsageError(
+            f"--validate is not offered for the {model.name} model's logs; compare fits on held-out logs by hand"
+        )
     fixed = {k: _number(v, f"--fix {k}") for k, v in _parse_assignments(a.fix, "--fix").items()}
     base = model.start_params(logs, options) if a.params is None else model.base_from_file(a.params)
     if fixed:
@@ -93,12 +111,30 @@ def cmd_fit(a: argparse.Namespace) -> int:
             raise UsageError(f"--bounds {k}={v}: expected NAME=LO:HI, e.g. sigma0=1e4:1e7")
         bounds[k] = (_number(lo, f"--bounds {k} (low)"), _number(hi, f"--bounds {k} (high)"))
     if a.multistart > 1:
-        res, all_fits = multistart(logs, free, n_starts=a.multistart, seed=a.seed, base=base, start=start,
-                                   bounds=bounds, options=options, model=model)
+        res, all_fits = multistart(
+            logs,
+            free,
+            n_starts=a.multistart,
+            seed=a.seed,
+            base=base,
+            start=start,
+            bounds=bounds,
+            options=options,
+            model=model,
+        )
         print("multistart costs: " + ", ".join(f"{r.cost:.6g}" for r in all_fits))
     else:
-        res = fit(logs, free, base=base, start=start, bounds=bounds, options=options, model=model,
-                  checkpoint=os.path.join(a.out, "checkpoint.json"), resume=a.resume)
+        res = fit(
+            logs,
+            free,
+            base=base,
+            start=start,
+            bounds=bounds,
+            options=options,
+            model=model,
+            checkpoint=os.path.join(a.out, "checkpoint.json"),
+            resume=a.resume,
+        )
     command = "sgcmg " + " ".join(shlex.quote(x) for x in sys.argv[1:]) if sys.argv else None
     validation = _validate(res, model, a.validate) if a.validate else None
     os.makedirs(a.out, exist_ok=True)
@@ -127,8 +163,12 @@ def _validate(res, model, paths):
     out = []
     for lg in load_logs(paths):
         v = model.validate(params, lg)
-        row = dict(label=lg.label, position_rms=v["position_rms"], position_rel=v["position_rel"],
-                   velocity_rel=v["velocity_rel"])
+        row = dict(
+            label=lg.label,
+            position_rms=v["position_rms"],
+            position_rel=v["position_rel"],
+            velocity_rel=v["velocity_rel"],
+        )
         if "force_rel" in v:
             row["force_rel"] = v["force_rel"]
         out.append(row)

@@ -32,6 +32,9 @@ def cmd_import(a: argparse.Namespace) -> int:
     for f in a.files:
         lg = convert(f, os.path.join(a.out, Path(f).stem), overwrite=a.overwrite)
         kind = "closed loop" if lg.closed_loop else "open loop"
-        print(f"wrote {lg.path} ({lg.n_samples} samples, {lg.axis} axis, {kind}"
-              + (f", disturbance {lg.metadata.get('disturbance')}" if lg.closed_loop else "") + ")")
+        print(
+            f"wrote {lg.path} ({lg.n_samples} samples, {lg.axis} axis, {kind}"
+            + (f", disturbance {lg.metadata.get('disturbance')}" if lg.closed_loop else "")
+            + ")"
+        )
     return 0

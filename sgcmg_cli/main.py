@@ -28,15 +28,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """The exception types that mean bad input (files, values, names), not a bug."""
-    from sgcmg_jax import InputError, ParameterError, SimulationError
-
     from identification import ExperimentError, FitSpecError, LogError
+    from sgcmg_jax import InputError, ParameterError, SimulationError
 
     from ._common import UsageError
 
     # OSError: a missing, unreadable or misplaced file the user named
-    return (ParameterError, InputError, SimulationError, LogError, ExperimentError, FitSpecError, UsageError,
-            OSError)
+    return (ParameterError, InputError, SimulationError, LogError, ExperimentError, FitSpecError, UsageError, OSError)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -36,7 +36,9 @@ def cmd_simulate(a: argparse.Namespace) -> int:
 
     params = load_params(a.params)
     inputs = sj.Inputs.constant(a.rpm, a.frequency, a.voltage, math.radians(a.phase_deg))
-    model = sj.SGCMGModel(stiffness="constant" if a.model == "normal" else "coupled", torque=a.torque, friction=a.friction)
+    model = sj.SGCMGModel(
+        stiffness="constant" if a.model == "normal" else "coupled", torque=a.torque, friction=a.friction
+    )
     if not (a.duration > 0 and a.dt_out > 0):
         raise UsageError(f"--duration ({a.duration}) and --dt-out ({a.dt_out}) must be > 0 seconds")
     n = int(round(a.duration / a.dt_out)) + 1

@@ -11,7 +11,9 @@ from ._common import load_params, pyplot, savefig, write_csv
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    k = subparsers.add_parser("stiffness", help="bearing stiffness vs load, or vs flywheel speed and gimbal rate (Fig. 10)")
+    k = subparsers.add_parser(
+        "stiffness", help="bearing stiffness vs load, or vs flywheel speed and gimbal rate (Fig. 10)"
+    )
     k.add_argument("--params")
     k.add_argument("--vs", choices=["load", "speed"], default="speed")
     k.add_argument("--load-max", type=float, default=100.0, help="largest radial load, N (--vs load)")

@@ -42,8 +42,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--rpm-min", type=float, help=f"lowest flywheel speed, rpm (default {DEFAULT_RPM_MIN:g})")
     s.add_argument("--rpm-max", type=float, help=f"highest flywheel speed, rpm (default {DEFAULT_RPM_MAX:g})")
     s.add_argument("--n", type=int, default=11, help="points of each linear range (default 11)")
-    s.add_argument("--rpm", type=float, default=4500.0,
-                   help="fixed flywheel speed of a parameter sweep without --rpm-min/--rpm-max, rpm (default 4500)")
+    s.add_argument(
+        "--rpm",
+        type=float,
+        default=4500.0,
+        help="fixed flywheel speed of a parameter sweep without --rpm-min/--rpm-max, rpm (default 4500)",
+    )
     s.add_argument("--param", metavar="NAME", help="parameter to sweep (dotted or short name, e.g. sigma0)")
     s.add_argument("--values", metavar="A,B,C", help="comma-separated values of --param (SI units)")
     s.add_argument("--param-min", type=float, help="lowest value of --param (with --param-max and --n)")
@@ -52,8 +56,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--dt-out", type=float, default=1e-3, help="output sample period, s (default 1e-3)")
     s.add_argument("--t-stable", type=float, default=0.3, help="start of the stable period, s (default 0.3)")
     s.add_argument("--model", choices=["coupled", "normal"], default="coupled")
-    s.add_argument("--y0", choices=["steady", "rest"], default="steady",
-                   help="initial state: flywheel on its steady rocking orbit (default) or at rest")
+    s.add_argument(
+        "--y0",
+        choices=["steady", "rest"],
+        default="steady",
+        help="initial state: flywheel on its steady rocking orbit (default) or at rest",
+    )
     s.add_argument("--rtol", type=float, help="solver tolerance (default: sgcmg_jax.DEFAULT_RTOL)")
     s.add_argument("--max-steps", type=int, help="solver step limit per point (default: sgcmg_jax.DEFAULT_MAX_STEPS)")
     s.add_argument("--chunk-size", type=int, default=64, help="points per compiled batch (default 64)")
@@ -114,8 +122,16 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         kw.update(rtol=a.rtol, atol=a.rtol)
     if a.max_steps is not None:
         kw.update(max_steps=a.max_steps)
-    common = dict(ts=ts, t_stable=a.t_stable, y0=a.y0, model=model, chunk_size=a.chunk_size,
-                  progress=not a.no_progress, shard=a.shard, **kw)
+    common = dict(
+        ts=ts,
+        t_stable=a.t_stable,
+        y0=a.y0,
+        model=model,
+        chunk_size=a.chunk_size,
+        progress=not a.no_progress,
+        shard=a.shard,
+        **kw,
+    )
     if pvals is None:
         what = f"flywheel speed {rpm_min:g}..{rpm_max:g} rpm ({a.n} points)"
         t0 = time.perf_counter()
@@ -132,10 +148,14 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         res = sweep(params, sj.Inputs.constant(a.rpm), pvals, name=name, **common)
     elapsed = time.perf_counter() - t0
     res.to_csv(a.out)
-    print(f"wrote {a.out} ({len(res)} rows: {what}; {a.model} model, {a.duration:g} s per point, "
-          f"stable from {a.t_stable:g} s)")
-    print(f"simulated {len(res)} points in {elapsed:.2f} s ({len(res) / max(elapsed, 1e-9):.3g} points/s, "
-          "compile included)")
+    print(
+        f"wrote {a.out} ({len(res)} rows: {what}; {a.model} model, {a.duration:g} s per point, "
+        f"stable from {a.t_stable:g} s)"
+    )
+    print(
+        f"simulated {len(res)} points in {elapsed:.2f} s ({len(res) / max(elapsed, 1e-9):.3g} points/s, "
+        "compile included)"
+    )
     if res.failed.size:
         print(res.describe_failures())
     else:

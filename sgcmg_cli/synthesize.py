@@ -22,9 +22,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "a synthetic sgcmg-log/1 log: quantized encoder counts with noise, the hall-sensor flywheel speed, "
         "and a sidecar with the true parameters. Deterministic: the same command writes the same bytes.",
     )
-    s.add_argument("--params", help="parameter file (JSON, SI units) of the true parameters; default: the paper's Table 1")
+    s.add_argument(
+        "--params", help="parameter file (JSON, SI units) of the true parameters; default: the paper's Table 1"
+    )
     s.add_argument("--experiment", required=True, help="experiment description (JSON, docs/experiments.md)")
-    s.add_argument("--out", required=True, help="output stem: writes STEM.csv and STEM.json (a .csv/.json suffix is accepted)")
+    s.add_argument(
+        "--out", required=True, help="output stem: writes STEM.csv and STEM.json (a .csv/.json suffix is accepted)"
+    )
     s.add_argument("--seed", type=int, help="random seed; overrides the experiment file's measurement.seed")
     s.add_argument("--overwrite", action="store_true", help="replace existing log files")
     s.set_defaults(func=cmd_synthesize)
@@ -49,9 +53,13 @@ def cmd_synthesize(a: argparse.Namespace) -> int:
         print(f"sgcmg synthesize: error: {exc}", file=sys.stderr)
         return 2
     seed = log.metadata["x_seed"]
-    print(f"wrote {log.path} ({log.n_samples} samples, {log.duration:g} s, columns {', '.join(log.columns)}; "
-          f"sha256 {log.sha256})")
-    print(f"wrote {log.sidecar_path} (synthetic, experiment {log.experiment!r}, label {log.label!r}, seed {seed}; "
-          f"sha256 {log.sidecar_sha256})")
+    print(
+        f"wrote {log.path} ({log.n_samples} samples, {log.duration:g} s, columns {', '.join(log.columns)}; "
+        f"sha256 {log.sha256})"
+    )
+    print(
+        f"wrote {log.sidecar_path} (synthetic, experiment {log.experiment!r}, label {log.label!r}, seed {seed}; "
+        f"sha256 {log.sidecar_sha256})"
+    )
     print(f"simulated and measured in {elapsed:.2f} s")
     return 0

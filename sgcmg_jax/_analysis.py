@@ -141,8 +141,9 @@ def amplitude_spectrum(
     plots (Figs. 17, 23).
 
     The masked samples (meant to be one contiguous block, e.g. ``stable_window``) minus their
-    Hann-weighted mean (so the DC bin reads 0 however many periods the window holds) are multiplied by a symmetric Hann window spanning the first to the last masked sample (samples
-    outside the mask weigh 0) and transformed with an FFT over the full length ``n``
+    Hann-weighted mean (so the DC bin reads 0 however many periods the window holds) are multiplied
+    by a symmetric Hann window spanning the first to the last masked sample (samples outside the
+    mask weigh 0) and transformed with an FFT over the full length ``n``
     (``m = n // 2 + 1`` bins, spacing ``1 / (n dt)``; a mask shorter than the record is zero-padded,
     which interpolates the spectrum).  Amplitude correction: ``2 |X_k| / sum(w)`` (coherent gain), so
     a sinusoid of amplitude A at a bin frequency reads A; between bins the Hann scalloping reads it

@@ -63,15 +63,23 @@ class AxisParams(eqx.Module):
     sigma0: Float[Array, ""] = param(1e5, "N/m | N m/rad", gt=0, doc='LuGre bristle stiffness; "lugre" only')
     sigma1: Float[Array, ""] = param(0.0, "N s/m | N m s/rad", ge=0, doc='LuGre bristle damping; "lugre"')
     offset: Float[Array, ""] = param(
-        0.0, "N | N m", doc="constant force F_0 opposing positive motion, any sign (gravity, cable, bias)")
+        0.0, "N | N m", doc="constant force F_0 opposing positive motion, any sign (gravity, cable, bias)"
+    )
     eps_v: Float[Array, ""] = param(
-        1e-4, "m/s | rad/s", gt=0,
+        1e-4,
+        "m/s | rad/s",
+        gt=0,
         doc="smoothing width of sgn and |.|, a numerical parameter: it must be small compared with "
-            "the velocities that matter (halving it must not move the result)")
+        "the velocities that matter (halving it must not move the result)",
+    )
 
     constraints: ClassVar[tuple[Constraint, ...]] = (
-        Constraint("F_S", lambda g, xp: g("F_S") >= g("F_C"),
-                   "static friction must be >= Coulomb friction ({F_C})", only=("stribeck", "lugre")),
+        Constraint(
+            "F_S",
+            lambda g, xp: g("F_S") >= g("F_C"),
+            "static friction must be >= Coulomb friction ({F_C})",
+            only=("stribeck", "lugre"),
+        ),
     )
 
 
@@ -139,12 +147,12 @@ class AxisInputs(eqx.Module):
     loop: PDLoop | None = None
 
     @staticmethod
-    def open_loop(ts, force) -> "AxisInputs":
+    def open_loop(ts, force) -> AxisInputs:
         ts = f64(ts)
         return AxisInputs(ts, f64(force), jnp.zeros_like(ts), jnp.zeros_like(ts), None)
 
     @staticmethod
-    def closed_loop(ts, reference, loop: PDLoop, disturbance=None) -> "AxisInputs":
+    def closed_loop(ts, reference, loop: PDLoop, disturbance=None) -> AxisInputs:
         ts = f64(ts)
         d = jnp.zeros_like(ts) if disturbance is None else f64(disturbance)
         return AxisInputs(ts, jnp.zeros_like(ts), f64(reference), d, loop)
@@ -240,12 +248,20 @@ def _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, ad
         return axis_vector_field(t, x * scale, a) / scale
 
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field), solver, t0=ts[0], t1=ts[-1], dt0=None, y0=y0 / scale, args=args,
+        diffrax.ODETerm(field),
+        solver,
+        t0=ts[0],
+        t1=ts[-1],
+        dt0=None,
+        y0=y0 / scale,
+        args=args,
         saveat=diffrax.SaveAt(ts=ts),
         stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_frozen_norm),
-        max_steps=max_steps, adjoint=adjoint, throw=False,
+        max_steps=max_steps,
+        adjoint=adjoint,
+        throw=False,
     )
-    ys = sol.ys * scale
+    ys = jnp.asarray(sol.ys) * scale  # SaveAt(ts) always saves: ys is never None
     force = jax.vmap(lambda t, y: axis_input_force(t, y[0], y[1], inputs))(ts, ys)
     steps = sol.stats["num_accepted_steps"]
     return AxisTrajectory(ts, ys, force, sol.result, steps, jnp.all(jnp.isfinite(ys)))
@@ -285,5 +301,6 @@ def simulate_axis(
     if throw and not is_traced(tr.ys) and not bool(tr.ok):
         raise SimulationError(
             f"simulate_axis: the solver failed ({tr.result}) or the state became non-finite. "
-            "Raise max_steps, loosen rtol, or check the parameters (check_axis_params).")
+            "Raise max_steps, loosen rtol, or check the parameters (check_axis_params)."
+        )
     return tr

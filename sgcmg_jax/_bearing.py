@@ -121,7 +121,7 @@ def equivalent_modulus(b: BearingParams) -> Scalar:
 # Contact ellipse: kappa from F(rho), exactly.
 
 
-def ellipticity_residual(kappa: ArrayLike, F_rho: ArrayLike) -> Float[Array, "..."]:
+def ellipticity_residual(kappa: ArrayLike, F_rho: ArrayLike) -> Float[Array, ...]:
     """F(kappa) - F_rho with F(kappa) = ((kappa^2 + 1) E(m) - 2 K(m)) / ((kappa^2 - 1) E(m)).
 
     m = 1 - 1/kappa^2 (scipy's parameter convention, Eq. 13 with e^2 = m); K, E are evaluated from
@@ -161,7 +161,7 @@ def _newton_solve(F_rho: Array) -> Array:
 
 
 @jax.custom_jvp
-def solve_ellipticity(F_rho: ArrayLike) -> Float[Array, "..."]:
+def solve_ellipticity(F_rho: ArrayLike) -> Float[Array, ...]:
     """Ellipticity kappa = a/b >= 1 of the Hertz contact ellipse from the curvature difference F(rho).
 
     Solves F_rho = ((kappa^2 + 1) E(m) - 2 K(m)) / ((kappa^2 - 1) E(m)), m = 1 - 1/kappa^2, exactly
@@ -242,7 +242,7 @@ def deflection_coefficient(b: BearingParams) -> Scalar:
 # Loads and stiffnesses (Eqs. 10, 22, 24).
 
 
-def smooth_magnitude(x: ArrayLike, eps: ArrayLike) -> Float[Array, "..."]:
+def smooth_magnitude(x: ArrayLike, eps: ArrayLike) -> Float[Array, ...]:
     """Smooth |x|: x^2 / sqrt(x^2 + eps^2).
 
     Exactly 0 at x = 0 with zero slope (so a resting gimbal puts no load on the bearing), C-infinity,
@@ -256,7 +256,7 @@ def smooth_magnitude(x: ArrayLike, eps: ArrayLike) -> Float[Array, "..."]:
 
 def gyroscopic_radial_load(
     b: BearingParams, I_p: ArrayLike, gimbal_rate: ArrayLike, spin_rate: ArrayLike
-) -> Float[Array, "..."]:
+) -> Float[Array, ...]:
     """Gyroscopic radial bearing load F_r = |omega| I_p |Omega| / l, N (Eq. 10 with magnitudes).
 
     I_p: polar inertia, kg m^2.  gimbal_rate omega, spin_rate Omega: rad/s.  l = ``b.l``, m.
@@ -270,9 +270,7 @@ def gyroscopic_radial_load(
     return smooth_magnitude(gimbal_rate, b.eps_rate) * I_p * jnp.abs(spin) / b.l
 
 
-def radial_stiffness(
-    b: BearingParams, F_r: ArrayLike, coefficient: ArrayLike | None = None
-) -> Float[Array, "..."]:
+def radial_stiffness(b: BearingParams, F_r: ArrayLike, coefficient: ArrayLike | None = None) -> Float[Array, ...]:
     """Radial bearing stiffness k = dF_r/d delta = (3/2) (A + B)^-1 (F_r + preload)^(1/3), N/m (Eq. 22).
 
     F_r: radial load, N (>= 0, e.g. ``gyroscopic_radial_load``).  ``coefficient``: a precomputed
@@ -283,12 +281,10 @@ def radial_stiffness(
     """
     if coefficient is None:
         coefficient = deflection_coefficient(b)
-    return 1.5 / coefficient * jnp.cbrt(jnp.asarray(F_r, dtype=jnp.result_type(float)) + b.preload)
+    return 1.5 / jnp.asarray(coefficient) * jnp.cbrt(jnp.asarray(F_r, dtype=jnp.result_type(float)) + b.preload)
 
 
-def rotational_stiffness(
-    b: BearingParams, F_r: ArrayLike, coefficient: ArrayLike | None = None
-) -> Float[Array, "..."]:
+def rotational_stiffness(b: BearingParams, F_r: ArrayLike, coefficient: ArrayLike | None = None) -> Float[Array, ...]:
     """Rocking (tilt) stiffness of the bearing pair k_phi = k l^2 / 2, N m/rad (Eq. 24).
 
     k = ``radial_stiffness(b, F_r, coefficient)`` (N/m, with the preload), l = ``b.l`` (m), the

@@ -15,9 +15,7 @@ from ._params import SGCMGParams
 RPM = 2 * jnp.pi / 60.0
 
 
-def rotational_stiffness_map(
-    params: SGCMGParams, flywheel_speed_rpm, gimbal_rate_rad_s
-) -> Float[Array, "..."]:
+def rotational_stiffness_map(params: SGCMGParams, flywheel_speed_rpm, gimbal_rate_rad_s) -> Float[Array, ...]:
     """k_phi (N m/rad) of the coupled model at flywheel speed (rpm) and gimbal rate (rad/s),
     Eqs. 10, 22, 24 (with the preload); broadcasts over both arguments (Fig. 10)."""
     b = params.bearing

@@ -59,13 +59,13 @@ def _agm_ke(m: Array, m1: Array) -> tuple[Array, Array]:
     return K, K * (1.0 - s)
 
 
-def ellipke(m: ArrayLike) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
+def ellipke(m: ArrayLike) -> tuple[Float[Array, ...], Float[Array, ...]]:
     """(K(m), E(m)) with one shared AGM; m = k^2 (scipy's convention), elementwise, m < 1."""
     m = jnp.asarray(m, dtype=jnp.result_type(float))
     return _agm_ke(m, 1.0 - m)
 
 
-def ellipke_complementary(m1: ArrayLike) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
+def ellipke_complementary(m1: ArrayLike) -> tuple[Float[Array, ...], Float[Array, ...]]:
     """(K(1 - m1), E(1 - m1)) from the complementary parameter m1 = 1 - m > 0, elementwise.
 
     Keeps full relative accuracy of sqrt(m1) (hence of K) where m is close to 1, e.g. for an
@@ -76,7 +76,7 @@ def ellipke_complementary(m1: ArrayLike) -> tuple[Float[Array, "..."], Float[Arr
     return _agm_ke(1.0 - m1, m1)
 
 
-def ellipk(m: ArrayLike) -> Float[Array, "..."]:
+def ellipk(m: ArrayLike) -> Float[Array, ...]:
     """Complete elliptic integral of the first kind, K(m) = int_0^{pi/2} dt / sqrt(1 - m sin^2 t).
 
     m = k^2 (scipy.special.ellipk convention), elementwise, m < 1; K = pi / (2 AGM(1, sqrt(1-m))).
@@ -85,7 +85,7 @@ def ellipk(m: ArrayLike) -> Float[Array, "..."]:
     return ellipke(m)[0]
 
 
-def ellipe(m: ArrayLike) -> Float[Array, "..."]:
+def ellipe(m: ArrayLike) -> Float[Array, ...]:
     """Complete elliptic integral of the second kind, E(m) = int_0^{pi/2} sqrt(1 - m sin^2 t) dt.
 
     m = k^2 (scipy.special.ellipe convention), elementwise, m < 1;

@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+from jax.core import Tracer
 
 
 def f64(x) -> jax.Array:
@@ -27,7 +28,7 @@ def f64(x) -> jax.Array:
 
 def is_traced(x) -> bool:
     """True if ``x`` is a JAX tracer (inside ``jit``/``vmap``/``grad``): its value is unknown."""
-    return isinstance(x, jax.core.Tracer)
+    return isinstance(x, Tracer)
 
 
 def is_concrete(tree) -> bool:
@@ -90,8 +91,17 @@ class Bounds(NamedTuple):
         return f"must {verb} {self} ({u})"
 
 
-def param(default: float, unit: str, *, gt: float | None = None, ge: float | None = None,
-          lt: float | None = None, le: float | None = None, why: str | None = None, doc: str = ""):
+def param(
+    default: float,
+    unit: str,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    why: str | None = None,
+    doc: str = "",
+):
     """A float64 parameter field that declares, once, its unit, its bounds and what it is.
 
     ``gt``/``ge``: lower bound (exclusive/inclusive), ``lt``/``le``: upper bound, in ``unit``.

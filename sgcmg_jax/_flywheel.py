@@ -90,7 +90,7 @@ def synchronous_amplitude(fw: FlywheelParams, k_phi, spin_rate) -> Float[Array, 
 
 def whirl_frequencies(
     fw: FlywheelParams, k_phi, spin_rate, form: Literal["corrected", "printed"] = "corrected"
-) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
+) -> tuple[Float[Array, ...], Float[Array, ...]]:
     """Backward and forward whirl circular frequencies (rad/s) of Eq. 23, as positive numbers.
 
     Corrected Eq. 25 (the rigid gyroscopic rotor): omega_n = a +- sqrt(a^2 + k_phi/I_r),
@@ -108,7 +108,7 @@ def whirl_frequencies(
     return root - a, root + a
 
 
-def whirl_decay_rates(fw: FlywheelParams, k_phi, spin_rate) -> tuple[Float[Array, "..."], Float[Array, "..."]]:
+def whirl_decay_rates(fw: FlywheelParams, k_phi, spin_rate) -> tuple[Float[Array, ...], Float[Array, ...]]:
     """Small-damping decay rates (1/s) of the backward and forward whirl modes of Eq. 4.
 
     First-order perturbation of the characteristic root: sigma = c |omega_n| / (2 I_r sqrt(a^2 + k/I_r)).

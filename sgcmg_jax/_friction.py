@@ -96,6 +96,7 @@ def stribeck_curve(
         decay = jnp.exp(-(u * u))
     else:
         decay = jnp.exp(-(jnp.abs(u) ** exponent))
+    F_C, F_S = jnp.asarray(F_C), jnp.asarray(F_S)
     return F_C + (F_S - F_C) * decay
 
 
@@ -153,7 +154,11 @@ def lugre_force(
     Returns:
         The force, N, that the contact transmits in the direction of positive slip.
     """
-    return sigma0 * jnp.asarray(z) + sigma1 * jnp.asarray(zdot) + sigma2 * jnp.asarray(v)
+    return (
+        jnp.asarray(sigma0) * jnp.asarray(z)
+        + jnp.asarray(sigma1) * jnp.asarray(zdot)
+        + jnp.asarray(sigma2) * jnp.asarray(v)
+    )
 
 
 def quasistatic_force(
@@ -198,6 +203,7 @@ def taylor_force(
         Force in N.
     """
     u = jnp.asarray(v) / v_s
+    F_C, F_S = jnp.asarray(F_C), jnp.asarray(F_S)
     return (F_S - (F_S - F_C) * u * u) * smooth_sign(v, eps)
 
 

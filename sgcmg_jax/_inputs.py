@@ -40,15 +40,15 @@ class Signal(eqx.Module):
     interpolation: Interpolation = eqx.field(static=True, default="linear")
 
     @classmethod
-    def constant(cls, value) -> "Signal":
+    def constant(cls, value) -> Signal:
         return cls(jnp.zeros(1), jnp.reshape(jnp.asarray(value, jnp.float64), (1,)), "hold")
 
     @classmethod
-    def linear(cls, ts, values) -> "Signal":
+    def linear(cls, ts, values) -> Signal:
         return cls(jnp.asarray(ts, jnp.float64), jnp.asarray(values, jnp.float64), "linear")
 
     @classmethod
-    def steps(cls, ts, values) -> "Signal":
+    def steps(cls, ts, values) -> Signal:
         """``values[i]`` from ``ts[i]`` on (``ts[0]`` is where the first value starts)."""
         return cls(jnp.asarray(ts, jnp.float64), jnp.asarray(values, jnp.float64), "hold")
 
@@ -105,7 +105,7 @@ class Inputs(eqx.Module):
         drive_voltage_V: float = 400.0,
         drive_phase_rad: float = math.pi / 2,
         speed_loop: SpeedLoop | None = None,
-    ) -> "Inputs":
+    ) -> Inputs:
         """Constant inputs; the defaults are the paper's Table 2 at 4500 rpm (Section IV)."""
         return cls(
             Signal.constant(flywheel_speed_rpm),
@@ -172,7 +172,9 @@ def check_inputs(inputs: Inputs, params: SGCMGParams | None = None) -> Inputs:
         )
     volts = np.asarray(inputs.drive_voltage_V.values)
     if np.any(volts < 0):
-        raise InputError("input drive_voltage_V: negative voltage. Fix: give the amplitude (>= 0); reverse with the phase.")
+        raise InputError(
+            "input drive_voltage_V: negative voltage. Fix: give the amplitude (>= 0); reverse with the phase."
+        )
     phase = np.asarray(inputs.drive_phase_rad.values)
     if np.any(np.abs(phase) > np.pi + 1e-9):
         raise InputError(

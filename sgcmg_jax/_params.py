@@ -50,18 +50,27 @@ class FlywheelParams(eqx.Module):
     I_p: jax.Array = param(5.46e-3, "kg m^2", gt=0, doc="polar moment of inertia (Table 1)")
     U_d: jax.Array = param(2e-6, "kg m^2", ge=0, doc="dynamic unbalance m_d r h (Table 1, Eq. 2)")
     c_rock: jax.Array = param(
-        0.1052, "N m s/rad", ge=0,
+        0.1052,
+        "N m s/rad",
+        ge=0,
         doc="rocking damping c_phi = c_psi.  Not in the paper (Eq. 23 drops it).  Default: the slowest "
-            "(backward) whirl mode of the constant-stiffness model (k_phi = 1.75e4 N m/rad, 4500 rpm, "
-            "Fig. 15b) decays to 1 % in 0.31 s.  See docs/model.md.")
+        "(backward) whirl mode of the constant-stiffness model (k_phi = 1.75e4 N m/rad, 4500 rpm, "
+        "Fig. 15b) decays to 1 % in 0.31 s.  See docs/model.md.",
+    )
     k_phi_normal: jax.Array = param(
-        1.9e5, "N m/rad", gt=0,
-        doc='constant rotational stiffness of the "normal" (uncoupled) model (Section IV: 1.9e5)')
+        1.9e5,
+        "N m/rad",
+        gt=0,
+        doc='constant rotational stiffness of the "normal" (uncoupled) model (Section IV: 1.9e5)',
+    )
 
     # A body symmetric about its spin axis obeys the triangle inequality of principal moments.
     constraints: ClassVar[tuple[Constraint, ...]] = (
-        Constraint("I_p", lambda g, xp: g("I_p") <= 2 * g("I_r") + 1e-15,
-                   "polar inertia cannot exceed twice the radial inertia (I_p <= 2 I_r; {I_r})"),
+        Constraint(
+            "I_p",
+            lambda g, xp: g("I_p") <= 2 * g("I_r") + 1e-15,
+            "polar inertia cannot exceed twice the radial inertia (I_p <= 2 I_r; {I_r})",
+        ),
     )
 
 
@@ -72,8 +81,13 @@ class BearingParams(eqx.Module):
     d: jax.Array = param(2e-3, "m", gt=0, doc="ball diameter")
     D_m: jax.Array = param(9.5e-3, "m", gt=0, doc="pitch (nominal) diameter")
     alpha0: jax.Array = param(
-        math.radians(10.0), "rad", ge=0, lt=math.pi / 2, doc="initial contact angle",
-        why="contact angle must lie in [0, pi/2) rad (is it given in degrees?)")
+        math.radians(10.0),
+        "rad",
+        ge=0,
+        lt=math.pi / 2,
+        doc="initial contact angle",
+        why="contact angle must lie in [0, pi/2) rad (is it given in degrees?)",
+    )
     Z: jax.Array = param(8.0, "1", gt=0, doc="number of balls (a float: design studies can differentiate)")
     f_i: jax.Array = param(0.515, "1", gt=0.5, why=_GROOVE, doc="inner raceway groove curvature r_i / d")
     f_o: jax.Array = param(0.525, "1", gt=0.5, why=_GROOVE, doc="outer raceway groove curvature r_o / d")
@@ -83,16 +97,23 @@ class BearingParams(eqx.Module):
     nu_R: jax.Array = param(0.3, "1", gt=-1, lt=0.5, why=_POISSON, doc="Poisson ratio of the raceways")
     l: jax.Array = param(0.1, "m", gt=0, doc='distance between the two bearings (Table 1, "Gimbal")')
     preload: jax.Array = param(
-        5.0, "N", ge=0,
+        5.0,
+        "N",
+        ge=0,
         doc="bearing preload, added to the gyroscopic radial load in Eq. 22 so that the stiffness is "
-            "finite and smooth at gimbal rate 0.  Not in the paper; 5 N is a light preload for a bearing "
-            "of this size.  See docs/model.md.")
+        "finite and smooth at gimbal rate 0.  Not in the paper; 5 N is a light preload for a bearing "
+        "of this size.  See docs/model.md.",
+    )
     eps_rate: jax.Array = param(
-        1e-3, "rad/s", gt=0, doc="smoothing width of |omega| in Eq. 10: |w| ~ sqrt(w^2 + eps^2)")
+        1e-3, "rad/s", gt=0, doc="smoothing width of |omega| in Eq. 10: |w| ~ sqrt(w^2 + eps^2)"
+    )
 
     constraints: ClassVar[tuple[Constraint, ...]] = (
-        Constraint("d", lambda g, xp: g("d") * xp.cos(g("alpha0")) < g("D_m"),
-                   "ball diameter must be smaller than the pitch diameter ({D_m}; d cos(alpha0) < D_m)"),
+        Constraint(
+            "d",
+            lambda g, xp: g("d") * xp.cos(g("alpha0")) < g("D_m"),
+            "ball diameter must be smaller than the pitch diameter ({D_m}; d cos(alpha0) < D_m)",
+        ),
     )
 
 
@@ -110,11 +131,15 @@ class USMParams(eqx.Module):
 
     I_R: jax.Array = param(3.5e-6, "kg m^2", gt=0, doc="USM rotor polar inertia")
     f_n: jax.Array = param(4.0e4, "Hz", gt=0, doc="stator eigenfrequency")
-    c_mech: jax.Array = param(
-        1.74e-9, "1/V", gt=0, doc="mechanical coefficient c of Eq. 29, (rad/s)/(V rad/s)")
+    c_mech: jax.Array = param(1.74e-9, "1/V", gt=0, doc="mechanical coefficient c of Eq. 29, (rad/s)/(V rad/s)")
     zeta: jax.Array = param(
-        0.01, "1", gt=0, lt=1, doc="stator damping ratio",
-        why="stator damping ratio must lie in (0, 1) (a travelling-wave stator is lightly damped)")
+        0.01,
+        "1",
+        gt=0,
+        lt=1,
+        doc="stator damping ratio",
+        why="stator damping ratio must lie in (0, 1) (a travelling-wave stator is lightly damped)",
+    )
     r0: jax.Array = param(35e-3, "m", gt=0, doc="mean radius of the rotor contact area")
 
 
@@ -132,22 +157,23 @@ class FrictionParams(eqx.Module):
     """
 
     sigma0: jax.Array = param(
-        2.0e5, "N/rad", gt=0,
+        2.0e5,
+        "N/rad",
+        gt=0,
         doc="bristle stiffness.  Not in Table 1.  Default: the contact torsional stiffness "
-            "r0 sigma0 = 7000 N m/rad puts the stuck-gimbal mode near 240 Hz, which gives gimbal-rate "
-            "fluctuations at 4000 rpm of the order of Fig. 21 (1.5 deg/s).  See docs/model.md.")
+        "r0 sigma0 = 7000 N m/rad puts the stuck-gimbal mode near 240 Hz, which gives gimbal-rate "
+        "fluctuations at 4000 rpm of the order of Fig. 21 (1.5 deg/s).  See docs/model.md.",
+    )
     sigma1: jax.Array = param(
-        30.0, "N s/rad", ge=0,
-        doc="bristle damping.  Not in Table 1.  Default: damping ratio ~0.1 of that contact mode")
+        30.0, "N s/rad", ge=0, doc="bristle damping.  Not in Table 1.  Default: damping ratio ~0.1 of that contact mode"
+    )
     F_S: jax.Array = param(16.6, "N", gt=0, doc="Stribeck (static) friction (Table 1)")
     F_C: jax.Array = param(10.0, "N", gt=0, doc="Coulomb friction (Table 1)")
     omega_s: jax.Array = param(2.6, "rad/s", gt=0, doc="Stribeck velocity (Table 1)")
-    eps_slip: jax.Array = param(
-        1e-4, "rad/s", gt=0, doc="smoothing width of |slip| in Eq. 27: |v| ~ sqrt(v^2 + eps^2)")
+    eps_slip: jax.Array = param(1e-4, "rad/s", gt=0, doc="smoothing width of |slip| in Eq. 27: |v| ~ sqrt(v^2 + eps^2)")
 
     constraints: ClassVar[tuple[Constraint, ...]] = (
-        Constraint("F_C", lambda g, xp: g("F_C") < g("F_S"),
-                   "must be below {F_S} (Coulomb < static friction, Eq. 28)"),
+        Constraint("F_C", lambda g, xp: g("F_C") < g("F_S"), "must be below {F_S} (Coulomb < static friction, Eq. 28)"),
     )
 
 
@@ -413,11 +439,11 @@ def load_params(path: str | os.PathLike) -> SGCMGParams:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
     except json.JSONDecodeError as exc:
-        raise ParameterError(
-            f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
+        raise ParameterError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
     except UnicodeDecodeError as exc:
         raise ParameterError(
-            f"{path}: not a JSON text file ({exc.reason}). Fix: pass the parameter JSON file") from None
+            f"{path}: not a JSON text file ({exc.reason}). Fix: pass the parameter JSON file"
+        ) from None
     if not isinstance(data, Mapping):
         raise ParameterError(f"{path}: expected a JSON object of parameter names to values")
     try:

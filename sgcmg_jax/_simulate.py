@@ -11,7 +11,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, ArrayLike, Float, Int
 
 from ._fields import is_traced
 from ._inputs import Inputs, check_inputs
@@ -37,8 +37,8 @@ class Trajectory(eqx.Module):
     ts: Float[Array, "... n"]
     ys: Float[Array, "... n 9"]
     result: diffrax.RESULTS
-    num_steps: Int[Array, "..."]
-    num_rejected_steps: Int[Array, "..."]
+    num_steps: Int[Array, ...]
+    num_rejected_steps: Int[Array, ...]
     finite: Array
 
     @property
@@ -71,7 +71,14 @@ class Trajectory(eqx.Module):
 
 
 def initial_state(
-    gimbal_rate=0.0, theta=0.0, xi=0.0, phi=0.0, psi=0.0, dphi=0.0, dpsi=0.0, spin_angle=0.0
+    gimbal_rate: ArrayLike = 0.0,
+    theta: ArrayLike = 0.0,
+    xi: ArrayLike = 0.0,
+    phi: ArrayLike = 0.0,
+    psi: ArrayLike = 0.0,
+    dphi: ArrayLike = 0.0,
+    dpsi: ArrayLike = 0.0,
+    spin_angle: ArrayLike = 0.0,
 ) -> Float[Array, " 9"]:
     """A state vector from named components (SI units); the default is the flywheel at rest in its
     bearings and the gimbal at rest."""
@@ -100,8 +107,9 @@ def steady_initial_state(
     spin_rate = inputs.spin_rate(t0)
     k_phi = rotational_stiffness_at(args, jnp.asarray(gimbal_rate, jnp.float64), spin_rate)
     q = synchronous_state(params.flywheel, k_phi, spin_rate, jnp.asarray(spin_angle, jnp.float64))
-    return initial_state(gimbal_rate=gimbal_rate, theta=theta, xi=xi, phi=q[0], psi=q[1], dphi=q[2], dpsi=q[3],
-                         spin_angle=spin_angle)
+    return initial_state(
+        gimbal_rate=gimbal_rate, theta=theta, xi=xi, phi=q[0], psi=q[1], dphi=q[2], dpsi=q[3], spin_angle=spin_angle
+    )
 
 
 def default_solver() -> diffrax.AbstractSolver:
@@ -137,7 +145,7 @@ def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps
         adjoint=adjoint,
         throw=False,
     )
-    ys = sol.ys * scale
+    ys = jnp.asarray(sol.ys) * scale  # SaveAt(ts) always saves: ys is never None
     finite = jnp.all(jnp.isfinite(ys))
     # Failed solves leave inf in the unsaved tail; keep them visible (not zero) for inspection.
     return Trajectory(
@@ -172,7 +180,7 @@ def _rms(x):
 def simulate(
     params: SGCMGParams,
     inputs: Inputs,
-    ts: Float[Array, " n"],
+    ts: Float[ArrayLike, " n"],
     *,
     y0: Float[Array, " 9"] | None = None,
     t0=None,

@@ -95,8 +95,13 @@ class SweepResult:
     ``value_columns``: their columns.
     """
 
-    def __init__(self, table: dict[str, np.ndarray], names: tuple[str, ...], value_columns: tuple[str, ...],
-                 info: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        table: dict[str, np.ndarray],
+        names: tuple[str, ...],
+        value_columns: tuple[str, ...],
+        info: dict[str, Any] | None = None,
+    ):
         self.table = table
         self.names = names
         self.value_columns = value_columns
@@ -162,7 +167,7 @@ class SweepResult:
 
     def to_dataframe(self):
         try:
-            import pandas as pd
+            import pandas as pd  # pyright: ignore[reportMissingImports]  (optional)
         except ImportError:
             raise ImportError(
                 "SweepResult.to_dataframe/to_parquet need pandas (and pyarrow for parquet): "
@@ -173,8 +178,8 @@ class SweepResult:
     def to_parquet(self, path) -> None:
         """Write the table as Parquet (atomically); needs pandas and pyarrow."""
         try:
-            import pandas  # noqa: F401
-            import pyarrow  # noqa: F401
+            import pandas  # noqa: F401  # pyright: ignore[reportMissingImports]
+            import pyarrow  # noqa: F401  # pyright: ignore[reportMissingImports]
         except ImportError:
             raise ImportError(
                 "SweepResult.to_parquet needs pandas and pyarrow, which are not installed: "
@@ -304,8 +309,13 @@ def _point(theta, inputs, params, ts, t_stable, y0_array, cfg: _Config):
     mask = _analysis().stable_window(ts, t_stable)
     w = mask.astype(ts.dtype)
     f0 = jnp.sum(w * jax.vmap(inputs.flywheel_speed_rpm)(ts)) / jnp.maximum(jnp.sum(w), 1.0) / 60.0
-    out = dict(ok=ok, result=jnp.asarray(traj.result._value, jnp.int32), num_steps=traj.num_steps,
-               num_rejected_steps=traj.num_rejected_steps, f0=f0)
+    out = dict(
+        ok=ok,
+        result=jnp.asarray(traj.result._value, jnp.int32),
+        num_steps=traj.num_steps,
+        num_rejected_steps=traj.num_rejected_steps,
+        f0=f0,
+    )
     for key, v in _figures(ts, mask, omega_deg, phi, k_phi, f0).items():
         out[key] = jnp.where(ok, jnp.asarray(v, jnp.float64), jnp.nan)
     return out
@@ -344,8 +354,12 @@ def _batched_inputs(make_inputs, speeds: np.ndarray):
         if not isinstance(batched, Inputs):
             raise TypeError(f"make_inputs must return sgcmg_jax.Inputs, got {type(batched).__name__}")
         return jax.tree_util.tree_map(np.asarray, batched)
-    except (jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError,
-            jax.errors.TracerBoolConversionError, jax.errors.TracerIntegerConversionError):
+    except (
+        jax.errors.ConcretizationTypeError,
+        jax.errors.TracerArrayConversionError,
+        jax.errors.TracerBoolConversionError,
+        jax.errors.TracerIntegerConversionError,
+    ):
         # make_inputs is not traceable: call it point by point and stack.
         each = [jax.tree_util.tree_map(np.asarray, make_inputs(float(v))) for v in speeds]
         return jax.tree_util.tree_map(lambda *xs: np.stack(xs), *each)
@@ -548,8 +562,15 @@ def sweep(
     table["k_phi_mean_N_m_per_rad"] = o["k_mean"]
     table["k_phi_amplitude_N_m_per_rad"] = o["k_amp"]
     table["phi_transient_length_s"] = o["tl"]
-    info = dict(t_start=float(ts[0]), t_end=float(ts[-1]), n_times=int(ts.size), t_stable=t_stable,
-                model=repr(model), chunk_size=chunk, devices=n_dev)
+    info = dict(
+        t_start=float(ts[0]),
+        t_end=float(ts[-1]),
+        n_times=int(ts.size),
+        t_stable=t_stable,
+        model=repr(model),
+        chunk_size=chunk,
+        devices=n_dev,
+    )
     return SweepResult(table, names, value_columns, info)
 
 

@@ -9,16 +9,34 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
 TABLE1 = dict(
-    I_r=2.9e-3, I_p=5.46e-3, U_d=2e-6, l=0.1, I_gy=0.27e-3, C_R=2.46e-4,
-    d=2e-3, D_m=9.5e-3, alpha0=math.radians(10.0), Z=8.0, f_i=0.515, f_o=0.525,
-    E_r=320e9, E_R=210e9, nu_r=0.26, nu_R=0.3,
-    I_R=3.5e-6, f_n=4.0e4, c_mech=1.74e-9, zeta=0.01, r0=35e-3,
-    omega_s=2.6, F_S=16.6, F_C=10.0,
+    I_r=2.9e-3,
+    I_p=5.46e-3,
+    U_d=2e-6,
+    l=0.1,
+    I_gy=0.27e-3,
+    C_R=2.46e-4,
+    d=2e-3,
+    D_m=9.5e-3,
+    alpha0=math.radians(10.0),
+    Z=8.0,
+    f_i=0.515,
+    f_o=0.525,
+    E_r=320e9,
+    E_R=210e9,
+    nu_r=0.26,
+    nu_R=0.3,
+    I_R=3.5e-6,
+    f_n=4.0e4,
+    c_mech=1.74e-9,
+    zeta=0.01,
+    r0=35e-3,
+    omega_s=2.6,
+    F_S=16.6,
+    F_C=10.0,
 )
 # This project's documented defaults for what the paper lacks (docs/model.md).
 EXTRA = dict(c_rock=0.1052, k_phi_normal=1.9e5, preload=5.0, eps_rate=1e-3, sigma0=2.0e5, sigma1=30.0, eps_slip=1e-4)

@@ -7,9 +7,9 @@ import math
 import jax
 import jax.numpy as jnp
 import numpy as np
+from helpers import assert_close
 
 import sgcmg_jax as sj
-from helpers import assert_close
 from sgcmg_jax._analysis import (
     amplitude_spectrum,
     fluctuation_amplitude,

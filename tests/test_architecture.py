@@ -75,7 +75,7 @@ def test_no_import_circle():
         stack.append(m)
         for n in sorted(GRAPH[m]):
             if state.get(n) == 1:
-                cycles.append(stack[stack.index(n):] + [n])
+                cycles.append(stack[stack.index(n) :] + [n])
             elif n not in state:
                 visit(n)
         stack.pop()
@@ -110,15 +110,17 @@ def test_no_private_reach_in_from_outside_a_package():
             for line in src.splitlines():
                 s = line.strip()
                 if s.startswith(("import ", "from ")) and any(
-                    f"{pkg}._" in s or (s.startswith(f"from {pkg} import _")) for pkg in PACKAGES):
+                    f"{pkg}._" in s or (s.startswith(f"from {pkg} import _")) for pkg in PACKAGES
+                ):
                     bad.append(f"notebooks/{nb.name}: {s}")
     assert not bad, "\n".join(bad)
 
 
 def test_the_generic_fitter_names_no_model():
     """The fitter is model-agnostic: what is model-specific lives in identification/models."""
-    generic = [p for m, p in MODULES.items()
-               if m.startswith("identification.") and not m.startswith("identification.models")]
+    generic = [
+        p for m, p in MODULES.items() if m.startswith("identification.") and not m.startswith("identification.models")
+    ]
     bad = []
     for path in generic + [REPO / "sgcmg_cli" / "fit.py"]:
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):

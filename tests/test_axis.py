@@ -9,10 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_close
 from scipy.integrate import solve_ivp
 
 import sgcmg_jax as sj
-from helpers import assert_close
 
 P = dict(inertia=2.0, viscous=3.0, F_C=1.5, F_S=2.2, v_s=0.05, sigma0=4e3, sigma1=40.0, offset=0.3, eps_v=1e-4)
 
@@ -30,8 +30,9 @@ def _numpy_lugre_rhs(t, y, p, force):
 def test_lugre_axis_matches_scipy_radau_on_an_independent_field():
     ts = np.linspace(0.0, 3.0, 601)
     force = lambda t: 4.0 * math.sin(2.0 * t) + 0.5  # noqa: E731  (reversals: stick and slip)
-    ref = solve_ivp(_numpy_lugre_rhs, (0, 3), [0, 0, 0], method="Radau", t_eval=ts, rtol=1e-11, atol=1e-13,
-                    args=(P, force))
+    ref = solve_ivp(
+        _numpy_lugre_rhs, (0, 3), [0, 0, 0], method="Radau", t_eval=ts, rtol=1e-11, atol=1e-13, args=(P, force)
+    )
     assert ref.success
     inp = sj.AxisInputs.open_loop(np.linspace(0, 3, 30001), [force(t) for t in np.linspace(0, 3, 30001)])
     tr = sj.simulate_axis(sj.AxisParams(**P), inp, ts, model=sj.AxisModel("lugre"), rtol=1e-10, atol=1e-12)
@@ -114,8 +115,9 @@ def test_vmap_over_inertia_equals_a_loop():
     masses = jnp.array([1.0, 2.0, 3.0])
 
     def run(m):
-        return sj.simulate_axis(sj.set_axis_params(sj.AxisParams(**P), {"inertia": m}), inp, ts, rtol=1e-10,
-                                atol=1e-12).q
+        return sj.simulate_axis(
+            sj.set_axis_params(sj.AxisParams(**P), {"inertia": m}), inp, ts, rtol=1e-10, atol=1e-12
+        ).q
 
     batched = jax.vmap(run)(masses)
     # batched and single solves round differently (XLA fuses them differently) and a marginal step

@@ -27,16 +27,29 @@ def _synthetic(tmp_path, name, closed, noise=0.0, seed=0):
     tr = sj.simulate_axis(p, inp, ts, model=sj.AxisModel("coulomb"), rtol=1e-11, atol=1e-13)
     q = np.asarray(tr.q) + noise * np.random.default_rng(seed).normal(size=ts.size)
     kw = dict(reference=ref, command=np.asarray(tr.force) / loop["gain"], loop=loop) if closed else dict(force=force)
-    return idn.write_axis_log(tmp_path / name, t=ts, axis="linear", position=q, sample_period_s=1e-3,
-                              sidecar={"encoder_resolution": 1e-7, "initial": {"velocity": 0.0}}, **kw)
+    return idn.write_axis_log(
+        tmp_path / name,
+        t=ts,
+        axis="linear",
+        position=q,
+        sample_period_s=1e-3,
+        sidecar={"encoder_resolution": 1e-7, "initial": {"velocity": 0.0}},
+        **kw,
+    )
 
 
 def _fit(logs):
     model = idn.model_for_logs(logs)
     base = sj.AxisParams(**TRUTH, eps_v=1e-3)
     start = {n: TRUTH[n] * AWAY[n] for n in TRUTH}
-    return idn.fit(logs, list(TRUTH), base=base, start=start, model=model,
-                   options=idn.FitOptions(max_iterations=40, progress=False))
+    return idn.fit(
+        logs,
+        list(TRUTH),
+        base=base,
+        start=start,
+        model=model,
+        options=idn.FitOptions(max_iterations=40, progress=False),
+    )
 
 
 @pytest.mark.parametrize("closed", [False, True], ids=["open_loop", "closed_loop"])
@@ -53,9 +66,23 @@ def test_cli_imports_fits_and_validates_an_axis_log(tmp_path, capsys):
     _synthetic(tmp_path, "val", closed=False, noise=1e-6, seed=2)
     out = tmp_path / "out"
     # the smoothing width of the synthetic truth (the default is 1e-3 of the fastest speed)
-    code = main(["fit", str(est.path), "--friction", "coulomb", "--max-iterations", "20", "--no-plots",
-                 "--fix", "eps_v=1e-3",
-                 "--validate", str(tmp_path / "val.csv"), "--out", str(out)])
+    code = main(
+        [
+            "fit",
+            str(est.path),
+            "--friction",
+            "coulomb",
+            "--max-iterations",
+            "20",
+            "--no-plots",
+            "--fix",
+            "eps_v=1e-3",
+            "--validate",
+            str(tmp_path / "val.csv"),
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     doc = json.loads((out / "fit.json").read_text())
     assert doc["model"] == "axis" and set(doc["parameters"]) == set(TRUTH)

@@ -19,8 +19,12 @@ def _write(tmp_path, name="a", **kw):
 
 def test_round_trip_keeps_every_value_exactly(tmp_path):
     t = np.arange(0.0, 0.5, 1e-3)
-    lg = _write(tmp_path, velocity=0.03 * np.cos(3 * t), extras={"x_current_A": np.sin(t)},
-                sidecar={"label": "demo", "catalogue": {"M": 1.0}})
+    lg = _write(
+        tmp_path,
+        velocity=0.03 * np.cos(3 * t),
+        extras={"x_current_A": np.sin(t)},
+        sidecar={"label": "demo", "catalogue": {"M": 1.0}},
+    )
     back = idn.load_axis_log(tmp_path / "a.json")
     assert back.label == "demo" and back.axis == "linear" and not back.closed_loop
     np.testing.assert_array_equal(back.position, lg.position)
@@ -58,6 +62,7 @@ def _replace_line(k, new):
         lines = text.splitlines()
         lines[k] = new(lines[k])
         return "\n".join(lines) + "\n"
+
     return f
 
 
@@ -71,6 +76,7 @@ def test_time_going_backwards_is_reported_with_its_line(tmp_path):
         lines = text.splitlines()
         lines[10], lines[11] = lines[11], lines[10]
         return "\n".join(lines) + "\n"
+
     msg = _corrupt(tmp_path, swap)
     assert "time does not increase" in msg and "line" in msg
 
@@ -83,6 +89,7 @@ def test_position_in_millimetres_labelled_metres_is_caught(tmp_path):
             t, q, f = ln.split(",")
             out.append(f"{t},{float(q) * 1e5},{f}")
         return "\n".join(out) + "\n"
+
     msg = _corrupt(tmp_path, to_mm)
     assert "unit cannot be right" in msg and "mm" in msg
 
@@ -128,6 +135,7 @@ def test_a_gap_in_time(tmp_path):
         lines = text.splitlines()
         del lines[100:110]
         return "\n".join(lines) + "\n"
+
     assert "gap" in _corrupt(tmp_path, drop)
 
 
@@ -137,7 +145,7 @@ def test_cut_window_restarts_time_and_records_the_velocity_at_the_cut(tmp_path):
     win = idn.cut_axis_log(lg, tmp_path / "w", t_start=0.1, t_end=0.3)
     k = int(np.searchsorted(t, 0.1))
     assert win.t[0] == 0.0 and win.n_samples == int(np.searchsorted(t, 0.3, side="right")) - k
-    np.testing.assert_array_equal(win.position, lg.position[k:k + win.n_samples])
+    np.testing.assert_array_equal(win.position, lg.position[k : k + win.n_samples])
     v_cut = (lg.position[k] - lg.position[k - 1]) / (t[k] - t[k - 1])
     assert win.metadata["initial"]["velocity"] == pytest.approx(v_cut, rel=1e-12)
     assert (tmp_path / "a.csv").exists()  # the original is untouched
@@ -187,13 +195,16 @@ def test_overflowing_cell_and_repeated_sidecar_key_are_errors(tmp_path):
 
 def test_sidecar_values_are_checked_by_the_schema(tmp_path):
     assert "loop has an unknown key 'kq'" in _corrupt(
-        tmp_path, edit_json=lambda d: d.update(loop={"kp": 1.0, "kv": 2.0, "gain": 3.0, "kq": 1.0}))
-    for i, (edit, text) in enumerate([
-        (dict(axis="linar"), "axis must be 'linear' or 'rotary'"),
-        (dict(sample_period_s=-1.0), "sample_period_s must be a number > 0 (s)"),
-        (dict(initial={"velocity": "fast"}), "initial.velocity must be a finite number"),
-        (dict(label=3), "label must be a string"),
-    ]):
+        tmp_path, edit_json=lambda d: d.update(loop={"kp": 1.0, "kv": 2.0, "gain": 3.0, "kq": 1.0})
+    )
+    for i, (edit, text) in enumerate(
+        [
+            (dict(axis="linar"), "axis must be 'linear' or 'rotary'"),
+            (dict(sample_period_s=-1.0), "sample_period_s must be a number > 0 (s)"),
+            (dict(initial={"velocity": "fast"}), "initial.velocity must be a finite number"),
+            (dict(label=3), "label must be a string"),
+        ]
+    ):
         sub = tmp_path / f"s{i}"
         sub.mkdir()
         assert text in _corrupt(sub, edit_json=lambda d, e=edit: d.update(e))
@@ -201,6 +212,7 @@ def test_sidecar_values_are_checked_by_the_schema(tmp_path):
 
 def test_writer_returns_a_short_log_without_reading_it_back(tmp_path):
     t = np.arange(0.0, 0.05, 1e-3)  # 50 samples: fewer than load_axis_log's default min_samples
-    lg = idn.write_axis_log(tmp_path / "short", t=t, axis="rotary", position=0.1 * t, force=np.ones_like(t),
-                            sample_period_s=1e-3)
+    lg = idn.write_axis_log(
+        tmp_path / "short", t=t, axis="rotary", position=0.1 * t, force=np.ones_like(t), sample_period_s=1e-3
+    )
     assert lg.n_samples == 50 and lg.sha256 == idn.file_sha256(tmp_path / "short.csv")

@@ -158,8 +158,7 @@ def test_hertz_constants_match_scipy_reference(overrides):
     # The paper's printed form of A and B (Eqs. 19-21) with its rounded 2.0573.
     E_eq = 2.0 / ((1 - float(b.nu_r) ** 2) / float(b.E_r) + (1 - float(b.nu_R) ** 2) / float(b.E_R))
     paper = sum(
-        2.0573 * (K**3 * s / (E_eq**2 * kappa**2 * E * Z**2)) ** (1 / 3)
-        for s, _, kappa, K, E, _ in ref.values()
+        2.0573 * (K**3 * s / (E_eq**2 * kappa**2 * E * Z**2)) ** (1 / 3) for s, _, kappa, K, E, _ in ref.values()
     )
     assert_close(deflection_coefficient(b), paper, rtol=3e-5, what="A + B vs the paper's 2.0573 form")
 
@@ -204,8 +203,12 @@ def test_stiffness_scales_as_cube_root_of_load():
     b = BearingParams()
     big = np.array([1e5, 1e6])
     assert_close(radial_stiffness(b, 8 * big) / radial_stiffness(b, big), 2.0, rtol=2e-5, what="large-load ratio")
-    assert_close(radial_stiffness(b, 8.0) / radial_stiffness(b, 1.0), (13.0 / 6.0) ** (1 / 3), rtol=1e-12,
-                 what="ratio near the preload")
+    assert_close(
+        radial_stiffness(b, 8.0) / radial_stiffness(b, 1.0),
+        (13.0 / 6.0) ** (1 / 3),
+        rtol=1e-12,
+        what="ratio near the preload",
+    )
 
 
 def test_preload_makes_rest_stiffness_finite_and_smooth():

@@ -14,8 +14,11 @@ from sgcmg_cli import _cache
 
 @pytest.fixture
 def restore_jax_cache_config():
-    keys = ("jax_compilation_cache_dir", "jax_persistent_cache_min_compile_time_secs",
-            "jax_persistent_cache_min_entry_size_bytes")
+    keys = (
+        "jax_compilation_cache_dir",
+        "jax_persistent_cache_min_compile_time_secs",
+        "jax_persistent_cache_min_entry_size_bytes",
+    )
     saved = {k: getattr(jax.config, k) for k in keys}
     yield
     for k, v in saved.items():
@@ -60,8 +63,12 @@ def _cli(args, env):
 
 
 def test_cli_writes_the_cache_and_honours_no_cache(tmp_path):
-    env = {**os.environ, _cache.ENV_DIR: str(tmp_path / "on"), "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-           "JAX_PLATFORMS": "cpu"}
+    env = {
+        **os.environ,
+        _cache.ENV_DIR: str(tmp_path / "on"),
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+        "JAX_PLATFORMS": "cpu",
+    }
     env.pop(_cache.ENV_OFF, None)
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
     args = ["stiffness", "--vs", "load", "--n", "5", "--out", str(tmp_path / "k.csv")]

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
-
-import sgcmg_jax as sj
 from helpers import assert_close
 from helpers import read_csv as _read_csv
+
+import sgcmg_jax as sj
 from sgcmg_cli.main import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -65,8 +65,15 @@ def test_simulate_writes_csv_with_units_equal_to_simulate(tmp_path):
     csv, png = tmp_path / "tmp" / "x.csv", tmp_path / "tmp" / "x.png"
     assert main(["simulate", "--duration", "0.05", "--out", str(csv), "--plot", str(png)]) == 0
     assert _header(csv) == [
-        "time_s", "gimbal_angle_rad", "gimbal_rate_rad_s", "phi_rad", "psi_rad", "xi_rad",
-        "k_phi_N_m_per_rad", "T_z_N_m", "w_st_rad_s",
+        "time_s",
+        "gimbal_angle_rad",
+        "gimbal_rate_rad_s",
+        "phi_rad",
+        "psi_rad",
+        "xi_rad",
+        "k_phi_N_m_per_rad",
+        "T_z_N_m",
+        "w_st_rad_s",
     ]
     cols = _read_csv(csv)
     ts = np.linspace(0.0, 0.05, 51)  # --dt-out default 1e-3
@@ -113,7 +120,9 @@ def test_campbell_constant_stiffness_equals_closed_form(tmp_path):
 
 def test_stiffness_vs_load(tmp_path):
     csv, png = tmp_path / "kl.csv", tmp_path / "kl.png"
-    assert main(["stiffness", "--vs", "load", "--n", "11", "--load-max", "50", "--out", str(csv), "--plot", str(png)]) == 0
+    assert (
+        main(["stiffness", "--vs", "load", "--n", "11", "--load-max", "50", "--out", str(csv), "--plot", str(png)]) == 0
+    )
     cols = _read_csv(csv)
     assert list(cols) == ["radial_load_N", "k_radial_N_per_m", "k_phi_N_m_per_rad"]
     assert_close(cols["radial_load_N"], np.linspace(0.0, 50.0, 11), rtol=1e-15, what="load")

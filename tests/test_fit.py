@@ -5,15 +5,14 @@ from __future__ import annotations
 import json
 import math
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import jax.numpy as jnp
+from helpers import assert_close
 
 import identification as idn
 import identification._optimisers as fitmod
 import sgcmg_jax as sj
-from helpers import assert_close
 
 TRUTH = {"sigma0": 1.6e5, "sigma1": 25.0, "F_S": 15.0, "F_C": 9.2, "omega_s": 2.2, "preload": 6.0}
 # +-50 % (and F_C, F_S moved apart so that the ordering stays valid): never the truth
@@ -37,7 +36,11 @@ def _make_logs(tmp_path, duration, *, noise=0.0, counts=None, seed=0, scenarios=
     logs = []
     for name, rpm, freq, t_rev, phase, *rest in scenarios:
         volts = rest[0] if rest else 400.0
-        alpha = sj.Signal.constant(math.pi / 2) if t_rev is None else sj.Signal.steps([0.0, t_rev], [math.pi / 2, -math.pi / 2])
+        alpha = (
+            sj.Signal.constant(math.pi / 2)
+            if t_rev is None
+            else sj.Signal.steps([0.0, t_rev], [math.pi / 2, -math.pi / 2])
+        )
         inputs = sj.Inputs(sj.Signal.constant(rpm), sj.Signal.constant(freq), sj.Signal.constant(volts), alpha)
         y0 = sj.steady_initial_state(_truth_params(), inputs, spin_angle=phase)
         tr = sj.simulate(_truth_params(), inputs, ts, y0=y0, rtol=1e-10, atol=1e-10)
@@ -49,11 +52,22 @@ def _make_logs(tmp_path, duration, *, noise=0.0, counts=None, seed=0, scenarios=
         else:
             kw["drive"] = {"drive_phase_rad": np.where(ts < t_rev, math.pi / 2, -math.pi / 2)}
         if counts:
-            kw.update(theta_counts=np.round(theta / (2 * np.pi) * counts).astype(np.int64), encoder_counts_per_rev=counts)
+            kw.update(
+                theta_counts=np.round(theta / (2 * np.pi) * counts).astype(np.int64), encoder_counts_per_rev=counts
+            )
         else:
             kw["theta"] = theta
-        lg = idn.write_log(tmp_path / name, t=ts, flywheel_speed_rpm=rpm, constant_inputs=const, sample_period_s=1e-3,
-                           label=name, experiment="custom", synthetic=True, **kw)
+        lg = idn.write_log(
+            tmp_path / name,
+            t=ts,
+            flywheel_speed_rpm=rpm,
+            constant_inputs=const,
+            sample_period_s=1e-3,
+            label=name,
+            experiment="custom",
+            synthetic=True,
+            **kw,
+        )
         logs.append(idn.load_log(lg.path))
     return logs
 
@@ -91,8 +105,13 @@ def test_noise_free_logs_recover_every_parameter_to_0p1_percent(tmp_path):
 def test_noisy_quantised_logs_truth_inside_95_percent_intervals(tmp_path):
     logs = _make_logs(tmp_path, 0.3, noise=3e-6, counts=2**19, seed=11)
     free = ["sigma0", "sigma1", "F_S", "F_C", "omega_s"]
-    res = idn.fit(logs, free, start={k: _start()[k] for k in free}, base=sj.set_params(sj.paper_params(), {"preload": 6.0}),
-                  options=idn.FitOptions(max_iterations=40, progress=False))
+    res = idn.fit(
+        logs,
+        free,
+        start={k: _start()[k] for k in free},
+        base=sj.set_params(sj.paper_params(), {"preload": 6.0}),
+        options=idn.FitOptions(max_iterations=40, progress=False),
+    )
     for i, n in enumerate(res.names):
         lo, hi = res.ci95[i]
         t = TRUTH[n.split(".")[1]]
@@ -137,16 +156,29 @@ def test_killed_and_resumed_fit_gives_the_same_result(tmp_path, monkeypatch):
 def test_fit_json_is_complete_and_identifiability_flags_an_undetermined_parameter(tmp_path):
     # gimbal motor off: the contact never slips, so the Stribeck velocity cannot be determined
     logs = _make_logs(tmp_path, 0.25, scenarios=[("off4000", 4000.0, 45e3, None, 0.3, 0.0)])
-    res = idn.fit(logs, ["sigma0", "omega_s"], start={"sigma0": 1.9e5, "omega_s": 2.0},
-                  options=idn.FitOptions(max_iterations=6, progress=False))
+    res = idn.fit(
+        logs,
+        ["sigma0", "omega_s"],
+        start={"sigma0": 1.9e5, "omega_s": 2.0},
+        options=idn.FitOptions(max_iterations=6, progress=False),
+    )
     assert "friction.omega_s" in res.identifiability["poorly"]
     assert any("friction.omega_s" in w["combination"] for w in res.identifiability["weak"])
     assert "friction.sigma0" not in res.identifiability["poorly"]
     doc = idn.write_result(res, tmp_path / "fit.json", command="sgcmg fit test")
     on_disk = json.loads((tmp_path / "fit.json").read_text())
     assert on_disk["parameters"].keys() == doc["parameters"].keys()
-    for key in ("parameters", "correlation", "cost", "iterations", "status", "data", "software", "command",
-                "identifiability"):
+    for key in (
+        "parameters",
+        "correlation",
+        "cost",
+        "iterations",
+        "status",
+        "data",
+        "software",
+        "command",
+        "identifiability",
+    ):
         assert key in on_disk
     assert len(on_disk["data"][0]["sha256"]) == 64
     p = on_disk["parameters"]["friction.sigma0"]
@@ -164,9 +196,13 @@ def test_monte_carlo_coverage_of_95_percent_intervals(tmp_path):
         folder = tmp_path / f"s{seed}"
         folder.mkdir()
         logs = _make_logs(folder, 0.3, noise=3e-6, counts=2**19, seed=100 + seed)
-        res = idn.fit(logs, free, start={k: _start()[k] for k in free},
-                      base=sj.set_params(sj.paper_params(), {"preload": 6.0}),
-                      options=idn.FitOptions(max_iterations=40, progress=False))
+        res = idn.fit(
+            logs,
+            free,
+            start={k: _start()[k] for k in free},
+            base=sj.set_params(sj.paper_params(), {"preload": 6.0}),
+            options=idn.FitOptions(max_iterations=40, progress=False),
+        )
         for i, n in enumerate(res.names):
             lo, hi = res.ci95[i]
             hits += lo < TRUTH[n.split(".")[1]] < hi
@@ -180,8 +216,9 @@ def test_cli_fit_writes_fit_json_and_plots_and_rejects_a_bad_log(tmp_path, capsy
 
     logs = _make_logs(tmp_path, 0.25, scenarios=[("c4000", 4000.0, 45e3, None, 0.3)])
     out = tmp_path / "out"
-    code = main(["fit", str(logs[0].path), "--free", "sigma0", "--fix", "preload=6", "--max-iterations", "4",
-                 "--out", str(out)])
+    code = main(
+        ["fit", str(logs[0].path), "--free", "sigma0", "--fix", "preload=6", "--max-iterations", "4", "--out", str(out)]
+    )
     assert code == 0
     doc = json.loads((out / "fit.json").read_text())
     assert list(doc["parameters"]) == ["friction.sigma0"]

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import jax.numpy as jnp
+from helpers import assert_close
 
 import sgcmg_jax as sj
-from helpers import assert_close
 
 RPM = 2 * np.pi / 60
 

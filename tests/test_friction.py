@@ -98,8 +98,16 @@ def _numpy_friction(y):
 
 @pytest.fixture(scope="module")
 def scipy_benchmark():
-    r = solve_ivp(_numpy_vector_field, (0.0, T_END), [0.0, 0.0, 0.0], method="Radau", t_eval=TS,
-                  rtol=1e-10, atol=1e-13, jac=_numpy_jacobian)
+    r = solve_ivp(
+        _numpy_vector_field,
+        (0.0, T_END),
+        [0.0, 0.0, 0.0],
+        method="Radau",
+        t_eval=TS,
+        rtol=1e-10,
+        atol=1e-13,
+        jac=_numpy_jacobian,
+    )
     assert r.status == 0, r.message
     return r.y.T
 
@@ -143,8 +151,11 @@ def test_benchmark_trajectory_matches_scipy(diffrax_benchmark, scipy_benchmark):
     # Scales: x up to ~3 m, v up to 0.37 m/s, F ~ 1.5 N.  Observed differences are < 1e-7.
     assert_close(a[:, 0], e[:, 0], atol=1e-6, what="position x (m)")
     assert_close(a[:, 1], e[:, 1], atol=1e-5, what="velocity v (m/s)")
-    F_dfx = np.asarray(jax.vmap(lambda y: lugre_force(y[1], y[2], lugre_state_rate(
-        y[1], y[2], S0, FC, FS, VS, EPS), S0, S1, S2))(jnp.asarray(a)))
+    F_dfx = np.asarray(
+        jax.vmap(lambda y: lugre_force(y[1], y[2], lugre_state_rate(y[1], y[2], S0, FC, FS, VS, EPS), S0, S1, S2))(
+            jnp.asarray(a)
+        )
+    )
     assert_close(F_dfx, _numpy_friction(e.T), atol=1e-5, what="friction force (N)")
     # Break-away: the friction force peaks just below F_S (1.477 N observed) before each slip.
     assert 1.45 < float(np.max(_numpy_friction(scipy_benchmark.T))) < 1.6
@@ -182,9 +193,16 @@ T_SS = 10.0  # s: the slowest decay time g / (S0 |v|) is 0.15 s at 1e-4 m/s, so 
 def _diffrax_steady_force(v):
     def solve_one(vi):
         term = diffrax.ODETerm(lambda t, z, a: lugre_state_rate(vi, z, S0, FC, FS, VS, EPS))
-        sol = diffrax.diffeqsolve(term, diffrax.Kvaerno5(), 0.0, T_SS, None, jnp.asarray(0.0),
-                                  stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-14),
-                                  max_steps=10_000)
+        sol = diffrax.diffeqsolve(
+            term,
+            diffrax.Kvaerno5(),
+            0.0,
+            T_SS,
+            None,
+            jnp.asarray(0.0),
+            stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-14),
+            max_steps=10_000,
+        )
         z = sol.ys[-1]
         return lugre_force(vi, z, lugre_state_rate(vi, z, S0, FC, FS, VS, EPS), S0, S1, S2)
 
@@ -195,8 +213,14 @@ def test_steady_state_force_curve():
     closed = (FC + (FS - FC) * np.exp(-((V_SLIDE / VS) ** 2))) * np.sign(V_SLIDE) + S2 * V_SLIDE
 
     def scipy_force(v):
-        r = solve_ivp(lambda t, z: v - S0 * abs(v) * z / (FC + (FS - FC) * np.exp(-((v / VS) ** 2))),
-                      (0.0, T_SS), [0.0], method="Radau", rtol=1e-11, atol=1e-15)
+        r = solve_ivp(
+            lambda t, z: v - S0 * abs(v) * z / (FC + (FS - FC) * np.exp(-((v / VS) ** 2))),
+            (0.0, T_SS),
+            [0.0],
+            method="Radau",
+            rtol=1e-11,
+            atol=1e-15,
+        )
         return S0 * r.y[0, -1] + S2 * v  # zdot = 0 at steady state
 
     ref = np.array([scipy_force(v) for v in V_SLIDE])
@@ -206,8 +230,12 @@ def test_steady_state_force_curve():
     assert_close(got, closed, rtol=2e-8, what="diffrax steady state vs closed form")
     assert_close(steady_state_force(V_SLIDE, FC, FS, VS, S2), closed, rtol=1e-14, what="steady_state_force")
     # Without the viscous term the quasi-static reduction (xi' = 0) is that same curve.
-    assert_close(quasistatic_force(V_SLIDE, FC, FS, VS, EPS), closed - S2 * V_SLIDE, rtol=1e-8,
-                 what="quasistatic_force vs steady state")
+    assert_close(
+        quasistatic_force(V_SLIDE, FC, FS, VS, EPS),
+        closed - S2 * V_SLIDE,
+        rtol=1e-8,
+        what="quasistatic_force vs steady state",
+    )
 
 
 def test_stribeck_and_smoothing_primitives():
@@ -239,14 +267,19 @@ def test_taylor_is_second_order_expansion_of_quasistatic():
     for sgn in (1.0, -1.0):
         v = sgn * u * TAB_WS
         diff = np.asarray(quasistatic_force(v, TAB_FC, TAB_FS, TAB_WS, eps)) - np.asarray(
-            taylor_force(v, TAB_FC, TAB_FS, TAB_WS, eps))
+            taylor_force(v, TAB_FC, TAB_FS, TAB_WS, eps)
+        )
         # exp(-u^2) = 1 - u^2 + u^4/2 - u^6/6 + u^8/24 ...: Eq. 33 keeps the terms to u^2, so the
         # difference is (F_S - F_C) u^4/2 (1 - u^2/3 + u^4/12 ...).  Checking the ratio to
         # (1 - u^2/3) within u^4/6 fails if the expansion were wrong at any order up to u^6.  The
         # 1e-8 covers rounding: diff is ~1e-6 of forces of ~17 N at u = 0.03.
         leading = (TAB_FS - TAB_FC) * u**4 / 2 * sgn
-        assert_close(diff / leading, 1.0 - u**2 / 3, rtol=u**4 / 6 + 1e-8, what=f"(quasistatic - taylor) / "
-                     f"((F_S - F_C) u^4 / 2), sign {sgn}")
+        assert_close(
+            diff / leading,
+            1.0 - u**2 / 3,
+            rtol=u**4 / 6 + 1e-8,
+            what=f"(quasistatic - taylor) / ((F_S - F_C) u^4 / 2), sign {sgn}",
+        )
 
 
 def test_taylor_goes_negative_beyond_threshold():

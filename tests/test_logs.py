@@ -152,8 +152,12 @@ def test_optional_rate_columns_and_extension_keys(tmp_path):
     cols = base_columns()
     cols["gimbal_rate_rad_s"] = np.full(N, 0.1)
     cols["reference_rate_rad_s"] = np.full(N, 0.105)
-    side = base_sidecar() | {"x_operator": "A. N. Other", "speed_loop": {"kp": 0.5, "ki": 2.0, "actuator": "phase"},
-                             "notes": "free text", "synthetic": False}
+    side = base_sidecar() | {
+        "x_operator": "A. N. Other",
+        "speed_loop": {"kp": 0.5, "ki": 2.0, "actuator": "phase"},
+        "notes": "free text",
+        "synthetic": False,
+    }
     log = load_log(make(tmp_path, columns=cols, sidecar=side))
     assert_close(log.gimbal_rate, 0.1, rtol=0, what="rate")
     assert_close(log.reference_rate, 0.105, rtol=0, what="reference")
@@ -179,18 +183,34 @@ def test_write_read_round_trip_is_exact_and_loading_changes_nothing(tmp_path):
     phase = rng.uniform(-np.pi, np.pi, N)
     rate = rng.normal(0, 0.1, N)
     true = {"sigma0": np.float64(2e5), "F_C": 10.0, "vec": np.array([1.0, 2.0])}
-    written = write_log(tmp_path / "rt", t=t, theta=theta, flywheel_speed_rpm=speed,
-                        drive=dict(frequency_Hz=45000.0, voltage_V=200.0, phase_rad=phase),
-                        gimbal_rate=rate, sample_period_s=DT, label="rt", experiment="reversal",
-                        notes="round trip", synthetic=True, true_params=true,
-                        speed_loop={"kp": 1.0, "ki": 3.0, "actuator": "phase"}, extra={"x_seed": 0})
+    written = write_log(
+        tmp_path / "rt",
+        t=t,
+        theta=theta,
+        flywheel_speed_rpm=speed,
+        drive=dict(frequency_Hz=45000.0, voltage_V=200.0, phase_rad=phase),
+        gimbal_rate=rate,
+        sample_period_s=DT,
+        label="rt",
+        experiment="reversal",
+        notes="round trip",
+        synthetic=True,
+        true_params=true,
+        speed_loop={"kp": 1.0, "ki": 3.0, "actuator": "phase"},
+        extra={"x_seed": 0},
+    )
     csv_path, json_path = tmp_path / "rt.csv", tmp_path / "rt.json"
     before = (file_sha256(csv_path), file_sha256(json_path))
     log = load_log(csv_path)
     assert (file_sha256(csv_path), file_sha256(json_path)) == before
     assert (log.sha256, log.sidecar_sha256) == before == (written.sha256, written.sidecar_sha256)
-    for got, want in [(log.t, t), (log.theta, theta), (log.flywheel_speed_rpm, speed),
-                      (log.drive_phase_rad, phase), (log.gimbal_rate, rate)]:
+    for got, want in [
+        (log.t, t),
+        (log.theta, theta),
+        (log.flywheel_speed_rpm, speed),
+        (log.drive_phase_rad, phase),
+        (log.gimbal_rate, rate),
+    ]:
         assert np.array_equal(got, want)  # bit-exact, not just close
     assert_close(log.drive_frequency_Hz, 45000.0, rtol=0, what="constant frequency")
     assert log.metadata["true_params"] == {"sigma0": 2e5, "F_C": 10.0, "vec": [1.0, 2.0]}
@@ -202,8 +222,14 @@ def test_write_read_round_trip_is_exact_and_loading_changes_nothing(tmp_path):
 
 def test_write_counts_as_integers(tmp_path):
     counts = np.arange(N) - 7
-    write_log(tmp_path / "c", t=np.arange(N) * DT, theta_counts=counts, encoder_counts_per_rev=1000,
-              flywheel_speed_rpm=4000, drive=DRIVE)
+    write_log(
+        tmp_path / "c",
+        t=np.arange(N) * DT,
+        theta_counts=counts,
+        encoder_counts_per_rev=1000,
+        flywheel_speed_rpm=4000,
+        drive=DRIVE,
+    )
     text = (tmp_path / "c.csv").read_text().splitlines()
     assert text[0] == "time_s,gimbal_angle_counts" and text[1] == "0.0,-7"
     log = load_log(tmp_path / "c.csv")
@@ -237,9 +263,15 @@ def test_package_reexports():
     import identification
 
     if getattr(identification, "__file__", None) is None:
-        pytest.skip("identification resolves as a namespace package: the editable install predates "
-                    "identification/__init__.py (re-run `pip install -e .`)")
-    from identification import GimbalLog as G, LogError as E, load_log as L, load_logs as LL, write_log as W
+        pytest.skip(
+            "identification resolves as a namespace package: the editable install predates "
+            "identification/__init__.py (re-run `pip install -e .`)"
+        )
+    from identification import GimbalLog as G
+    from identification import LogError as E
+    from identification import load_log as L
+    from identification import load_logs as LL
+    from identification import write_log as W
 
     assert (G, E, L, LL, W) == (GimbalLog, LogError, load_log, load_logs, write_log)
 
@@ -273,8 +305,13 @@ def test_sidecar_not_json(tmp_path):
     with pytest.raises(json.JSONDecodeError) as parsed:
         json.loads(text)
     assert parsed.value.lineno in (3, 4)
-    expect(make(tmp_path, sidecar_text=text), file=tmp_path / "log.json", line=parsed.value.lineno,
-           column=parsed.value.colno, contains=["not valid JSON"])
+    expect(
+        make(tmp_path, sidecar_text=text),
+        file=tmp_path / "log.json",
+        line=parsed.value.lineno,
+        column=parsed.value.colno,
+        contains=["not valid JSON"],
+    )
 
 
 def test_sidecar_missing_format(tmp_path):
@@ -296,8 +333,11 @@ def test_sidecar_missing_sample_period(tmp_path):
 
 def test_sidecar_unknown_key(tmp_path):
     side = base_sidecar() | {"sample_period": 0.001}
-    expect(make(tmp_path, sidecar=side), file=tmp_path / "log.json",
-           contains=["unknown sidecar key 'sample_period'", "did you mean 'sample_period_s'", "x_"])
+    expect(
+        make(tmp_path, sidecar=side),
+        file=tmp_path / "log.json",
+        contains=["unknown sidecar key 'sample_period'", "did you mean 'sample_period_s'", "x_"],
+    )
 
 
 def test_sidecar_bad_counts_per_rev(tmp_path):
@@ -368,23 +408,35 @@ def test_counts_without_counts_per_rev(tmp_path):
 def test_unknown_column_time_ms(tmp_path):
     cols = base_columns()
     cols = {"time_ms": cols.pop("time_s") * 1000, **cols}
-    err = expect(make(tmp_path, columns=cols), line=1, column="time_ms",
-                 contains=["unknown column 'time_ms'", "time_s", "gimbal_angle_rad, gimbal_angle_counts", "ms"])
+    err = expect(
+        make(tmp_path, columns=cols),
+        line=1,
+        column="time_ms",
+        contains=["unknown column 'time_ms'", "time_s", "gimbal_angle_rad, gimbal_angle_counts", "ms"],
+    )
     assert "divide by 1000" in err.fix
 
 
 def test_unknown_column_degrees(tmp_path):
     cols = base_columns()
     cols["gimbal_angle_deg"] = np.degrees(cols.pop("gimbal_angle_rad"))
-    err = expect(make(tmp_path, columns=cols), line=1, column="gimbal_angle_deg",
-                 contains=["unknown column 'gimbal_angle_deg'", "gimbal_angle_rad", "not deg"])
+    err = expect(
+        make(tmp_path, columns=cols),
+        line=1,
+        column="gimbal_angle_deg",
+        contains=["unknown column 'gimbal_angle_deg'", "gimbal_angle_rad", "not deg"],
+    )
     assert "deg2rad" in err.fix
 
 
 def test_unknown_column_typo_suggests_nearest(tmp_path):
     cols = base_columns() | {"gimbal_rte_rad_s": np.zeros(N)}
-    expect(make(tmp_path, columns=cols), line=1, column="gimbal_rte_rad_s",
-           contains=["Nearest allowed name: 'gimbal_rate_rad_s'"])
+    expect(
+        make(tmp_path, columns=cols),
+        line=1,
+        column="gimbal_rte_rad_s",
+        contains=["Nearest allowed name: 'gimbal_rate_rad_s'"],
+    )
 
 
 def test_duplicate_column(tmp_path):
@@ -406,8 +458,12 @@ def test_wrong_number_of_cells(tmp_path):
 
 
 def test_non_numeric_cell(tmp_path):
-    expect(make(tmp_path, edit=set_cell(7, 1, "0.1 rad")), line=7, column="gimbal_angle_rad",
-           contains=["not a number", "'0.1 rad'"])
+    expect(
+        make(tmp_path, edit=set_cell(7, 1, "0.1 rad")),
+        line=7,
+        column="gimbal_angle_rad",
+        contains=["not a number", "'0.1 rad'"],
+    )
 
 
 def test_nan_cell(tmp_path):
@@ -419,15 +475,18 @@ def test_inf_cell(tmp_path):
 
 
 def test_overflowing_cell(tmp_path):
-    expect(make(tmp_path, edit=set_cell(14, 1, "1e999")), line=14, column="gimbal_angle_rad",
-           contains=["overflows"])
+    expect(make(tmp_path, edit=set_cell(14, 1, "1e999")), line=14, column="gimbal_angle_rad", contains=["overflows"])
 
 
 def test_non_integer_counts(tmp_path):
     cols = {"time_s": np.arange(N) * DT, "gimbal_angle_counts": np.arange(N), "flywheel_speed_rpm": np.full(N, 4e3)}
     side = base_sidecar() | {"encoder_counts_per_rev": 4096}
-    expect(make(tmp_path, columns=cols, sidecar=side, edit=set_cell(21, 1, "19.5")), line=21,
-           column="gimbal_angle_counts", contains=["integers", "'19.5'"])
+    expect(
+        make(tmp_path, columns=cols, sidecar=side, edit=set_cell(21, 1, "19.5")),
+        line=21,
+        column="gimbal_angle_counts",
+        contains=["integers", "'19.5'"],
+    )
 
 
 # ------------------------------------------------------------------------------------------- time
@@ -515,16 +574,18 @@ def test_negative_constant_flywheel_speed_names_sidecar(tmp_path):
     del cols["flywheel_speed_rpm"]
     side = base_sidecar()
     side["constant_inputs"]["flywheel_speed_rpm"] = -400.0
-    expect(make(tmp_path, columns=cols, sidecar=side), file=tmp_path / "log.json",
-           contains=["constant_inputs.flywheel_speed_rpm", "negative"])
+    expect(
+        make(tmp_path, columns=cols, sidecar=side),
+        file=tmp_path / "log.json",
+        contains=["constant_inputs.flywheel_speed_rpm", "negative"],
+    )
 
 
 def test_drive_frequency_in_khz(tmp_path):
     cols = base_columns() | {"drive_frequency_Hz": np.full(N, 45.0)}
     side = base_sidecar()
     del side["constant_inputs"]["drive_frequency_Hz"]
-    err = expect(make(tmp_path, columns=cols, sidecar=side), line=2, column="drive_frequency_Hz",
-                 contains=["kHz"])
+    err = expect(make(tmp_path, columns=cols, sidecar=side), line=2, column="drive_frequency_Hz", contains=["kHz"])
     assert "1000" in err.fix
 
 
@@ -546,8 +607,9 @@ def test_phase_in_degrees(tmp_path):
     cols = base_columns() | {"drive_phase_rad": np.full(N, 30.0)}
     side = base_sidecar()
     del side["constant_inputs"]["drive_phase_rad"]
-    expect(make(tmp_path, columns=cols, sidecar=side), line=2, column="drive_phase_rad",
-           contains=["[-pi, pi]", "degrees"])
+    expect(
+        make(tmp_path, columns=cols, sidecar=side), line=2, column="drive_phase_rad", contains=["[-pi, pi]", "degrees"]
+    )
 
 
 def test_rate_column_in_deg_s(tmp_path):
@@ -586,8 +648,7 @@ def test_whole_turn_jump_is_diagnosed_as_a_wrap(tmp_path, k):
 def test_jump_of_a_million_turns_is_no_wrap(tmp_path):
     cols = base_columns()
     cols["gimbal_angle_rad"][150:] += 2 * math.pi * 1e6  # a whole number of turns, but no encoder wraps so
-    err = expect(make(tmp_path, columns=cols), line=152, column="gimbal_angle_rad",
-                 contains=["degrees or counts"])
+    err = expect(make(tmp_path, columns=cols), line=152, column="gimbal_angle_rad", contains=["degrees or counts"])
     assert "wrap" not in err.problem
 
 
@@ -602,8 +663,11 @@ def test_huge_time_stamps_are_reported_without_a_numpy_warning(tmp_path):
 def test_huge_integer_in_the_sidecar_is_an_error_not_an_overflow(tmp_path):
     side = base_sidecar()
     side["constant_inputs"]["drive_voltage_V"] = 10**400  # valid JSON, no float64
-    expect(make(tmp_path, sidecar=side), file=tmp_path / "log.json",
-           contains=["constant_inputs.drive_voltage_V must be a finite number"])
+    expect(
+        make(tmp_path, sidecar=side),
+        file=tmp_path / "log.json",
+        contains=["constant_inputs.drive_voltage_V must be a finite number"],
+    )
 
 
 def test_empty_folder_names_the_folder_and_what_was_looked_for(tmp_path):

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
-from scipy.integrate import solve_ivp
-
 import jax
 import jax.numpy as jnp
-
-import sgcmg_jax as sj
+import numpy as np
+import pytest
 from helpers import assert_close
 from reference import bearing_coefficient, coupled_rhs, default_reference_params
+from scipy.integrate import solve_ivp
+
+import sgcmg_jax as sj
 
 T_END = 0.2
 TS = np.linspace(0.0, T_END, 201)
@@ -91,8 +90,15 @@ def test_gimbal_plus_flywheel_angular_momentum_balance():
     rng = np.random.default_rng(0)
     for _ in range(5):
         y = jnp.asarray(
-            [*(rng.normal(size=2) * 1e-5), *(rng.normal(size=2) * 1e-2), 0.3, rng.normal() * 0.5,
-             rng.normal() * 1e-5, rng.uniform(0, 6.3), 0.0]
+            [
+                *(rng.normal(size=2) * 1e-5),
+                *(rng.normal(size=2) * 1e-2),
+                0.3,
+                rng.normal() * 0.5,
+                rng.normal() * 1e-5,
+                rng.uniform(0, 6.3),
+                0.0,
+            ]
         )
         dy = sj.vector_field(0.0, y, args)
         _, dl = jax.jvp(momentum, (y,), (dy,))

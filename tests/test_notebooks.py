@@ -20,18 +20,36 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 EXPECTED_FIGURES = {
     "01_paper_figures.ipynb": [
-        "fig10_stiffness_vs_speed", "fig11_stiffness_vs_design", "fig12_campbell", "fig13_14_stiffness_fluctuation",
-        "fig15_rocking_transient", "fig16_17_gimbal_rate_8dps", "fig17_harmonics", "fig20_motor_off",
-        "fig21b_fluctuation_vs_speed", "fig22a_speed_step",
+        "fig10_stiffness_vs_speed",
+        "fig11_stiffness_vs_design",
+        "fig12_campbell",
+        "fig13_14_stiffness_fluctuation",
+        "fig15_rocking_transient",
+        "fig16_17_gimbal_rate_8dps",
+        "fig17_harmonics",
+        "fig20_motor_off",
+        "fig21b_fluctuation_vs_speed",
+        "fig22a_speed_step",
     ],
     "02_fit_friction.ipynb": [
-        "fit_parameters_vs_truth", "fit_correlation", "fit_rates_and_residuals", "fit_cost_history",
+        "fit_parameters_vs_truth",
+        "fit_correlation",
+        "fit_rates_and_residuals",
+        "fit_cost_history",
     ],
     "03_speed_sweep.ipynb": [
-        "sweep_fluctuation", "sweep_harmonics", "sweep_stiffness", "sweep_solver_steps", "grid_speed_sigma0",
+        "sweep_fluctuation",
+        "sweep_harmonics",
+        "sweep_stiffness",
+        "sweep_solver_steps",
+        "grid_speed_sigma0",
     ],
     "05_real_data.ipynb": [
-        "emps_validation", "emps_residual_spectra", "hsm_validation", "hsm_residual_spectra", "real_data_intervals",
+        "emps_validation",
+        "emps_residual_spectra",
+        "hsm_validation",
+        "hsm_residual_spectra",
+        "real_data_intervals",
     ],
 }
 NEEDS_REAL_DATA = {"05_real_data.ipynb"}
@@ -48,10 +66,13 @@ def test_notebook_runs_and_writes_its_figures(name, tmp_path, monkeypatch):
     monkeypatch.setenv("SGCMG_NOTEBOOK_OUT", str(tmp_path))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
-    client = nbclient.NotebookClient(nb, timeout=600, kernel_name="python3",
-                                     resources={"metadata": {"path": str(REPO)}})
+    client = nbclient.NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}
+    )
     client.execute()  # raises CellExecutionError (with the traceback) on the first failing cell
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    errors = [
+        o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"
+    ]
     assert not errors, errors
     written = sorted(p.stem for p in tmp_path.glob("*.png"))
     assert written, f"{name} wrote no PNG under {tmp_path}"
@@ -66,6 +87,6 @@ def test_notebook_is_stored_without_outputs(name):
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     nbformat.validate(nb)
     code = [c for c in nb.cells if c.cell_type == "code"]
-    assert code and 'SGCMG_NOTEBOOK_SMALL' in code[0].source and "SGCMG_NOTEBOOK_OUT" in code[0].source
+    assert code and "SGCMG_NOTEBOOK_SMALL" in code[0].source and "SGCMG_NOTEBOOK_OUT" in code[0].source
     stored = [i for i, c in enumerate(code) if c.get("outputs") or c.get("execution_count") is not None]
     assert not stored, f"{name}: code cells {stored} carry outputs; clear them before committing"

@@ -72,16 +72,28 @@ def _outside(b: sj.Bounds) -> list[float]:
 # one violation per bound, generated from the metadata, plus hand-written ones (the four bounds the
 # traced check once skipped: zeta < 1, the Poisson ranges, f_i > 0.5, I_p <= 2 I_r) and every
 # cross-field constraint
-GIMBAL_BAD = [{n: v} for n, b in sj.parameter_bounds(sj.SGCMGParams).items() for v in _outside(b)] + [
-    {n: math.nan} for n in sj.parameter_names(sj.SGCMGParams)
-] + [
-    {"usm.zeta": 1.0}, {"usm.zeta": 2.0}, {"bearing.nu_r": 0.5}, {"bearing.nu_R": -1.0},
-    {"bearing.f_i": 0.5}, {"bearing.f_o": 0.45}, {"flywheel.I_p": 2 * 2.9e-3 * 1.01},
-    {"friction.F_C": 16.6}, {"friction.F_C": 20.0}, {"bearing.d": 0.01}, {"friction.sigma0": math.inf},
-]
-AXIS_BAD = [{n: v} for n, b in sj.parameter_bounds(sj.AxisParams).items() for v in _outside(b)] + [
-    {n: math.nan} for n in sj.parameter_names(sj.AxisParams)
-] + [{"F_S": 0.9}]
+GIMBAL_BAD = (
+    [{n: v} for n, b in sj.parameter_bounds(sj.SGCMGParams).items() for v in _outside(b)]
+    + [{n: math.nan} for n in sj.parameter_names(sj.SGCMGParams)]
+    + [
+        {"usm.zeta": 1.0},
+        {"usm.zeta": 2.0},
+        {"bearing.nu_r": 0.5},
+        {"bearing.nu_R": -1.0},
+        {"bearing.f_i": 0.5},
+        {"bearing.f_o": 0.45},
+        {"flywheel.I_p": 2 * 2.9e-3 * 1.01},
+        {"friction.F_C": 16.6},
+        {"friction.F_C": 20.0},
+        {"bearing.d": 0.01},
+        {"friction.sigma0": math.inf},
+    ]
+)
+AXIS_BAD = (
+    [{n: v} for n, b in sj.parameter_bounds(sj.AxisParams).items() for v in _outside(b)]
+    + [{n: math.nan} for n in sj.parameter_names(sj.AxisParams)]
+    + [{"F_S": 0.9}]
+)
 
 
 def _both_checks(p, friction=None):
@@ -167,8 +179,11 @@ def test_generic_get_set_and_dict_round_trip_on_the_axis():
     d = sj.params_to_dict(p)
     assert d == sj.axis_params_to_dict(p) and list(d) == sj.parameter_names(sj.AxisParams)
     moved = {n: v + 0.5 for n, v in d.items()}
-    for q in (sj.params_from_dict(moved, sj.AxisParams), sj.params_from_dict(moved, p),
-              sj.axis_params_from_dict(moved)):
+    for q in (
+        sj.params_from_dict(moved, sj.AxisParams),
+        sj.params_from_dict(moved, p),
+        sj.axis_params_from_dict(moved),
+    ):
         assert isinstance(q, sj.AxisParams) and sj.params_to_dict(q) == moved
     q = sj.set_params(p, {"inertia": 3.0})
     assert float(sj.get_param(q, "inertia")) == 3.0

@@ -8,9 +8,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import assert_close
 
 import sgcmg_jax as sj
-from helpers import assert_close
 
 TS = np.linspace(0.0, 0.03, 31)
 

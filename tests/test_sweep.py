@@ -18,10 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-import sgcmg_jax as sj
 from helpers import assert_close
 from helpers import read_csv as _read_csv
+
+import sgcmg_jax as sj
 from sgcmg_jax import _analysis as an
 from sgcmg_jax._sweep import FIGURE_COLUMNS, SweepResult, _batched_inputs, sweep, unit_suffix, value_column
 
@@ -94,16 +94,27 @@ def test_speed_sweep_equals_a_loop_of_single_simulations(speed_sweep):
     for i, rpm in enumerate(RPMS):
         ref = _reference(float(rpm))
         assert abs(int(t["num_steps"][i]) - ref["num_steps"]) <= max(5, ref["num_steps"] // 1000), (
-            f"rpm={rpm}: {t['num_steps'][i]} steps batched, {ref['num_steps']} single")
+            f"rpm={rpm}: {t['num_steps'][i]} steps batched, {ref['num_steps']} single"
+        )
         w_scale = ref["gimbal_rate_scale"]
-        for col in ("fluctuation_amplitude_deg_s", "fluctuation_std_deg_s",
-                    "harmonic_1x_deg_s", "harmonic_2x_deg_s", "harmonic_3x_deg_s"):
+        for col in (
+            "fluctuation_amplitude_deg_s",
+            "fluctuation_std_deg_s",
+            "harmonic_1x_deg_s",
+            "harmonic_2x_deg_s",
+            "harmonic_3x_deg_s",
+        ):
             assert_close(t[col][i], ref[col], rtol=0, atol=1e-8 * w_scale, what=f"{col} at {rpm} rpm")
         k_scale = ref["k_phi_mean_N_m_per_rad"]
         for col in ("k_phi_mean_N_m_per_rad", "k_phi_amplitude_N_m_per_rad"):
             assert_close(t[col][i], ref[col], rtol=0, atol=1e-8 * k_scale, what=f"{col} at {rpm} rpm")
-        assert_close(t["phi_transient_length_s"][i], ref["phi_transient_length_s"], rtol=0,
-                     atol=1.5e-3, what=f"phi transient length at {rpm} rpm")
+        assert_close(
+            t["phi_transient_length_s"][i],
+            ref["phi_transient_length_s"],
+            rtol=0,
+            atol=1.5e-3,
+            what=f"phi transient length at {rpm} rpm",
+        )
     # The physics trend of Fig. 21: the fluctuation grows with the flywheel speed.
     assert np.all(np.diff(t["fluctuation_amplitude_deg_s"]) > 0)
 
@@ -126,8 +137,16 @@ def test_parameter_sweep_over_sigma0_has_its_column_and_matches_the_grid(grid_sw
     parameter, four points, same solver settings), so it reuses the grid's compiled function."""
     p = sj.paper_params()
     sigma0 = np.array([1e5, 2e5, 3e5, 4e5])
-    res = sweep(p, sj.Inputs.constant(3000.0), sigma0, name="sigma0", ts=TS, t_stable=T_STABLE,
-                max_steps=FAIL_MAX_STEPS, progress=False)
+    res = sweep(
+        p,
+        sj.Inputs.constant(3000.0),
+        sigma0,
+        name="sigma0",
+        ts=TS,
+        t_stable=T_STABLE,
+        max_steps=FAIL_MAX_STEPS,
+        progress=False,
+    )
     assert res.names == ("friction.sigma0",)
     assert list(res.table) == ["point", "friction.sigma0_N_per_rad", *STATUS, *FIGURE_COLUMNS]
     assert list(res.table["friction.sigma0_N_per_rad"]) == list(sigma0)
@@ -256,9 +275,28 @@ def test_cli_writes_csv_with_units_and_reports_failures(grid_sweep, tmp_path, ca
     from sgcmg_cli.main import main
 
     out = tmp_path / "cli.csv"
-    argv = ["sweep", "--rpm-min", "3000", "--rpm-max", "6000", "--n", "2", "--param", "sigma0", "--values", "1e5,2e5",
-            "--duration", "0.2", "--t-stable", "0.1", "--max-steps", str(FAIL_MAX_STEPS), "--no-progress",
-            "--out", str(out)]
+    argv = [
+        "sweep",
+        "--rpm-min",
+        "3000",
+        "--rpm-max",
+        "6000",
+        "--n",
+        "2",
+        "--param",
+        "sigma0",
+        "--values",
+        "1e5,2e5",
+        "--duration",
+        "0.2",
+        "--t-stable",
+        "0.1",
+        "--max-steps",
+        str(FAIL_MAX_STEPS),
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     stdout = capsys.readouterr().out
     assert f"wrote {out} (4 rows" in stdout
@@ -266,10 +304,22 @@ def test_cli_writes_csv_with_units_and_reports_failures(grid_sweep, tmp_path, ca
     with open(out, encoding="utf-8") as fh:
         header = fh.readline().rstrip("\n").split(",")
     assert header == [
-        "point", "flywheel_speed_rpm", "friction.sigma0_N_per_rad", "ok", "result", "num_steps",
-        "num_rejected_steps", "flywheel_frequency_Hz", "fluctuation_amplitude_deg_s", "fluctuation_std_deg_s",
-        "harmonic_1x_deg_s", "harmonic_2x_deg_s", "harmonic_3x_deg_s", "k_phi_mean_N_m_per_rad",
-        "k_phi_amplitude_N_m_per_rad", "phi_transient_length_s",
+        "point",
+        "flywheel_speed_rpm",
+        "friction.sigma0_N_per_rad",
+        "ok",
+        "result",
+        "num_steps",
+        "num_rejected_steps",
+        "flywheel_frequency_Hz",
+        "fluctuation_amplitude_deg_s",
+        "fluctuation_std_deg_s",
+        "harmonic_1x_deg_s",
+        "harmonic_2x_deg_s",
+        "harmonic_3x_deg_s",
+        "k_phi_mean_N_m_per_rad",
+        "k_phi_amplitude_N_m_per_rad",
+        "phi_transient_length_s",
     ]
     cols = _read_csv(out)
     for k, v in grid_sweep.table.items():

@@ -33,8 +33,14 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 DATA = REPO / "data"
 HALF_PI = math.pi / 2
 
-TRUTH = {"friction.sigma0": 1.6e5, "friction.sigma1": 25.0, "friction.F_S": 15.0, "friction.F_C": 9.2,
-         "friction.omega_s": 2.2, "bearing.preload": 6.0}
+TRUTH = {
+    "friction.sigma0": 1.6e5,
+    "friction.sigma1": 25.0,
+    "friction.F_S": 15.0,
+    "friction.F_C": 9.2,
+    "friction.omega_s": 2.2,
+    "bearing.preload": 6.0,
+}
 
 
 def sha(path) -> str:
@@ -104,7 +110,7 @@ def test_quantization_step_is_two_pi_over_counts(tmp_path, params):
 
 
 def test_clean_synthesis_reproduces_simulate_and_log_inputs_are_exact(tmp_path, params):
-    log = synthesize(params, CLEAN_REVERSAL, tmp_path / "rev")
+    synthesize(params, CLEAN_REVERSAL, tmp_path / "rev")
     inputs = experiment_inputs(CLEAN_REVERSAL)
     ts = experiment_times(CLEAN_REVERSAL)
     y_rest = np.asarray(experiment_initial_state(CLEAN_REVERSAL))
@@ -118,8 +124,11 @@ def test_clean_synthesis_reproduces_simulate_and_log_inputs_are_exact(tmp_path, 
     assert np.array_equal(loaded.theta_counts, np.rint(theta / res).astype(np.int64))
     assert_close(loaded.theta, theta, rtol=0, atol=res / 2 * (1 + 1e-9), what="clean reading vs simulate")
     assert loaded.columns == ("time_s", "gimbal_angle_counts", "drive_phase_rad")
-    assert loaded.metadata["constant_inputs"] == {"flywheel_speed_rpm": 4500.0, "drive_frequency_Hz": 45000.0,
-                                                  "drive_voltage_V": 400.0}
+    assert loaded.metadata["constant_inputs"] == {
+        "flywheel_speed_rpm": 4500.0,
+        "drive_frequency_Hz": 45000.0,
+        "drive_voltage_V": 400.0,
+    }
 
     rebuilt = experiment_from_log(loaded)
     assert rebuilt.drive_phase_rad.interpolation == "hold"
@@ -153,8 +162,13 @@ def test_log_inputs_with_ripple_and_speed_loop(tmp_path, params):
     assert rebuilt.flywheel_speed_rpm.interpolation == "linear"
     assert np.array_equal(np.asarray(rebuilt.flywheel_speed_rpm.ts), log.t)
     # The rebuilt speed is the hall reading: within 0.05 rpm of the true rippled speed.
-    assert_close(rebuilt.flywheel_speed_rpm.values, truth.flywheel_speed_rpm.values, rtol=0, atol=0.05 + 1e-9,
-                 what="hall speed vs true speed")
+    assert_close(
+        rebuilt.flywheel_speed_rpm.values,
+        truth.flywheel_speed_rpm.values,
+        rtol=0,
+        atol=0.05 + 1e-9,
+        what="hall speed vs true speed",
+    )
     loop = rebuilt.speed_loop
     assert loop is not None and loop.actuator == "phase"
     assert float(loop.kp) == 5.0 and float(loop.ki) == 200.0
@@ -207,8 +221,15 @@ def test_mount_response_is_the_exact_second_order_response():
 
     t = np.linspace(0.0, 0.5, 5001)
     m = mount_response(t, th(t), om(t), f, z)
-    ref = solve_ivp(lambda s, y: [y[1], -w * w * y[0] - 2 * z * w * y[1] + acc(s)], (0, 0.5), [0.0, 0.0],
-                    t_eval=t, rtol=1e-12, atol=1e-16, method="DOP853").y[0]
+    ref = solve_ivp(
+        lambda s, y: [y[1], -w * w * y[0] - 2 * z * w * y[1] + acc(s)],
+        (0, 0.5),
+        [0.0, 0.0],
+        t_eval=t,
+        rtol=1e-12,
+        atol=1e-16,
+        method="DOP853",
+    ).y[0]
     assert_close(m, ref, rtol=0, atol=1e-8 * np.abs(ref).max(), what="mount response")
 
 
@@ -248,7 +269,11 @@ BAD = [
     (_with(drive={"phase_rad": 90}), "drive.phase_rad", "degrees"),
     (_with(drive={"frequency_Hz": 45}), "drive.frequency_Hz", "kHz"),
     (_with(drive={"voltge_V": 200}), "drive.voltge_V", "did you mean 'voltage_V'"),
-    (_with(drive={"voltage_V": {"steps": [[0.0, 200], [0.0, 400]]}}), "drive.voltage_V.steps[1]", "strictly increasing"),
+    (
+        _with(drive={"voltage_V": {"steps": [[0.0, 200], [0.0, 400]]}}),
+        "drive.voltage_V.steps[1]",
+        "strictly increasing",
+    ),
     (_with(drive={"voltage_V": {"steps": [[0.1, 200]]}}), "drive.voltage_V.steps[0]", "t = 0"),
     (_with(drive={"voltage_V": {"steps": [[0.0, 200], [1.5, 400]]}}), "drive.voltage_V.steps[1]", "duration_s"),
     (_with(experiment="motor_off"), "drive.voltage_V", "voltage 0"),
@@ -260,8 +285,11 @@ BAD = [
     (_with(measurement={"speed_ripple_fraction": 0.5}), "measurement.speed_ripple_fraction", "percent"),
     (_with(speed_loop={"kp": 1.0, "ki": 2.0}), "speed_loop.reference_rad_s", "is missing"),
     (_with(speed_loop={"reference_rad_s": 0.1, "kp": -1.0, "ki": 2.0}), "speed_loop.kp", ">= 0"),
-    (_with(speed_loop={"reference_rad_s": 0.1, "kp": 1.0, "ki": 2.0, "actuator": "voltage"}),
-     "speed_loop.actuator", "phase"),
+    (
+        _with(speed_loop={"reference_rad_s": 0.1, "kp": 1.0, "ki": 2.0, "actuator": "voltage"}),
+        "speed_loop.actuator",
+        "phase",
+    ),
     (_with(seed=3), "seed", "measurement"),
     (_with(durations=1.0), "durations", "did you mean 'duration_s'"),
 ]

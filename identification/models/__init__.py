@@ -24,10 +24,19 @@ def model_for_logs(logs, *, friction: str | None = None) -> FitModel:
             raise FitSpecError("the axis logs mix open-loop and closed-loop records. Fix: fit them separately")
         return AxisFitModel(friction or "coulomb", closed_loop=loops.pop())
     if friction is not None:
-        raise FitSpecError(f"friction={friction!r} applies to axis logs; the gimbal model's friction is LuGre "
-                         "(choose its form with sgcmg_jax.SGCMGModel)")
+        raise FitSpecError(
+            f"friction={friction!r} applies to axis logs; the gimbal model's friction is LuGre "
+            "(choose its form with sgcmg_jax.SGCMGModel)"
+        )
     return SGCMGFitModel()
 
 
-__all__ = ["AxisFitModel", "FitModel", "LogData", "SGCMGFitModel", "model_for_logs", "reconstructed_disturbance",
-           "validate_axis"]
+__all__ = [
+    "AxisFitModel",
+    "FitModel",
+    "LogData",
+    "SGCMGFitModel",
+    "model_for_logs",
+    "reconstructed_disturbance",
+    "validate_axis",
+]

@@ -48,19 +48,27 @@ class AxisFitModel(FitModel):
     name = "axis"
     signed = frozenset({"offset"})
     validates = True
-    suggestions = MappingProxyType({
-        "inertia": "accelerations: steps or reversals of the input with fast transients",
-        "viscous": "runs at several constant speeds (the steady force-speed line)",
-        "F_C": "runs at several speeds in both directions (the line's intercept and its jump at v = 0)",
-        "offset": "runs in both directions (Coulomb friction is odd in v, the offset is not)",
-        "F_S": "starts from rest and slow reversals (breakaway)",
-        "v_s": "slow motion across the Stribeck range, |v| ~ v_s",
-        "sigma0": "presliding: small oscillations below breakaway, sampled fast",
-        "sigma1": "presliding damping: small oscillations below breakaway",
-    })
+    suggestions = MappingProxyType(
+        {
+            "inertia": "accelerations: steps or reversals of the input with fast transients",
+            "viscous": "runs at several constant speeds (the steady force-speed line)",
+            "F_C": "runs at several speeds in both directions (the line's intercept and its jump at v = 0)",
+            "offset": "runs in both directions (Coulomb friction is odd in v, the offset is not)",
+            "F_S": "starts from rest and slow reversals (breakaway)",
+            "v_s": "slow motion across the Stribeck range, |v| ~ v_s",
+            "sigma0": "presliding: small oscillations below breakaway, sampled fast",
+            "sigma1": "presliding damping: small oscillations below breakaway",
+        }
+    )
 
-    def __init__(self, friction: str = "coulomb", closed_loop: bool = False, rtol: float = 1e-7,
-                 atol: float = 1e-9, max_steps: int = 1_000_000):
+    def __init__(
+        self,
+        friction: str = "coulomb",
+        closed_loop: bool = False,
+        rtol: float = 1e-7,
+        atol: float = 1e-9,
+        max_steps: int = 1_000_000,
+    ):
         if friction not in sj.AXIS_FRICTION:
             raise ValueError(f"friction={friction!r}: use one of {sj.AXIS_FRICTION}")
         self.friction = friction
@@ -111,14 +119,26 @@ class AxisFitModel(FitModel):
         # presliding deflection of the bristles: ~10 um on a linear axis, ~1 mrad on a rotary one
         defl = 1e-5 if datas[0].log.axis == "linear" else 1e-3
         sigma0 = 1.2 * fc / defl
-        return sj.AxisParams(inertia=m, viscous=fv, F_C=fc, F_S=1.2 * fc, v_s=0.05 * vmax, sigma0=sigma0,
-                             sigma1=0.2 * np.sqrt(sigma0 * m), offset=f0, eps_v=1e-3 * vmax)
+        guess = dict(
+            inertia=m,
+            viscous=fv,
+            F_C=fc,
+            F_S=1.2 * fc,
+            v_s=0.05 * vmax,
+            sigma0=sigma0,
+            sigma1=0.2 * np.sqrt(sigma0 * m),
+            offset=f0,
+            eps_v=1e-3 * vmax,
+        )
+        return sj.set_params(sj.AxisParams(), guess)
 
     # -- data and simulation ---------------------------------------------------------------
     def prepare(self, log, options) -> LogData:
         if not isinstance(log, AxisLog):
-            raise ValueError(f"{getattr(log, 'path', log)}: not an axis (axis-log/1) log. Fix: fit gimbal logs "
-                             "with SGCMGFitModel (identification.model_for_logs picks it)")
+            raise ValueError(
+                f"{getattr(log, 'path', log)}: not an axis (axis-log/1) log. Fix: fit gimbal logs "
+                "with SGCMGFitModel (identification.model_for_logs picks it)"
+            )
         t = np.asarray(log.t, np.float64)
         q = np.asarray(log.position, np.float64)
         init = (log.metadata.get("initial") or {}).get("velocity")
@@ -138,28 +158,40 @@ class AxisFitModel(FitModel):
             f_scale = COMMAND_SCALE * lp["gain"]
             targets = {"position": q, "force": lp["gain"] * u}
             scales = {"position": f_scale / (lp["kp"] * lp["kv"] * lp["gain"]), "force": f_scale}
-        return LogData(log=log, inputs=inputs, ts=t, targets=targets, scales=scales, init=np.array([q[0], v0]),
-                       label=log.label)
+        return LogData(
+            log=log, inputs=inputs, ts=t, targets=targets, scales=scales, init=np.array([q[0], v0]), label=log.label
+        )
 
     def check_data(self, data, base):
         if data.log.closed_loop != self.closed_loop:
-            raise ValueError(f"{data.log.path}: {'closed' if data.log.closed_loop else 'open'}-loop log in a "
-                             f"{'closed' if self.closed_loop else 'open'}-loop fit. Fix: fit open-loop and "
-                             "closed-loop logs separately")
+            raise ValueError(
+                f"{data.log.path}: {'closed' if data.log.closed_loop else 'open'}-loop log in a "
+                f"{'closed' if self.closed_loop else 'open'}-loop fit. Fix: fit open-loop and "
+                "closed-loop logs separately"
+            )
 
     def channels(self, kind):
         return [("position", False), ("force", False)] if self.closed_loop else [("position", False)]
 
     def predict(self, params, inputs, ts, init, nuisance, *, options, forward):
         v0 = init[1]
-        z0 = jnp.where(v0 == 0, 0.0, sj.stribeck_curve(v0, params.F_C, params.F_S, params.v_s) * jnp.sign(v0)
-                       / params.sigma0)
+        z0 = jnp.where(
+            v0 == 0, 0.0, sj.stribeck_curve(v0, params.F_C, params.F_S, params.v_s) * jnp.sign(v0) / params.sigma0
+        )
         y0 = jnp.stack([init[0], v0, z0])
         s = self.solver_settings(options)
-        tr = sj.simulate_axis(params, inputs, ts, y0=y0, model=self.model, rtol=s["rtol"], atol=s["atol"],
-                              max_steps=s["max_steps"],
-                              adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
-                              throw=False)
+        tr = sj.simulate_axis(
+            params,
+            inputs,
+            ts,
+            y0=y0,
+            model=self.model,
+            rtol=s["rtol"],
+            atol=s["atol"],
+            max_steps=s["max_steps"],
+            adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
+            throw=False,
+        )
         return {"position": tr.q, "force": tr.force}, tr.ok
 
     def validate(self, params, log) -> dict:
@@ -194,8 +226,9 @@ def validate_axis(model: AxisFitModel, params, log) -> dict:
     if not isinstance(model, AxisFitModel):
         raise TypeError("validate_axis needs an AxisFitModel")
     d = model.prepare(log, FitOptions())
-    pred, ok = model.predict(params, d.inputs, jnp.asarray(d.ts), jnp.asarray(d.init), jnp.zeros(0),
-                             options=FitOptions(), forward=False)
+    pred, ok = model.predict(
+        params, d.inputs, jnp.asarray(d.ts), jnp.asarray(d.init), jnp.zeros(0), options=FitOptions(), forward=False
+    )
     if not bool(ok):
         raise RuntimeError(f"{log.path}: the validation simulation failed; check the parameters")
     t = np.asarray(d.ts)
@@ -207,7 +240,11 @@ def validate_axis(model: AxisFitModel, params, log) -> dict:
         position_rms=float(np.sqrt(np.mean((q_sim - q) ** 2))),
         position_rel=_rel(q_sim, q),
         velocity_rel=_rel(v_sim, v_meas),
-        t=t, position=q, position_sim=q_sim, velocity=v_meas, velocity_sim=v_sim,
+        t=t,
+        position=q,
+        position_sim=q_sim,
+        velocity=v_meas,
+        velocity_sim=v_sim,
     )
     if log.closed_loop:
         f = log.loop["gain"] * np.asarray(log.command)

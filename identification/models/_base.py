@@ -136,13 +136,16 @@ class FitModel(abc.ABC):
     def check_options(self, options) -> None:
         """Raise ``FitSpecError`` for settings this plug-in cannot honour."""
         if options.dt is not None and not self.constant_steps:
-            raise FitSpecError(f"FitOptions.dt = {options.dt}: the {self.name} model is simulated with adaptive "
-                               "steps only. Fix: leave dt at None and set rtol/atol instead")
+            raise FitSpecError(
+                f"FitOptions.dt = {options.dt}: the {self.name} model is simulated with adaptive "
+                "steps only. Fix: leave dt at None and set rtol/atol instead"
+            )
 
     def solver_settings(self, options) -> dict[str, Any]:
         """rtol, atol, max_steps and dt: ``options`` where set, else this plug-in's defaults."""
-        out = {k: (getattr(options, k) if getattr(options, k) is not None else v)
-               for k, v in self.solver_defaults.items()}
+        out = {
+            k: (getattr(options, k) if getattr(options, k) is not None else v) for k, v in self.solver_defaults.items()
+        }
         out["dt"] = options.dt
         return out
 
@@ -151,7 +154,7 @@ class FitModel(abc.ABC):
     def prepare(self, log, options) -> LogData:
         """The arrays of one log (raise a clear error for a log of another kind)."""
 
-    def check_data(self, data: LogData, base) -> None:
+    def check_data(self, data: LogData, base) -> None:  # noqa: B027 (optional hook, no-op by default)
         """Raise a clear error if a log cannot be simulated with these parameters."""
 
     @abc.abstractmethod
@@ -159,7 +162,7 @@ class FitModel(abc.ABC):
         """(channel, profile its mean offset out) pairs entering the residuals of ``kind``."""
 
     @abc.abstractmethod
-    def predict(self, params, inputs, ts, init, nuisance, *, options, forward: bool):
+    def predict(self, params, inputs, ts, init, nuisance, *, options, forward: bool) -> tuple[dict[str, Any], Any]:
         """(channel -> simulated samples, ok flag).  Traced: must work under jit/vmap/jacfwd.
         ``forward``: forward-mode sensitivities (diffrax.ForwardMode) rather than reverse mode."""
 
@@ -169,5 +172,7 @@ class FitModel(abc.ABC):
 
     def validate(self, params, log) -> dict:
         """Simulate a held-out log with fitted parameters and compare (where ``validates``)."""
-        raise FitSpecError(f"validation on held-out logs is not offered for the {self.name} model. Fix: drop "
-                           "--validate and compare fits on held-out logs by hand")
+        raise FitSpecError(
+            f"validation on held-out logs is not offered for the {self.name} model. Fix: drop "
+            "--validate and compare fits on held-out logs by hand"
+        )
