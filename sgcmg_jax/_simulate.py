@@ -108,7 +108,8 @@ def default_solver() -> diffrax.AbstractSolver:
 
 
 @eqx.filter_jit
-def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive):
+def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive,
+           engine="diffrax"):
     args = make_args(model, params, inputs)
     scale = jnp.asarray(STATE_SCALE)
 
@@ -122,6 +123,9 @@ def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
     else:
         controller = diffrax.ConstantStepSize()
+    if engine == "lean":
+        return _solve_lean(scaled_field, solver, controller, ts, y0 / scale, t0, dt0, args, max_steps, adjoint,
+                           scale), params_ok(params)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(scaled_field),
         solver,
@@ -147,6 +151,19 @@ def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps
         num_rejected_steps=sol.stats["num_rejected_steps"],
         finite=finite,
     ), params_ok(params)
+
+
+def _solve_lean(field, solver, controller, ts, z0, t0, dt0, args, max_steps, adjoint, scale):
+    # engine="lean": the same method, controller and dense output as diffeqsolve, in the lean loop
+    # of _stepper.py (equal to diffeqsolve up to rounding; see its docstring and docs/model.md).
+    from ._stepper import lean_solve
+
+    reverse = not isinstance(adjoint, diffrax.ForwardMode)
+    ys, result, n_acc, n_rej = lean_solve(field, solver, controller, ts, z0, args, max_steps=max_steps,
+                                          reverse=reverse, t0=t0, dt0=dt0)
+    ys = ys * scale
+    return Trajectory(ts=ts, ys=ys, result=result, num_steps=n_acc, num_rejected_steps=n_rej,
+                      finite=jnp.all(jnp.isfinite(ys)))
 
 
 def _frozen_norm(x):
@@ -189,6 +206,7 @@ def simulate(
     adjoint: diffrax.AbstractAdjoint | None = None,
     throw: bool = True,
     adaptive: bool = True,
+    engine: str = "diffrax",
 ) -> Trajectory:
     """Integrate the coupled SGCMG model and return the state at the times ``ts`` (s).
 
@@ -204,6 +222,11 @@ def simulate(
         the exact discrete map; the paper's setting is RK4 at 1e-4 s).
     throw: raise ``SimulationError`` when the solver fails or the state turns non-finite; with
         ``throw=False`` the status is in ``Trajectory.result`` / ``Trajectory.ok`` (batched use).
+    engine: ``"diffrax"`` (default, the reference: ``diffrax.diffeqsolve``) or ``"lean"`` (the
+        same solver, controller and dense output in a leaner loop, ``_stepper.py``: cheaper steps,
+        equal to diffeqsolve up to rounding; adaptive steps, explicit FSAL solvers such as
+        Tsit5/Dopri5/Dopri8, no step inputs).  ``jax.grad`` works with the default adjoint,
+        ``jax.jvp``/``jacfwd`` with ``adjoint=diffrax.ForwardMode()``.
 
     Works under ``jit``, ``vmap``, ``grad`` and ``jacfwd``; concrete parameters and inputs are
     validated first (``check_params``, ``check_inputs``) with errors that name the bad value.
@@ -229,8 +252,17 @@ def simulate(
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     if not adaptive and dt0 is None:
         raise ValueError("adaptive=False needs a step size dt0 (s), e.g. dt0=1e-5")
+    if engine not in ("diffrax", "lean"):
+        raise ValueError(f"engine={engine!r}: use 'diffrax' (default) or 'lean'")
+    if engine == "lean":
+        if not adaptive:
+            raise ValueError("engine='lean' takes adaptive steps only; use engine='diffrax' for adaptive=False")
+        if inputs.jump_times() is not None:
+            raise ValueError("engine='lean' does not clip steps at input jumps (Signal.steps); use engine='diffrax'")
+        if max_steps is None:
+            raise ValueError("engine='lean' needs a finite max_steps")
     traj, ok_params = _solve(
-        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive
+        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine
     )
     if not throw:
         return traj
