@@ -38,8 +38,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sgcmg_jax as sj  # noqa: E402
-from sgcmg_jax._model import STATE_SCALE, SGCMGModel, make_args, vector_field  # noqa: E402
-from sgcmg_jax._simulate import _frozen_norm  # noqa: E402
+from sgcmg_jax import STATE_SCALE, SGCMGModel, frozen_rms_norm, make_args, vector_field  # noqa: E402
 
 
 def _diffrax_variant(solver, tol, saveat="ts", adjoint=None):
@@ -50,10 +49,20 @@ def _diffrax_variant(solver, tol, saveat="ts", adjoint=None):
         args = make_args(SGCMGModel(), p, inp)
         field = lambda t, z, a: vector_field(t, z * scale, a) / scale  # noqa: E731
         sa = diffrax.SaveAt(ts=ts) if saveat == "ts" else diffrax.SaveAt(t1=True)
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(field), solver, ts[0], ts[-1], None, y0 / scale, args=args,
-                                  saveat=sa, max_steps=sj.DEFAULT_MAX_STEPS, throw=False,
-                                  stepsize_controller=diffrax.PIDController(rtol=tol, atol=tol, norm=_frozen_norm),
-                                  adjoint=adjoint or diffrax.RecursiveCheckpointAdjoint())
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            solver,
+            ts[0],
+            ts[-1],
+            None,
+            y0 / scale,
+            args=args,
+            saveat=sa,
+            max_steps=sj.DEFAULT_MAX_STEPS,
+            throw=False,
+            stepsize_controller=diffrax.PIDController(rtol=tol, atol=tol, norm=frozen_rms_norm),
+            adjoint=adjoint or diffrax.RecursiveCheckpointAdjoint(),
+        )
         return sol.ys, sol.stats["num_accepted_steps"] + sol.stats["num_rejected_steps"]
 
     return run
@@ -69,9 +78,11 @@ def _simulate_variant(**kw):
 
 def _lean_t1(solver, tol):
     """The lean loop with outputs at t0 and t1 only (what the output grid costs)."""
+
     def run(p, inp, ts, y0):
-        tr = sj.simulate(p, inp, ts[jnp.asarray([0, -1])], y0=y0, throw=False, engine="lean", solver=solver,
-                         rtol=tol, atol=tol)
+        tr = sj.simulate(
+            p, inp, ts[jnp.asarray([0, -1])], y0=y0, throw=False, engine="lean", solver=solver, rtol=tol, atol=tol
+        )
         return tr.ys, tr.num_steps + tr.num_rejected_steps
 
     return run
@@ -115,8 +126,9 @@ def forward_case(duration: float, repeats: int) -> dict:
         "diffeqsolve Dopri5 1e-8": _diffrax_variant(diffrax.Dopri5(), tol),
         "diffeqsolve Dopri8 1e-7": _diffrax_variant(diffrax.Dopri8(), 1e-7),
         "lean Tsit5 1e-8 (ts grid)": _simulate_variant(engine="lean"),
-        "lean Tsit5 1e-8, ForwardMode (lax.while_loop)": _simulate_variant(engine="lean",
-                                                                        adjoint=diffrax.ForwardMode()),
+        "lean Tsit5 1e-8, ForwardMode (lax.while_loop)": _simulate_variant(
+            engine="lean", adjoint=diffrax.ForwardMode()
+        ),
         "lean Tsit5 1e-8, outputs t0,t1 only": _lean_t1(diffrax.Tsit5(), tol),
         "lean Dopri5 1e-8": _simulate_variant(engine="lean", solver=diffrax.Dopri5()),
         "lean Dopri8 1e-7": _simulate_variant(engine="lean", solver=diffrax.Dopri8(), rtol=1e-7, atol=1e-7),
@@ -138,9 +150,16 @@ def forward_case(duration: float, repeats: int) -> dict:
     amp = np.maximum(np.abs(ref_ys).max(axis=0), 1e-300)
     for k in fns:
         w, c = statistics.median(rec[k]["wall"]), statistics.median(rec[k]["cpu"])
-        row = dict(steps=steps[k], wall_ms=w * 1e3, cpu_ms=c * 1e3, us_per_step_wall=w / steps[k] * 1e6,
-                   us_per_step_cpu=c / steps[k] * 1e6, first_call_s=first[k], wall_s=rec[k]["wall"],
-                   cpu_s=rec[k]["cpu"])
+        row = dict(
+            steps=steps[k],
+            wall_ms=w * 1e3,
+            cpu_ms=c * 1e3,
+            us_per_step_wall=w / steps[k] * 1e6,
+            us_per_step_cpu=c / steps[k] * 1e6,
+            first_call_s=first[k],
+            wall_s=rec[k]["wall"],
+            cpu_s=rec[k]["cpu"],
+        )
         if k.startswith("lean") and "Tsit5" in k and ys[k].shape == ref_ys.shape:
             row["max_rel_diff_vs_default"] = float(np.max(np.abs(ys[k] - ref_ys) / amp))
         out[k] = row
@@ -153,8 +172,14 @@ def sweep_case(duration: float, batches, repeats: int) -> dict:
     rows = []
     for b in batches:
         speeds = np.linspace(1000.0, 6000.0, b)
-        fns = {e: (lambda e=e: sj.sweep(p, None, speeds, ts=ts, t_stable=duration / 2, chunk_size=b, progress=False,
-                                        engine=e)) for e in ("diffrax", "lean")}
+        fns = {
+            e: (
+                lambda e=e: sj.sweep(
+                    p, None, speeds, ts=ts, t_stable=duration / 2, chunk_size=b, progress=False, engine=e
+                )
+            )
+            for e in ("diffrax", "lean")
+        }
         res = {}
         for e, f in fns.items():
             t = time.perf_counter()
@@ -171,15 +196,27 @@ def sweep_case(duration: float, batches, repeats: int) -> dict:
             r = res[e]
             st = r.table["num_steps"] + r.table["num_rejected_steps"]
             w, c = statistics.median(rec[e]["wall"]), statistics.median(rec[e]["cpu"])
-            row = dict(engine=e, batch=b, points=b, steps_total=int(st.sum()), steps_max=int(st.max()),
-                       lockstep_efficiency=float(st.sum() / (st.max() * b)), wall_s=w, cpu_s=c,
-                       us_per_point_step_wall=w / st.sum() * 1e6, us_per_point_step_cpu=c / st.sum() * 1e6,
-                       us_per_lockstep_lane_step_cpu=c / (st.max() * b) * 1e6, first_call_s=res[e + "_first"],
-                       failed=int(r.failed.size))
+            row = dict(
+                engine=e,
+                batch=b,
+                points=b,
+                steps_total=int(st.sum()),
+                steps_max=int(st.max()),
+                lockstep_efficiency=float(st.sum() / (st.max() * b)),
+                wall_s=w,
+                cpu_s=c,
+                us_per_point_step_wall=w / st.sum() * 1e6,
+                us_per_point_step_cpu=c / st.sum() * 1e6,
+                us_per_lockstep_lane_step_cpu=c / (st.max() * b) * 1e6,
+                first_call_s=res[e + "_first"],
+                failed=int(r.failed.size),
+            )
             rows.append(row)
-            print(f"  sweep batch {b:4d} {e:8s}: {row['us_per_point_step_cpu']:.3f} us/point-step (cpu), "
-                  f"{row['us_per_point_step_wall']:.3f} (wall), lockstep eff {row['lockstep_efficiency']:.2f}",
-                  flush=True)
+            print(
+                f"  sweep batch {b:4d} {e:8s}: {row['us_per_point_step_cpu']:.3f} us/point-step (cpu), "
+                f"{row['us_per_point_step_wall']:.3f} (wall), lockstep eff {row['lockstep_efficiency']:.2f}",
+                flush=True,
+            )
         a, bb = (np.asarray(res[e].table["fluctuation_std_deg_s"]) for e in ("diffrax", "lean"))
         rows[-1]["max_rel_diff_fluctuation_std_vs_diffrax"] = float(np.max(np.abs(a - bb) / np.abs(a)))
     return dict(duration_s=duration, rpm_range=[1000.0, 6000.0], y0="steady", rows=rows)
@@ -209,8 +246,10 @@ def main(argv=None):
     print(f"\nsweep per point-step, {record['sweep']['duration_s']:g} s per point")
     print(f"{'batch':>5s} {'engine':8s} {'us/pt-step cpu':>15s} {'wall':>8s} {'lockstep eff':>13s}")
     for r in record["sweep"]["rows"]:
-        print(f"{r['batch']:5d} {r['engine']:8s} {r['us_per_point_step_cpu']:15.3f} {r['us_per_point_step_wall']:8.3f}"
-              f" {r['lockstep_efficiency']:13.2f}")
+        print(
+            f"{r['batch']:5d} {r['engine']:8s} {r['us_per_point_step_cpu']:15.3f} {r['us_per_point_step_wall']:8.3f}"
+            f" {r['lockstep_efficiency']:13.2f}"
+        )
     name = "step_cost_quick.json" if a.quick else "step_cost.json"
     sj.atomic_write_text(C.RESULTS / name, json.dumps(record, indent=1))
     print(f"\nwrote {C.RESULTS / name}")

@@ -73,6 +73,7 @@ from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs  # noqa
 from ._io import atomic_write_bytes, atomic_write_text  # noqa: E402
 from ._model import (  # noqa: E402
     STATE_NAMES,
+    STATE_SCALE,
     STATE_UNITS,
     SGCMGModel,
     derived_outputs,
@@ -110,6 +111,7 @@ from ._simulate import (  # noqa: E402
     Trajectory,
     default_solver,
     describe_failure,
+    frozen_rms_norm,
     initial_state,
     simulate,
     steady_initial_state,
@@ -203,6 +205,7 @@ __all__ = [
     "SGCMGModel",
     "normal_model",
     "STATE_NAMES",
+    "STATE_SCALE",
     "STATE_UNITS",
     "make_args",
     "vector_field",
@@ -214,6 +217,7 @@ __all__ = [
     "initial_state",
     "steady_initial_state",
     "default_solver",
+    "frozen_rms_norm",
     "trajectory_outputs",
     "describe_failure",
     "DEFAULT_RTOL",

@@ -238,7 +238,7 @@ def axis_default_solver(model: AxisModel) -> diffrax.AbstractSolver:
 
 @eqx.filter_jit
 def _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, adjoint):
-    from ._simulate import _frozen_norm
+    from ._simulate import frozen_rms_norm
 
     args = (params, inputs, model)
     # velocity and position scales differ by orders of magnitude: tolerances on a scaled state
@@ -256,7 +256,7 @@ def _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, ad
         y0=y0 / scale,
         args=args,
         saveat=diffrax.SaveAt(ts=ts),
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_frozen_norm),
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=frozen_rms_norm),
         max_steps=max_steps,
         adjoint=adjoint,
         throw=False,

@@ -117,8 +117,9 @@ def default_solver() -> diffrax.AbstractSolver:
 
 
 @eqx.filter_jit
-def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive,
-           engine="diffrax"):
+def _solve(
+    params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine="diffrax"
+):
     args = make_args(model, params, inputs)
     scale = jnp.asarray(STATE_SCALE)
 
@@ -126,15 +127,16 @@ def _solve(params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps
         return vector_field(t, z * scale, a) / scale
 
     if adaptive:
-        controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax, norm=_frozen_norm)
+        controller = diffrax.PIDController(rtol=rtol, atol=atol, dtmax=dtmax, norm=frozen_rms_norm)
         jumps = inputs.jump_times()
         if jumps is not None:
             controller = diffrax.ClipStepSizeController(controller, jump_ts=jumps)
     else:
         controller = diffrax.ConstantStepSize()
     if engine == "lean":
-        return _solve_lean(scaled_field, solver, controller, ts, y0 / scale, t0, dt0, args, max_steps, adjoint,
-                           scale), params_ok(params)
+        return _solve_lean(
+            scaled_field, solver, controller, ts, y0 / scale, t0, dt0, args, max_steps, adjoint, scale
+        ), params_ok(params)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(scaled_field),
         solver,
@@ -168,14 +170,16 @@ def _solve_lean(field, solver, controller, ts, z0, t0, dt0, args, max_steps, adj
     from ._stepper import lean_solve
 
     reverse = not isinstance(adjoint, diffrax.ForwardMode)
-    ys, result, n_acc, n_rej = lean_solve(field, solver, controller, ts, z0, args, max_steps=max_steps,
-                                          reverse=reverse, t0=t0, dt0=dt0)
+    ys, result, n_acc, n_rej = lean_solve(
+        field, solver, controller, ts, z0, args, max_steps=max_steps, reverse=reverse, t0=t0, dt0=dt0
+    )
     ys = ys * scale
-    return Trajectory(ts=ts, ys=ys, result=result, num_steps=n_acc, num_rejected_steps=n_rej,
-                      finite=jnp.all(jnp.isfinite(ys)))
+    return Trajectory(
+        ts=ts, ys=ys, result=result, num_steps=n_acc, num_rejected_steps=n_rej, finite=jnp.all(jnp.isfinite(ys))
+    )
 
 
-def _frozen_norm(x):
+def frozen_rms_norm(x):
     """RMS error norm with its gradient stopped.
 
     The step sizes then depend on the parameters only through values, not derivatives: AD gives

@@ -74,8 +74,9 @@ def _combine(coeffs, ks):
     separate matrix-product call per stage on CPU)."""
     if _COMBINE == "dot":
         n = len(coeffs)
-        return jnp.tensordot(jnp.asarray(coeffs, ks[0].dtype), jnp.stack(ks[:n]), axes=1,
-                             precision=lax.Precision.HIGHEST)
+        return jnp.tensordot(
+            jnp.asarray(coeffs, ks[0].dtype), jnp.stack(ks[:n]), axes=1, precision=lax.Precision.HIGHEST
+        )
     out = None
     for a, k in zip(coeffs, ks):
         if a != 0.0:
@@ -119,8 +120,19 @@ def _clip_to_end(tprev, tnext, t1, t1_clip_floor, keep_step):
     return jnp.where(clip, tclip, tnext)
 
 
-def lean_solve(field, solver, controller: diffrax.PIDController, ts, y0, args, *, max_steps: int,
-               reverse: bool = True, t0=None, dt0=None):
+def lean_solve(
+    field,
+    solver,
+    controller: diffrax.PIDController,
+    ts,
+    y0,
+    args,
+    *,
+    max_steps: int,
+    reverse: bool = True,
+    t0=None,
+    dt0=None,
+):
     """Integrate ``y' = field(t, y, args)`` from ``t0`` (default ``ts[0]``; ``t0 <= ts[0]``) to
     ``ts[-1]``; ``y`` at every ``ts``.
 
@@ -157,10 +169,13 @@ def lean_solve(field, solver, controller: diffrax.PIDController, ts, y0, args, *
     # outputs) nothing is repeated, and no nested loop runs per step.  The write is a
     # ``lax.cond`` (skipped on the steps that cover no output time).
     if reverse:
+
         def outer(cond, body, init):
-            return eqxi.while_loop(cond, body, init, max_steps=max_steps + n_ts, buffers=lambda s: s.ys,
-                                   kind="checkpointed")
+            return eqxi.while_loop(
+                cond, body, init, max_steps=max_steps + n_ts, buffers=lambda s: s.ys, kind="checkpointed"
+            )
     else:
+
         def outer(cond, body, init):
             return lax.while_loop(cond, body, init)
 
@@ -171,7 +186,8 @@ def lean_solve(field, solver, controller: diffrax.PIDController, ts, y0, args, *
         y1, y_err, ks, f1 = _rk_step(field, tab, s.tprev, s.tnext, s.y, s.f0, args)
         y_err = jnp.where(jnp.isnan(y_err), jnp.inf, y_err)
         keep, tprev, tnext, _, cstate, cres = controller.adapt_step_size(
-            s.tprev, s.tnext, s.y, y1, args, y_err, error_order, s.cstate)
+            s.tprev, s.tnext, s.y, y1, args, y_err, error_order, s.cstate
+        )
         tprev = jnp.minimum(tprev, t1)
         tnext = _clip_to_end(tprev, tnext, t1, t1_clip_floor, keep)
 
@@ -190,32 +206,44 @@ def lean_solve(field, solver, controller: diffrax.PIDController, ts, y0, args, *
             # back, so it carries no cotangent).
             ys = s.ys.at[jnp.where(write, i, n_ts)].set(value())
         else:
-            ys = lax.cond(write, lambda ys: lax.dynamic_update_index_in_dim(ys, value(), i, 0),
-                          lambda ys: ys, s.ys)
+            ys = lax.cond(write, lambda ys: lax.dynamic_update_index_in_dim(ys, value(), i, 0), lambda ys: ys, s.ys)
 
         acc = keep & advance
         adv = lambda a, b: jnp.where(advance, a, b)
         result = diffrax.RESULTS.where(advance & (s.result == diffrax.RESULTS.successful), cres, s.result)
         return _State(
-            tprev=adv(tprev, s.tprev), tnext=adv(tnext, s.tnext),
-            y=jnp.where(acc, y1, s.y), f0=jnp.where(acc, f1, s.f0),
+            tprev=adv(tprev, s.tprev),
+            tnext=adv(tnext, s.tnext),
+            y=jnp.where(acc, y1, s.y),
+            f0=jnp.where(acc, f1, s.f0),
             cstate=jax.tree_util.tree_map(adv, cstate, s.cstate),
-            idx=s.idx + jnp.where(write, 1, 0), ys=ys,
-            n_acc=s.n_acc + jnp.where(acc, 1, 0), n_rej=s.n_rej + jnp.where(advance & ~keep, 1, 0),
+            idx=s.idx + jnp.where(write, 1, 0),
+            ys=ys,
+            n_acc=s.n_acc + jnp.where(acc, 1, 0),
+            n_rej=s.n_rej + jnp.where(advance & ~keep, 1, 0),
             result=result,
         )
 
     zero = jnp.asarray(0)
     dtype = jnp.result_type(y0)
     init = _State(
-        tprev=t0, tnext=tnext, y=y0, f0=f0, cstate=_concrete_cstate(cstate), idx=zero,
+        tprev=t0,
+        tnext=tnext,
+        y=y0,
+        f0=f0,
+        cstate=_concrete_cstate(cstate),
+        idx=zero,
         ys=jnp.full((n_ts + 1, *jnp.shape(y0)), jnp.inf, dtype=dtype),
-        n_acc=zero, n_rej=zero, result=diffrax.RESULTS.successful,
+        n_acc=zero,
+        n_rej=zero,
+        result=diffrax.RESULTS.successful,
     )
     final = outer(cond, body, init)
     result = diffrax.RESULTS.where(
         (final.tprev < t1) & (final.result == diffrax.RESULTS.successful),
-        diffrax.RESULTS.max_steps_reached, final.result)
+        diffrax.RESULTS.max_steps_reached,
+        final.result,
+    )
     return final.ys[:n_ts], result, final.n_acc, final.n_rej
 
 

@@ -17,9 +17,9 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
+from helpers import assert_close
 
 import sgcmg_jax as sj
-from helpers import assert_close
 
 TS = np.linspace(0.0, 0.01, 11)
 RPM = 4500.0
@@ -56,23 +56,37 @@ def test_lean_equals_diffeqsolve_at_solver_accuracy_over_a_longer_span():
 
 def _loss(f_c, engine, adjoint=None):
     p = sj.set_params(sj.paper_params(), {"F_C": f_c})
-    tr = sj.simulate(p, sj.Inputs.constant(RPM), TS, y0=sj.initial_state(gimbal_rate=0.2), rtol=1e-10, atol=1e-10,
-                     engine=engine, adjoint=adjoint)
+    tr = sj.simulate(
+        p,
+        sj.Inputs.constant(RPM),
+        TS,
+        y0=sj.initial_state(gimbal_rate=0.2),
+        rtol=1e-10,
+        atol=1e-10,
+        engine=engine,
+        adjoint=adjoint,
+    )
     return jnp.mean(tr.omega**2) + 1e3 * jnp.mean(tr.theta**2)
 
 
-def test_lean_gradients_equal_diffeqsolve():
-    """Forward mode (jax.jvp, ForwardMode: lax.while_loop) and reverse mode (jax.grad, checkpointed
-    loop) of a friction parameter, both paths."""
+def _jvp(f_c, engine):
+    return float(jax.jvp(lambda x: _loss(x, engine, diffrax.ForwardMode()), (f_c,), (1.0,))[1])
+
+
+def test_lean_forward_mode_gradient_equals_diffeqsolve():
+    """Forward mode (jax.jvp, ForwardMode: lax.while_loop) of a friction parameter, both paths."""
     f_c = sj.get_param(sj.paper_params(), "F_C")
-    fwd = {e: float(jax.jvp(lambda x, e=e: _loss(x, e, diffrax.ForwardMode()), (f_c,), (1.0,))[1])
-           for e in ("diffrax", "lean")}
+    assert_close(_jvp(f_c, "lean"), _jvp(f_c, "diffrax"), rtol=1e-8, what="jvp lean vs diffeqsolve")
+
+
+def test_lean_reverse_mode_gradient_equals_diffeqsolve():
+    """Reverse mode (jax.grad, checkpointed loop) of a friction parameter, both paths."""
+    f_c = sj.get_param(sj.paper_params(), "F_C")
     rev = {e: float(jax.grad(_loss)(f_c, e)) for e in ("diffrax", "lean")}
-    assert_close(fwd["lean"], fwd["diffrax"], rtol=1e-8, what="jvp lean vs diffeqsolve")
     # Reverse mode: diffeqsolve's own grad differs from its jvp by up to ~1e-5 relative here
     # (docs/model.md, "The lean loop"); the lean grad sits within that of both.
     assert_close(rev["lean"], rev["diffrax"], rtol=2e-5, what="grad lean vs diffeqsolve")
-    assert_close(rev["lean"], fwd["lean"], rtol=2e-5, what="grad vs jvp, lean")
+    assert_close(rev["lean"], _jvp(f_c, "lean"), rtol=2e-5, what="grad vs jvp, lean")
 
 
 def test_lean_vmap_equals_loop():
