@@ -196,6 +196,8 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
         pr.normaliser = state.normaliser
         runner = runner_type(pr)
         solver_state = runner_type.initial_state if state.solver_state is None else state.solver_state
+        last = k == len(stages) - 1
+        stagnation_rtol = options.stagnation_rtol if last else options.homotopy_stagnation_rtol
         converged = False
         while not converged and state.stage_iterations < budget:
             steps = min(options.checkpoint_every, budget - state.stage_iterations)
@@ -206,7 +208,7 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
             # stagnation over a whole chunk also ends the stage (LM keeps shrinking its trust
             # region on a flat floor without meeting its step-size test)
             before, after = state.history[-2], state.history[-1]
-            if before - after <= options.stagnation_rtol * abs(after):
+            if before - after <= stagnation_rtol * abs(after):
                 converged = True
             state.u, state.solver_state, state.converged = u.tolist(), solver_state, converged
             if bar is not None:

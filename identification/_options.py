@@ -28,9 +28,13 @@ class FitOptions:
         1e-9, 1 000 000).
     lm_rtol, lm_atol: Levenberg-Marquardt's step-size convergence test (optimistix's).
     adam_learning_rate: the Adam step size in the unconstrained (mostly log) parameters.
-    stagnation_rtol: a stage also ends when a whole chunk lowers the cost by less than this
-        fraction (with noisy data that is far below one unit of the noise variance in the sum of
-        squares).
+    stagnation_rtol: the last stage also ends when a whole chunk lowers the cost by less than
+        this fraction (with noisy data that is far below one unit of the noise variance in the sum
+        of squares).
+    homotopy_stagnation_rtol: the same for the stages before the last (the gimbal's increments).
+        They only bring the start into the basin of the last stage, which makes the answer and the
+        error bars, so they stop at a coarser test: on the bundled logs the increments stage sat
+        within 0.01 % of its cost for 25 iterations (~230 s) before its budget ran out.
     progress: a tqdm progress bar on stderr.
     coloured_residuals: widen the error bars by the residuals' autocorrelation time
         (``identification._uncertainty``).
@@ -47,6 +51,7 @@ class FitOptions:
     lm_atol: float = 1e-9
     adam_learning_rate: float = 0.05
     stagnation_rtol: float = 1e-6
+    homotopy_stagnation_rtol: float = 1e-3
     progress: bool = True
     coloured_residuals: bool = True
 
@@ -67,8 +72,10 @@ class FitOptions:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a positive number")
-        if not (isinstance(self.stagnation_rtol, (int, float)) and self.stagnation_rtol >= 0):
-            raise FitSpecError(f"FitOptions.stagnation_rtol = {self.stagnation_rtol!r}: must be >= 0")
+        for name in ("stagnation_rtol", "homotopy_stagnation_rtol"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v >= 0):
+                raise FitSpecError(f"FitOptions.{name} = {v!r}: must be >= 0")
 
     def replace(self, **changes) -> FitOptions:
         """A copy with ``changes`` (checked again)."""

@@ -231,3 +231,37 @@ def test_cli_fit_writes_fit_json_and_plots_and_rejects_a_bad_log(tmp_path, capsy
     assert main(["fit", str(bad), "--out", str(tmp_path / "o2")]) == 2
     err = capsys.readouterr().err
     assert "time_ms" in err and "Fix" in err
+
+
+def test_the_stagnation_stop_ends_a_stage_that_cannot_improve(tmp_path, monkeypatch):
+    """An optimiser that makes no progress: each stage ends after its first chunk (not at its
+    iteration budget), and the last stage's result is reported as stopped there."""
+    import identification._optimisers as opt
+
+    logs = _make_logs(tmp_path, 0.25, scenarios=[("c4000", 4000.0, 45e3, None, 0.3)])
+    calls = []
+
+    def stuck(self, u, solver_state, steps):
+        calls.append(self.problem.kind)
+        return np.asarray(u), solver_state, steps, False
+
+    monkeypatch.setattr(opt.LMRunner, "chunk", stuck)
+    res = idn.fit(
+        logs,
+        ["sigma0"],
+        start={"sigma0": 2.0e5},
+        options=idn.FitOptions(max_iterations=40, checkpoint_every=5, progress=False),
+    )
+    assert calls == ["increments", "levels"]
+    assert res.iterations == 10
+    assert res.values[0] == pytest.approx(2.0e5, rel=1e-12)  # nothing moved it
+
+
+def test_bad_options_are_refused_before_any_work():
+    with pytest.raises(idn.FitSpecError, match="unknown method 'bfgs'"):
+        idn.FitOptions(method="bfgs")
+    for bad in (dict(max_iterations=0), dict(rtol=-1.0), dict(homotopy_stagnation_rtol=-1.0)):
+        with pytest.raises(idn.FitSpecError, match=next(iter(bad))):
+            idn.FitOptions(**bad)
+    with pytest.raises(idn.FitSpecError, match="adaptive steps only"):
+        idn.fit([], options=idn.FitOptions(dt=1e-4), model=idn.AxisFitModel())
