@@ -17,6 +17,7 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from helpers import assert_close
 
 import sgcmg_jax as sj
@@ -41,6 +42,7 @@ def test_lean_equals_diffeqsolve_before_any_step_decision_differs():
     assert_close(lean.ys, ref.ys, rtol=0, atol=1e-11 * _amp(ref.ys), what="lean vs diffeqsolve")
 
 
+@pytest.mark.slow  # the opt-in engine's longer checks: run with -m slow (~60 s)
 def test_lean_equals_diffeqsolve_at_solver_accuracy_over_a_longer_span():
     # 0.05 s from a running gimbal, steady orbit: step decisions may flip; at rtol 1e-11 both
     # sit on the true solution.
@@ -73,12 +75,14 @@ def _jvp(f_c, engine):
     return float(jax.jvp(lambda x: _loss(x, engine, diffrax.ForwardMode()), (f_c,), (1.0,))[1])
 
 
+@pytest.mark.slow  # the opt-in engine's longer checks: run with -m slow (~60 s)
 def test_lean_forward_mode_gradient_equals_diffeqsolve():
     """Forward mode (jax.jvp, ForwardMode: lax.while_loop) of a friction parameter, both paths."""
     f_c = sj.get_param(sj.paper_params(), "F_C")
     assert_close(_jvp(f_c, "lean"), _jvp(f_c, "diffrax"), rtol=1e-8, what="jvp lean vs diffeqsolve")
 
 
+@pytest.mark.slow  # the opt-in engine's longer checks: run with -m slow (~60 s)
 def test_lean_reverse_mode_gradient_equals_diffeqsolve():
     """Reverse mode (jax.grad, checkpointed loop) of a friction parameter, both paths."""
     f_c = sj.get_param(sj.paper_params(), "F_C")
