@@ -158,6 +158,22 @@ def _line_of_offset(data: bytes, offset: int) -> int:
     return data.count(b"\n", 0, offset) + 1
 
 
+def _decode(path: Path, data: bytes, what: str, fix_bytes: str, fix_empty: str, *, empty: str | None = None) -> str:
+    """``data`` as text (UTF-8, a BOM dropped); a clear error for undecodable bytes or no content."""
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise LogError(
+            path,
+            f"{what} is not UTF-8 text (undecodable byte at offset {e.start})",
+            fix_bytes,
+            line=_line_of_offset(data, e.start),
+        ) from None
+    if not text.strip():
+        raise LogError(path, empty or f"{what} is empty", fix_empty)
+    return text
+
+
 # --------------------------------------------------------------------------------------------------
 # Files
 # --------------------------------------------------------------------------------------------------
@@ -296,17 +312,13 @@ def read_table(cpath: Path, data: bytes, *, example: str, check_names: Callable[
     comma-separated, no empty or repeated names).  Rows: one cell per column, no empty line between
     rows (trailing empty lines are allowed), every cell a plain finite decimal number.
     """
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise LogError(
-            cpath,
-            f"the file is not UTF-8 text (undecodable byte at offset {e.start})",
-            "save the log as plain UTF-8 (or ASCII) CSV",
-            line=_line_of_offset(data, e.start),
-        ) from None
-    if not text.strip():
-        raise LogError(cpath, "the file is empty", f"write a header row (e.g. {example}) and the data rows")
+    text = _decode(
+        cpath,
+        data,
+        "the file",
+        "save the log as plain UTF-8 (or ASCII) CSV",
+        f"write a header row (e.g. {example}) and the data rows",
+    )
     if "\x00" in text:
         raise LogError(
             cpath,
@@ -488,17 +500,14 @@ def parse_sidecar(jpath: Path, data: bytes, template: str) -> dict:
     NaN/Infinity, and an object; anything else raises :class:`LogError` (JSON syntax errors with
     the line and character column).
     """
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise LogError(
-            jpath,
-            f"the sidecar is not UTF-8 text (undecodable byte at offset {e.start})",
-            "save the sidecar as UTF-8 JSON",
-            line=_line_of_offset(data, e.start),
-        ) from None
-    if not text.strip():
-        raise LogError(jpath, "the sidecar file is empty", f"write a JSON object into it, at least {template}")
+    text = _decode(
+        jpath,
+        data,
+        "the sidecar",
+        "save the sidecar as UTF-8 JSON",
+        f"write a JSON object into it, at least {template}",
+        empty="the sidecar file is empty",
+    )
     try:
         doc = json.loads(text, object_pairs_hook=no_duplicates, parse_constant=_reject_constant)
     except DuplicateKey as e:

@@ -433,8 +433,11 @@ def params_ok(params: ParamsLike, friction: str | None = None) -> jax.Array:
 PARAMETER_UNITS: dict[str, str] = parameter_units(SGCMGParams)
 
 
-def load_params(path: str | os.PathLike) -> SGCMGParams:
-    """Read a parameter file (JSON, SI units, dotted or nested names) and validate it."""
+def load_params(path: str | os.PathLike, base: ParamsLike = None, *, friction: str | None = None):
+    """Read a parameter file (JSON, SI units, dotted or nested names) and validate it.
+
+    ``base``, ``friction``: as for :func:`params_from_dict` (default: the paper's ``SGCMGParams``;
+    an ``AxisParams`` base reads an axis parameter file, checked for its friction law)."""
     try:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
@@ -447,7 +450,7 @@ def load_params(path: str | os.PathLike) -> SGCMGParams:
     if not isinstance(data, Mapping):
         raise ParameterError(f"{path}: expected a JSON object of parameter names to values")
     try:
-        return params_from_dict(data)
+        return params_from_dict(data, base, friction=friction)
     except (KeyError, ParameterError) as exc:
         raise ParameterError(f"{path}: {exc.args[0]}") from None
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+
+import jax
 import numpy as np
 
 
@@ -33,3 +36,20 @@ def read_csv(path) -> dict[str, np.ndarray]:
     data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     assert data.shape[1] == len(header), f"{path}: {data.shape[1]} columns, header has {len(header)}"
     return {name: data[:, i] for i, name in enumerate(header)}
+
+
+@contextlib.contextmanager
+def recorded_compiles():
+    """A list that collects the XLA compilations made inside the ``with`` block (to show that a
+    second call with new values but the same structure compiles nothing)."""
+    compiles: list[str] = []
+
+    def listener(event, duration, **kw):
+        if "backend_compile" in event:
+            compiles.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield compiles
+    finally:
+        jax.monitoring.clear_event_listeners()

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import assert_close
+from helpers import assert_close, recorded_compiles
 
 import sgcmg_jax as sj
 
@@ -38,17 +38,8 @@ def test_vmap_over_flywheel_speed_equals_loop():
 def test_second_call_does_not_recompile():
     p = sj.paper_params()
     _sim(p, 4000.0)  # warm up
-    compiles = []
-
-    def listener(event, duration, **kw):
-        if "backend_compile" in event:
-            compiles.append(event)
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
+    with recorded_compiles() as compiles:
         _sim(sj.set_params(p, {"sigma0": 1.5e5}), 5000.0)  # new values, same structure
-    finally:
-        jax.monitoring.clear_event_listeners()
     assert compiles == [], f"a second call recompiled: {compiles}"
 
 

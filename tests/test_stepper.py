@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import assert_close
+from helpers import assert_close, recorded_compiles
 
 import sgcmg_jax as sj
 
@@ -123,17 +123,8 @@ def test_lean_second_call_does_not_retrace_or_recompile(monkeypatch):
     sj.simulate(p, sj.Inputs.constant(4000.0), ts, engine="lean")
     n_first = len(traces)
     assert n_first >= 1
-    compiles = []
-
-    def listener(event, duration, **kw):
-        if "backend_compile" in event:
-            compiles.append(event)
-
-    jax.monitoring.register_event_duration_secs_listener(listener)
-    try:
+    with recorded_compiles() as compiles:
         sj.simulate(sj.set_params(p, {"sigma0": 1.5e5}), sj.Inputs.constant(5000.0), ts, engine="lean")
-    finally:
-        jax.monitoring.clear_event_listeners()
     assert len(traces) == n_first, "a second call re-traced the lean loop"
     assert compiles == [], f"a second call recompiled: {compiles}"
 

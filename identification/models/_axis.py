@@ -87,9 +87,9 @@ class AxisFitModel(FitModel):
     def check_params(self, base):
         return sj.check_params(base, self.model.friction)
 
-    def params_from_values(self, values):
+    def base_from_file(self, path):
         # checked with this plug-in's friction law: F_S matters only with a Stribeck term
-        return sj.params_from_dict(values, sj.AxisParams(), friction=self.friction)
+        return sj.load_params(path, sj.AxisParams(), friction=self.friction)
 
     def start_params(self, logs, options):
         return self.initial_guess([self.prepare(lg, options) for lg in logs])

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-import json
 import os
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
@@ -85,19 +84,9 @@ class FitModel(abc.ABC):
         return self.default_base()
 
     def base_from_file(self, path: str | os.PathLike):
-        """Base parameters from a JSON file of {name: value} (SI units), over ``default_base()``."""
-        with open(path, encoding="utf-8") as fh:
-            try:
-                values = json.load(fh)
-            except json.JSONDecodeError as exc:
-                raise FitSpecError(f"{path}: not valid JSON ({exc}). Fix: write {{name: value}} in SI units") from None
-        if not isinstance(values, Mapping):
-            raise FitSpecError(f"{path}: expected a JSON object of parameter names to values (SI units)")
-        return self.params_from_values(values)
-
-    def params_from_values(self, values: Mapping[str, Any]):
-        """Parameters from {name: value} (SI units) over ``default_base()``, checked."""
-        return self.check_params(sj.params_from_dict(values, self.default_base()))
+        """Base parameters from a JSON file of {name: value} (SI units) over ``default_base()``,
+        checked (``sgcmg_jax.load_params``)."""
+        return sj.load_params(path, self.default_base())
 
     def resolve_name(self, name: str) -> str:
         """The canonical name of a parameter (KeyError naming the known ones)."""

@@ -62,9 +62,6 @@ class SGCMGFitModel(FitModel):
     def default_base(self):
         return sj.paper_params()
 
-    def base_from_file(self, path):
-        return sj.load_params(path)
-
     def nuisance_names(self, data):
         return [f"phase[{i}]" for i in range(len(data))]
 
