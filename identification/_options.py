@@ -35,6 +35,11 @@ class FitOptions:
         They only bring the start into the basin of the last stage, which makes the answer and the
         error bars, so they stop at a coarser test: on the bundled logs the increments stage sat
         within 0.01 % of its cost for 25 iterations (~230 s) before its budget ran out.
+    devices: how many of jax's devices the logs are dealt over (``None``: all of them; 1: one).
+        Each device integrates its share concurrently: on a CPU started with several host devices
+        (the ``sgcmg`` command line starts one per core) a fit uses every core, where one device
+        runs the logs' solves one after another.  Forward-mode problems only (Levenberg-Marquardt
+        and the error bars); the answers equal the one-device ones to the solver's tolerance.
     progress: a tqdm progress bar on stderr.
     coloured_residuals: widen the error bars by the residuals' autocorrelation time
         (``identification._uncertainty``).
@@ -52,6 +57,7 @@ class FitOptions:
     adam_learning_rate: float = 0.05
     stagnation_rtol: float = 1e-6
     homotopy_stagnation_rtol: float = 1e-3
+    devices: int | None = None
     progress: bool = True
     coloured_residuals: bool = True
 
@@ -64,6 +70,8 @@ class FitOptions:
                 raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a whole number >= 1")
         if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps < 1):
             raise FitSpecError(f"FitOptions.max_steps = {self.max_steps!r}: must be a whole number >= 1 or None")
+        if self.devices is not None and (not isinstance(self.devices, int) or self.devices < 1):
+            raise FitSpecError(f"FitOptions.devices = {self.devices!r}: must be a whole number >= 1 or None")
         for name in ("dt", "rtol", "atol"):
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):

@@ -25,6 +25,21 @@ from .models import FitModel, LogData, model_for_logs
 KINDS = ("levels", "increments")
 
 
+def _plan(datas: Sequence[LogData], groups: list[list[int]], n_dev: int) -> list[list[tuple[int, list[int]]]]:
+    """Logs dealt over ``n_dev`` devices, longest first onto the least-loaded device (a log's cost:
+    its simulated duration; a device that already has a log of the same group takes a tie, since
+    its logs of one group run as one vmap).  Per device: (group index, member positions) pairs."""
+    where = {i: (gi, k) for gi, g in enumerate(groups) for k, i in enumerate(g)}
+    load = [0.0] * n_dev
+    share: list[dict[int, list[int]]] = [{} for _ in range(n_dev)]
+    for i in sorted(range(len(datas)), key=lambda i: -float(datas[i].ts[-1] - datas[i].ts[0])):
+        gi, k = where[i]
+        d = min(range(n_dev), key=lambda d: (load[d], gi not in share[d]))
+        load[d] += float(datas[i].ts[-1] - datas[i].ts[0])
+        share[d].setdefault(gi, []).append(k)
+    return [sorted(sh.items()) for sh in share]
+
+
 def _group(datas: Sequence[LogData]) -> list[list[int]]:
     """Indices of logs whose inputs (and lengths) share one PyTree structure: they can be vmapped."""
     groups: dict[tuple, list[int]] = {}
@@ -77,6 +92,23 @@ class Problem:
         self.scales = {c: float(min(d.scales[c] for d in self.datas)) for c, _ in self.channels}
         self.scale = self.scales[self.channels[0][0]]
         self.groups = _group(self.datas)
+        # the logs dealt over the devices (FitOptions.devices): each device integrates its own share
+        # with its own adaptive loops, concurrently (one device runs a program's loops one after
+        # another); forward mode only, the path the Jacobians take
+        n_avail = len(jax.devices())
+        if self.options.devices is not None and self.options.devices > n_avail:
+            raise FitSpecError(
+                f"FitOptions.devices = {self.options.devices}, but jax sees {n_avail} device(s). Fix: "
+                "devices=None (all), or on a CPU start the process with XLA_FLAGS="
+                f"--xla_force_host_platform_device_count={self.options.devices}"
+            )
+        n_dev = min(n_avail if self.options.devices is None else self.options.devices, len(self.datas))
+        self._mesh = None
+        if forward and n_dev > 1:
+            from jax.sharding import Mesh
+
+            self._mesh = Mesh(np.asarray(jax.devices()[:n_dev]), ("logs",))
+            self._shares = _plan(self.datas, self.groups, n_dev)
         self.n_phys = len(self.transform.names)
         self.n_logs = len(self.datas)
         self.n_nuis = self.model.n_nuisance
@@ -134,11 +166,53 @@ class Problem:
         return jnp.reshape(flat, (self.n_logs, self.n_nuis))
 
     def _per_group(self, fn, nuis):
+        if self._mesh is not None:
+            return self._per_device(fn, nuis)
         out: list[Any] = [None] * self.n_logs
         for g, (inp, ts, tg, init) in zip(self.groups, self._stacked):
             r = jax.vmap(fn)(inp, ts, tg, init, nuis[jnp.asarray(g)])
             for k, idx in enumerate(g):
                 out[idx] = jax.tree_util.tree_map(lambda x, k=k: x[k], r)
+        return out
+
+    def _per_device(self, fn, nuis):
+        """``_per_group`` with each device running its share of the logs (``_plan``): under
+        ``shard_map`` a device's index selects its branch of a ``lax.switch``, the branches'
+        outputs flattened and padded to one length, then unpacked per log."""
+        from jax.sharding import PartitionSpec as P
+
+        def share_out(d):
+            outs = []
+            for gi, members in self._shares[d]:
+                sel = jnp.asarray(members)
+                inp, ts, tg, init = jax.tree_util.tree_map(lambda x, sel=sel: x[sel], self._stacked[gi])
+                idx = jnp.asarray([self.groups[gi][k] for k in members])
+                outs.append(jax.vmap(fn)(inp, ts, tg, init, nuis[idx]))
+            return outs
+
+        shapes = [jax.eval_shape(lambda d=d: share_out(d)) for d in range(len(self._shares))]
+        length = max(sum(x.size for x in jax.tree_util.tree_leaves(sh)) for sh in shapes)
+
+        def flat(d):
+            leaves = [jnp.ravel(x) for x in jax.tree_util.tree_leaves(share_out(d))]
+            v = jnp.concatenate(leaves) if leaves else jnp.zeros(0)
+            return jnp.pad(v, (0, length - v.size))
+
+        def body():
+            branches = [lambda d=d: flat(d) for d in range(len(self._shares))]
+            return jax.lax.switch(jax.lax.axis_index("logs"), branches)[None]
+
+        rows = jax.shard_map(body, mesh=self._mesh, in_specs=(), out_specs=P("logs"), check_vma=False)()
+        out: list[Any] = [None] * self.n_logs
+        for d, sh in enumerate(shapes):
+            leaves, tdef = jax.tree_util.tree_flatten(sh)
+            offs = np.cumsum([0] + [x.size for x in leaves])
+            per = jax.tree_util.tree_unflatten(
+                tdef, [rows[d, offs[j] : offs[j + 1]].reshape(x.shape).astype(x.dtype) for j, x in enumerate(leaves)]
+            )
+            for (gi, members), r in zip(self._shares[d], per):
+                for k_local, k in enumerate(members):
+                    out[self.groups[gi][k]] = jax.tree_util.tree_map(lambda x, k_local=k_local: x[k_local], r)
         return out
 
     def _residuals_params(self, params, nuis_flat):
