@@ -1,11 +1,10 @@
 """JAX's persistent compilation cache for the ``sgcmg`` command line (on by default).
 
 A later run with the same shapes loads compiled programs from disk instead of compiling them.
-Caveat, measured (benchmarks/results/benchmarks.json, "cold"): jax does not cache programs that
-contain host callbacks, and equinox's runtime checks inside diffrax are host callbacks, so the big
-programs of ``sgcmg fit`` are not stored (a cold fit wrote 0 entries; warm 23.5 s vs cold 20.5 s).
-With ``EQX_ON_ERROR=nan`` they are (warm 10.4 s), but runtime errors then become NaN instead of
-being raised, so that is left to the user, not made the default.
+jax does not cache programs that contain host callbacks, and equinox's runtime checks inside
+diffrax (of the output times) are host callbacks: before they were turned into NaN by
+``main.runtime_checks_without_callbacks`` (``EQX_ON_ERROR=nan``; the times are checked on the host
+first) a cold ``sgcmg fit`` stored none of its big programs and a warm start was no faster.
 
 Where: ``$SGCMG_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/sgcmg-jax/jax``, else
 ``~/.cache/sgcmg-jax/jax``.  Off: ``SGCMG_NO_CACHE=1``.  A ``JAX_COMPILATION_CACHE_DIR`` set by the

@@ -8,6 +8,7 @@ exit status 2.  Any other exception is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from . import campbell, fit, importdata, simulate, stiffness, sweep, synthesize
@@ -37,9 +38,24 @@ def user_errors() -> tuple[type[BaseException], ...]:
     return (ParameterError, InputError, SimulationError, LogError, ExperimentError, FitSpecError, UsageError, OSError)
 
 
+def runtime_checks_without_callbacks() -> None:
+    """Turn equinox's in-program checks into NaN instead of host callbacks (``EQX_ON_ERROR=nan``,
+    read when equinox is imported; a value the user set is kept).
+
+    Why: jax's persistent cache does not store a program that contains a host callback, and the
+    only such checks in the command line's programs are diffrax's checks of its output times
+    (increasing, within [t0, t1]), which ``sgcmg_jax.simulate`` and the log readers have already
+    made on the host.  Solver failures are unaffected: they are read from the solver's result
+    (``throw=False``) and reported by each command, never raised from inside a program.  With the
+    checks as callbacks a second ``sgcmg fit`` found none of its big programs in the cache."""
+    if "equinox" not in sys.modules:
+        os.environ.setdefault("EQX_ON_ERROR", "nan")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     a = parser.parse_args(argv)
+    runtime_checks_without_callbacks()
     from ._cache import enable_compilation_cache
 
     enable_compilation_cache()  # before the first compile; SGCMG_NO_CACHE=1 turns it off

@@ -257,6 +257,8 @@ def simulate(
     if y0.shape != (N_STATE,):
         raise ValueError(f"y0 must have shape ({N_STATE},) (order {STATE_NAMES}), got {y0.shape}")
     t0 = ts[0] if t0 is None else jnp.asarray(t0, jnp.float64)
+    if not (is_traced(ts) or is_traced(t0)) and float(t0) > float(ts[0]):
+        raise ValueError(f"t0 = {float(t0)} lies after the first output time {float(ts[0])}. Fix: t0 <= ts[0].")
     solver = default_solver() if solver is None else solver
     adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
     if not adaptive and dt0 is None:

@@ -78,3 +78,45 @@ def test_cli_writes_the_cache_and_honours_no_cache(tmp_path):
     r = _cli(args, {**env, _cache.ENV_DIR: str(tmp_path / "off"), _cache.ENV_OFF: "1"})
     assert r.returncode == 0, r.stderr
     assert not (tmp_path / "off").exists()
+
+
+def test_a_second_fit_process_loads_the_fit_programs_from_the_cache(tmp_path):
+    """The fit's programs carry no host callbacks (``main.runtime_checks_without_callbacks``), so
+    jax stores them: a second process compiles nothing new (the entry count stays) and loads the
+    residual, Jacobian and Levenberg-Marquardt programs from disk."""
+    import numpy as np
+
+    import identification as idn
+
+    ts = np.round(np.arange(0.0, 0.2, 1e-3), 9)
+    idn.write_log(
+        tmp_path / "c4000",
+        t=ts,
+        theta=1e-3 * np.sin(30 * ts),
+        flywheel_speed_rpm=4000.0,
+        constant_inputs={"drive_frequency_Hz": 45e3, "drive_voltage_V": 400.0, "drive_phase_rad": np.pi / 2},
+        sample_period_s=1e-3,
+        label="c4000",
+        experiment="custom",
+        synthetic=True,
+    )
+    cache = tmp_path / "cache"
+    # every program stored, whatever its compile time (which depends on the machine's load)
+    env = {
+        **os.environ,
+        _cache.ENV_DIR: str(cache),
+        "JAX_PLATFORMS": "cpu",
+        "JAX_LOG_COMPILES": "1",
+        "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+    }
+    for k in (_cache.ENV_OFF, "JAX_COMPILATION_CACHE_DIR", "EQX_ON_ERROR"):
+        env.pop(k, None)
+    args = ["fit", str(tmp_path / "c4000.csv"), "--free", "sigma0", "--max-iterations", "1", "--no-plots"]
+    r1 = _cli([*args, "--out", str(tmp_path / "out1")], env)
+    assert r1.returncode == 0, r1.stderr[-3000:]
+    first = sorted(p.name for p in cache.iterdir())
+    r2 = _cli([*args, "--out", str(tmp_path / "out2")], env)
+    assert r2.returncode == 0, r2.stderr[-3000:]
+    assert sorted(p.name for p in cache.iterdir()) == first, "the second fit compiled programs the first did not store"
+    hits = {ln.split("'")[1] for ln in r2.stderr.splitlines() if "Persistent compilation cache hit" in ln}
+    assert {"jit__residuals_u", "jit__residuals_x"} <= hits, hits
