@@ -36,73 +36,22 @@ from ._experiment import (
     true_flywheel_speed,
 )
 from ._logs import GimbalLog, write_log
+from ._mount import MOUNT_OVERSAMPLE, MountParams, check_uniform, mount_reading, oversampled_times
+from ._mount import mount_response as _mount_response_jax
 
 __all__ = ["synthesize", "mount_response", "MOUNT_OVERSAMPLE", "HALL_RESOLUTION_RPM"]
 
-# The mount filter is driven by the trajectory on a grid this many times finer than the samples.
-MOUNT_OVERSAMPLE = 10
 HALL_RESOLUTION_RPM = 0.1
 # Solver budget: the rocking modes near 1 kHz take ~35k steps per simulated second.
 STEPS_PER_SECOND = 200_000
 
 
-def _expm(a: np.ndarray) -> np.ndarray:
-    """Matrix exponential by scaling and squaring of a 24-term Taylor series (small matrices)."""
-    norm = float(np.max(np.sum(np.abs(a), axis=0)))
-    s = int(math.ceil(math.log2(norm / 0.25))) if norm > 0.25 else 0
-    x = a / 2.0**s
-    e = np.eye(a.shape[0])
-    term = np.eye(a.shape[0])
-    for k in range(1, 25):
-        term = term @ x / k
-        e = e + term
-    for _ in range(s):
-        e = e @ e
-    return e
-
-
 def mount_response(t, theta, omega, resonance_Hz: float, damping_ratio: float) -> np.ndarray:
-    """Response m(t_k) (rad) of the flexible mount to the gimbal motion, exact for a cubic-Hermite theta.
-
-    m'' + 2 zeta w m' + w^2 m = theta''(t), w = 2 pi resonance_Hz, m(0) = m'(0) = 0.  Between two
-    samples theta is the cubic Hermite interpolant of (theta_k, omega_k) and (theta_k+1, omega_k+1)
-    (omega = theta', the simulated gimbal rate), so theta'' is linear there; the 2nd-order system
-    together with that polynomial input is a 6x6 linear system, integrated exactly over each step by
-    its matrix exponential.  ``t`` must be uniformly spaced.
-    """
-    t = np.asarray(t, np.float64)
-    theta = np.asarray(theta, np.float64)
-    omega = np.asarray(omega, np.float64)
-    n = t.size
-    if n < 2:
-        return np.zeros(n)
-    h = float(t[-1] - t[0]) / (n - 1)
-    steps = np.diff(t)
-    if not np.all(np.abs(steps - h) <= 1e-9 * h + 1e-15):
-        raise ValueError("mount_response needs uniformly spaced time stamps")
-    w = 2 * math.pi * float(resonance_Hz)
-    z = float(damping_ratio)
-    # state [m, m', q0 = theta, q1 = theta', q2 = theta'', q3 = theta''']; q3' = 0 on each step.
-    a = np.zeros((6, 6))
-    a[0, 1] = 1.0
-    a[1, 0] = -w * w
-    a[1, 1] = -2.0 * z * w
-    a[1, 4] = 1.0
-    a[2, 3] = a[3, 4] = a[4, 5] = 1.0
-    phi = _expm(a * h)
-    d = theta[1:] - theta[:-1] - omega[:-1] * h
-    e = omega[1:] - omega[:-1]
-    q3 = (6.0 * e * h - 12.0 * d) / h**3
-    q2 = e / h - 0.5 * q3 * h
-    forcing = np.stack([theta[:-1], omega[:-1], q2, q3], axis=1) @ phi[:2, 2:].T
-    a00, a01, a10, a11 = (float(v) for v in phi[:2, :2].ravel())
-    f0, f1 = forcing[:, 0].tolist(), forcing[:, 1].tolist()
-    m = [0.0] * n
-    x0 = x1 = 0.0
-    for k in range(n - 1):
-        x0, x1 = a00 * x0 + a01 * x1 + f0[k], a10 * x0 + a11 * x1 + f1[k]
-        m[k + 1] = x0
-    return np.asarray(m)
+    """Response m(t_k) (rad) of the flexible mount to the gimbal motion, exact for a cubic-Hermite
+    theta: ``identification._mount.mount_response`` (the fit's mount model) on NumPy arrays, with
+    the time stamps checked to be uniform (ValueError otherwise).  Returns shape (n,)."""
+    check_uniform(t, "mount_response")
+    return np.asarray(_mount_response_jax(t, theta, omega, float(resonance_Hz), float(damping_ratio)))
 
 
 def _version(dist: str) -> str:
@@ -156,8 +105,7 @@ def synthesize(
     mount = meas["mount_resonance_Hz"] is not None and meas["mount_gain"] > 0.0
     if mount:
         k = MOUNT_OVERSAMPLE
-        frac = np.arange(k) / k
-        ts_sim = np.concatenate([(t[:-1, None] + np.diff(t)[:, None] * frac[None, :]).ravel(), t[-1:]])
+        ts_sim = oversampled_times(t, k)
     else:
         k = 1
         ts_sim = t
@@ -170,14 +118,9 @@ def synthesize(
     theta = theta_sim[::k]
     reading = theta.copy()
     if mount:
-        m = mount_response(
-            ts_sim,
-            theta_sim,
-            np.asarray(traj.omega, np.float64),
-            meas["mount_resonance_Hz"],
-            meas["mount_damping_ratio"],
-        )
-        reading = reading + meas["mount_gain"] * m[::k]
+        # the fit's mount model (SGCMGFitModel(mount=True)) calls the same function
+        mp = MountParams(meas["mount_resonance_Hz"], meas["mount_damping_ratio"], meas["mount_gain"])
+        reading = np.asarray(mount_reading(ts_sim, theta_sim, np.asarray(traj.omega, np.float64), mp, k))
     reading = reading + meas["angle_noise_rad"] * rng.standard_normal(n)
     cpr = meas["encoder_counts_per_rev"]
     counts = np.rint(reading / (2 * math.pi / cpr)).astype(np.int64)
