@@ -21,6 +21,7 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+from ._diagnostics import residual_diagnostics
 from ._errors import FitSpecError
 from ._optimisers import RUNNERS
 from ._options import FitOptions
@@ -263,6 +264,8 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
         u=u,
         wall_time_s=time.perf_counter() - t_start,
         compile_time_s=setup_time,
+        # does the model explain the data? (residual SD vs noise floor, whiteness, spectral lines)
+        diagnostics=residual_diagnostics(problem, u),
     )
 
 

@@ -15,6 +15,7 @@ import optimistix as optx
 
 import sgcmg_jax as sj
 
+from ._diagnostics import diagnostic_lines, fit_status
 from ._problem import Problem
 
 
@@ -49,6 +50,7 @@ class FitResult:
     u: np.ndarray
     wall_time_s: float
     compile_time_s: float
+    diagnostics: dict | None = None  # identification._diagnostics.residual_diagnostics
 
     def table(self) -> str:
         lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}"]
@@ -68,6 +70,7 @@ class FitResult:
             )
         if self.identifiability["poorly"]:
             lines.append("poorly determined (std. error > 50 %): " + ", ".join(self.identifiability["poorly"]))
+        lines.extend(diagnostic_lines(self.diagnostics))
         return "\n".join(lines)
 
 
@@ -97,7 +100,9 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
         cost=res.cost,
         cost_history=res.history,
         iterations=res.iterations,
-        status="converged" if res.converged else "not converged (max iterations reached)",
+        status=fit_status(res.converged, res.diagnostics)[0],
+        status_detail=fit_status(res.converged, res.diagnostics)[1],
+        diagnostics=res.diagnostics,
         method=res.problem.options.method,
         identifiability=res.identifiability,
         true_params_in_logs=truth or None,

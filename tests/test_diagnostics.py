@@ -1,0 +1,188 @@
+"""Residual diagnostics (identification._diagnostics): references are scipy (Welch, chi-square),
+closed forms (the AR(1) autocorrelation time, white-noise spectra) and the known truth of the
+synthetic logs (their residual at the true parameters is the measurement noise, or the mount)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import sgcmg_jax as sj
+from identification import load_log
+from identification._diagnostics import (
+    autocorrelation_time,
+    diagnose_residual,
+    diagnostic_lines,
+    fit_status,
+    ljung_box,
+    noise_floor_from_spectrum,
+    residual_diagnostics,
+    spectral_peaks,
+    welch,
+)
+from identification._problem import Problem
+from identification.models import SGCMGFitModel
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+FS = 1000.0
+
+
+def _ar1(phi: float, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal(n)
+    x = np.empty(n)
+    x[0] = e[0] / math.sqrt(1 - phi**2)
+    for k in range(1, n):
+        x[k] = phi * x[k - 1] + e[k]
+    return x
+
+
+def test_welch_matches_scipy_and_the_white_noise_level():
+    from scipy import signal
+
+    x = np.random.default_rng(0).standard_normal(4000) * 3e-6
+    f, p, nu = welch(x, FS)
+    seg = 2 * (f.size - 1)
+    win = np.hanning(seg + 2)[1:-1]
+    f_ref, p_ref = signal.welch(x, FS, window=win, nperseg=seg, noverlap=seg // 2, detrend="constant")
+    np.testing.assert_allclose(f, f_ref)
+    np.testing.assert_allclose(p[1:-1], p_ref[1:-1], rtol=1e-10)
+    assert abs(np.mean(p[1:-1]) / (2 * 9e-12 / FS) - 1) < 0.05  # white: PSD = 2 sigma^2 / fs
+    k = (4000 - seg) // (seg // 2) + 1  # half-overlapping segments
+    assert nu == pytest.approx(2 * k / (1 + 2 * 0.167**2))
+
+
+def test_ljung_box_is_the_textbook_statistic_with_scipy_chi2():
+    from scipy import stats
+
+    x = _ar1(0.1, 600, seed=1)
+    lb = ljung_box(x, 10)
+    xc = x - x.mean()
+    rho = [np.sum(xc[k:] * xc[:-k]) / np.sum(xc * xc) for k in range(1, 11)]
+    q = 600 * 602 * sum(r * r / (600 - k) for k, r in enumerate(rho, start=1))
+    assert lb["statistic"] == pytest.approx(q, rel=1e-10)
+    assert lb["p_value"] == pytest.approx(stats.chi2.sf(q, 10), rel=1e-8)
+
+
+def test_ljung_box_separates_white_from_coloured_and_handles_increments():
+    white = [ljung_box(np.random.default_rng(s).standard_normal(1000))["p_value"] for s in range(20)]
+    assert min(white) > 1e-4 and np.mean(white) > 0.3  # p uniform for white noise
+    assert ljung_box(_ar1(0.3, 1000, seed=2))["p_value"] < 1e-10
+    # increments of white noise: rho_1 = -1/2 by construction, which the differenced test allows for
+    e = np.diff(np.random.default_rng(3).standard_normal(2001))
+    assert ljung_box(e)["p_value"] < 1e-20
+    assert ljung_box(e, differenced=True)["p_value"] > 1e-3
+
+
+def test_autocorrelation_time_of_ar1_is_its_closed_form():
+    # tau = (1 + phi) / (1 - phi) for an AR(1); white noise ~1
+    assert autocorrelation_time(_ar1(0.5, 20000, seed=4)) == pytest.approx(3.0, rel=0.1)
+    assert autocorrelation_time(np.random.default_rng(5).standard_normal(5000)) == pytest.approx(1.0, abs=0.1)
+
+
+def test_noise_floor_from_the_high_band_ignores_a_slow_misfit():
+    rng = np.random.default_rng(6)
+    t = np.arange(1000) / FS
+    noise = 4e-6 * rng.standard_normal(t.size)
+    slow = 5e-5 * np.sin(2 * np.pi * 3.0 * t) + 3e-5 * np.sin(2 * np.pi * 40.0 * t)
+    assert noise_floor_from_spectrum(noise + slow, FS) == pytest.approx(4e-6, rel=0.12)
+    inc = np.diff(noise + slow)
+    assert noise_floor_from_spectrum(inc, FS, differenced=True) == pytest.approx(4e-6, rel=0.12)
+
+
+def test_a_line_is_found_at_its_frequency_and_told_apart_from_flywheel_harmonics():
+    rng = np.random.default_rng(7)
+    t = np.arange(800) / FS
+    x = 4e-6 * rng.standard_normal(t.size) + 8e-6 * np.sin(2 * np.pi * 66.2 * t + 0.3)
+    peaks = spectral_peaks(x, FS, harmonic_of=5000 / 60)
+    assert len(peaks) == 1 and peaks[0]["frequency_Hz"] == pytest.approx(66.2, abs=0.4)
+    assert "harmonic" not in peaks[0] and 0.4 < peaks[0]["variance_share"] < 0.9  # 0.67 in the sine
+    (p,) = spectral_peaks(x, FS, harmonic_of=4000 / 60)  # 66.7 Hz: within a bin of the line
+    assert p["harmonic"] == 1
+    # the 5th harmonic of 250 Hz (1250 Hz) aliases to 250 Hz below a 1 kHz sampling rate
+    y = 4e-6 * rng.standard_normal(t.size) + 8e-6 * np.sin(2 * np.pi * 250.0 * t)
+    assert spectral_peaks(y, FS, harmonic_of=1250.0)[0]["harmonic"] == 1
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_white_noise_raises_no_finding(seed):
+    rng = np.random.default_rng(100 + seed)
+    q = 2 * math.pi / 2**19
+    ramp = 0.73 * np.arange(1000) / FS  # a constant gimbal rate, quantized as the encoder does
+    meas = np.rint((ramp + 2e-6 * rng.standard_normal(ramp.size)) / q) * q
+    d = diagnose_residual(ramp - meas, FS, resolution=q, stated_noise=2e-6, harmonic_of=4000 / 60)
+    assert d["findings"] == [], d
+    assert d["std_over_floor"] == pytest.approx(1.0, abs=0.1)
+
+
+def test_status_and_lines_name_the_finding_and_the_fix():
+    assert fit_status(True, None) == ("converged", "")
+    quiet = {"verdict": "model explains the data", "findings": [], "intervals": "they hold"}
+    assert fit_status(True, quiet)[0] == "converged, model explains the data"
+    assert fit_status(False, quiet)[0].startswith("not converged")
+    loud = {
+        "verdict": "model mismatch",
+        "intervals": "do not trust them",
+        "findings": [{"kind": "resonance", "message": "an unmodelled resonance at 66.2 Hz", "fix": "--mount 66.2"}],
+    }
+    status, detail = fit_status(True, loud)
+    assert status == "converged, model mismatch" and "66.2 Hz" in detail
+    lines = diagnostic_lines(loud)
+    assert lines[0].startswith("WARNING") and any("66.2 Hz" in ln and "--mount 66.2" in ln for ln in lines)
+
+
+# -- the bundled logs at their true parameters ---------------------------------------------------
+def head(log, n: int):
+    """The first n samples of a gimbal log (in memory; a shorter log costs a shorter solve)."""
+    cut = {
+        f.name: getattr(log, f.name)[:n]
+        for f in dataclasses.fields(log)
+        if isinstance(getattr(log, f.name), np.ndarray) and getattr(log, f.name).shape == log.t.shape
+    }
+    return dataclasses.replace(log, **cut)
+
+
+def at_truth(paths, model, n: int | None = None):
+    """(problem, u): the logs' (first n samples') residuals at the synthetic truth (phases from
+    the sidecars)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json", sj.paper_params())
+    logs = [load_log(p) if n is None else head(load_log(p), n) for p in paths]
+    pr = Problem(logs, ["friction.sigma0"], truth, None, kind="levels", model=model)
+    u0 = pr.transform.to_unconstrained({"friction.sigma0": float(sj.get_param(truth, "friction.sigma0"))}, truth)
+    phases = [float(lg.metadata["x_experiment"]["initial"]["spin_angle_rad"]) for lg in logs]
+    return pr, jnp.asarray(np.concatenate([u0, phases]))
+
+
+def test_mount_log_warns_and_its_clean_twin_does_not():
+    """The robustness log (66 Hz mount) and its clean twin (same seed) at the truth, their first
+    0.4 s: the residual is the mount's motion in one, the measurement noise in the other."""
+    paths = [
+        REPO / "data" / "logs" / "constant_rate_4000.csv",
+        REPO / "data" / "robustness" / "constant_rate_4000_mount66.csv",
+    ]
+    pr, u = at_truth(paths, SGCMGFitModel(), n=400)
+    diag = residual_diagnostics(pr, u)
+    clean, mount = diag["logs"]
+    assert clean["findings"] == [] and clean["std_over_floor"] < 1.2
+    assert {"excess", "coloured", "line"} <= set(mount["findings"])
+    assert mount["std_over_floor"] > 10
+    assert diag["verdict"] == "model mismatch"
+    # the line sits at the flywheel's 66.7 Hz (4000 rpm) as well as near the mount's 66 Hz: the
+    # report says so and points to the mount model
+    (line,) = [f for f in diag["findings"] if f["kind"] in ("resonance", "flywheel_line")]
+    assert 64.0 < line["frequency_Hz"] < 69.0
+    assert "--mount" in line["fix"]
+    assert any("--mount" in ln for ln in diagnostic_lines(diag))
+
+
+@pytest.mark.slow
+def test_no_false_alarm_on_any_bundled_clean_log():
+    paths = sorted((REPO / "data" / "logs").glob("*.csv"))
+    pr, u = at_truth(paths, SGCMGFitModel())
+    diag = residual_diagnostics(pr, u)
+    assert diag["verdict"] == "model explains the data", [(e["log"], e["findings"]) for e in diag["logs"]]
