@@ -44,6 +44,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="axis logs only: held-out logs to simulate with the fitted parameters; their errors "
         "go to fit.json under 'validation'",
     )
+    f.add_argument(
+        "--mount",
+        nargs="?",
+        type=float,
+        const=66.0,
+        default=None,
+        metavar="HZ",
+        help="gimbal logs: read the angle through the stand's flexible mount (a resonance driven by the "
+        "gimbal acceleration), its frequency, damping and gain fitted too; HZ: the start frequency "
+        "(default 66, the paper's stand; the fit's diagnostics name the one they find)",
+    )
     f.add_argument("--fix", action="append", default=[], metavar="NAME=VALUE", help="fix a parameter (SI units)")
     f.add_argument("--params", help="base parameter file (JSON); default: the paper's Table 1")
     f.add_argument("--start", help="JSON file of start values for free parameters")
@@ -85,6 +96,8 @@ def cmd_fit(a: argparse.Namespace) -> int:
     options = FitOptions(method=a.method, max_iterations=a.max_iterations)
     logs = load_logs(a.logs)  # files, stems or folders (every log in them)
     model = model_for_logs(logs, friction=a.friction)
+    if a.mount is not None:
+        model = _with_mount(model, a.mount)
     if a.validate and not model.validates:
         raise UsageError(
             f"--validate is not offered for the {model.name} model's logs; compare fits on held-out logs by hand"
@@ -147,6 +160,17 @@ def cmd_fit(a: argparse.Namespace) -> int:
     if not a.no_plots:
         _plots(res, a.out)
     return 0
+
+
+def _with_mount(model, start_hz: float):
+    """The gimbal plug-in with the mount model on, its resonance started at ``start_hz``."""
+    from identification.models import SGCMGFitModel
+
+    if not isinstance(model, SGCMGFitModel):
+        raise UsageError("--mount applies to gimbal (sgcmg-log/1) logs only. Fix: drop --mount")
+    if not (start_hz > 0 and np.isfinite(start_hz)):
+        raise UsageError(f"--mount {start_hz}: the start frequency must be a positive number of Hz, e.g. --mount 66")
+    return SGCMGFitModel(model.model, phase_grid=model.phase_grid, mount=True, mount_start=dict(resonance_Hz=start_hz))
 
 
 def _number(text: str, what: str) -> float:

@@ -4,16 +4,29 @@ from __future__ import annotations
 
 import math
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NamedTuple
 
 import diffrax
 import numpy as np
 
 import sgcmg_jax as sj
 
+from .._errors import FitSpecError
 from .._experiment import experiment_from_log, initial_state_from_log
 from .._logs import GimbalLog
+from .._mount import MOUNT_OVERSAMPLE, MountParams, check_uniform, mount_reading, oversampled_times
 from ._base import FitModel, LogData
+
+# the mount's parameters as the fit names them (SI units: Hz, 1, 1); also accepted: the experiment
+# description's measurement names (mount_resonance_Hz, ...)
+MOUNT_NAMES = MappingProxyType({"mount.resonance_Hz": "Hz", "mount.damping_ratio": "1", "mount.gain": "1"})
+
+
+class MountedParams(NamedTuple):
+    """The parameters of a fit with the mount model: the gimbal's and the stand's."""
+
+    physics: sj.SGCMGParams
+    mount: MountParams
 
 
 class SGCMGFitModel(FitModel):
@@ -25,6 +38,15 @@ class SGCMGFitModel(FitModel):
     steady unbalance orbit at the first sample (it has been spinning) and the gimbal to start as the
     sidecar's ``x_experiment.initial`` says (at rest with the contact relaxed otherwise).
     ``model``: the coupled model's options (``sgcmg_jax.SGCMGModel``).
+
+    ``mount=True``: the encoder reads the gimbal through the stand's flexible mount
+    (``identification._mount``: reading = theta + g m, m'' + 2 zeta w m' + w^2 m = theta''), the
+    synthesizer's measurement model, simulated on a grid ``mount_oversample`` times finer than the
+    samples.  Its parameters ``mount.resonance_Hz``, ``mount.damping_ratio``, ``mount.gain`` are
+    shared by all logs, freed by default next to the gimbal's and started at ``mount_start``
+    (default the paper's stand: 66 Hz, 0.05, 0.1; a start near the resonance the diagnostics found
+    avoids the local minima of a frequency fit).  A parameter PyTree of this model is then a
+    ``MountedParams``; a plain ``SGCMGParams`` given as base gets ``mount_start``.
     """
 
     name = "sgcmg"
@@ -53,14 +75,85 @@ class SGCMGFitModel(FitModel):
         }
     )
 
-    def __init__(self, model: sj.SGCMGModel | None = None, *, phase_grid: int = 8):
+    def __init__(
+        self,
+        model: sj.SGCMGModel | None = None,
+        *,
+        phase_grid: int = 8,
+        mount: bool = False,
+        mount_start: MountParams | dict | None = None,
+        mount_oversample: int = MOUNT_OVERSAMPLE,
+    ):
         if not isinstance(phase_grid, int) or phase_grid < 1:
             raise ValueError(f"phase_grid = {phase_grid!r}: must be a whole number >= 1")
+        if not isinstance(mount_oversample, int) or mount_oversample < 1:
+            raise ValueError(f"mount_oversample = {mount_oversample!r}: must be a whole number >= 1")
         self.model = sj.SGCMGModel() if model is None else model
         self.phase_grid = phase_grid
+        self.mount = bool(mount)
+        self.mount_oversample = mount_oversample
+        start = mount_start._asdict() if isinstance(mount_start, MountParams) else dict(mount_start or {})
+        unknown = set(start) - set(MountParams._fields)
+        if unknown:
+            raise FitSpecError(f"mount_start {sorted(unknown)}: unknown; use {list(MountParams._fields)}")
+        self.mount_start = _checked_mount(MountParams(**{k: float(v) for k, v in start.items()}))
+        if self.mount:
+            self.default_free = type(self).default_free + tuple(MOUNT_NAMES)
 
     def default_base(self):
         return sj.paper_params()
+
+    # -- the mount's parameters beside the gimbal's (mount=True) ------------------------------
+    def _split(self, base) -> tuple[Any, MountParams]:
+        if isinstance(base, MountedParams):
+            return base.physics, base.mount
+        return base, self.mount_start
+
+    def _mount_name(self, name: str) -> str | None:
+        """The canonical mount name of ``name`` ("mount.gain" for "mount.gain" or "mount_gain"),
+        or None when it names no mount parameter (or the mount is off)."""
+        if self.mount:
+            for prefix in ("mount.", "mount_"):
+                if name.startswith(prefix) and name[len(prefix) :] in MountParams._fields:
+                    return "mount." + name[len(prefix) :]
+        return None
+
+    def resolve_name(self, name: str) -> str:
+        return self._mount_name(name) or super().resolve_name(name)
+
+    def get_param(self, base, name: str):
+        m = self._mount_name(name)
+        if m is None:
+            return super().get_param(self._split(base)[0], name)
+        return getattr(self._split(base)[1], m[len("mount.") :])
+
+    def set_params(self, base, values):
+        physics, mount = self._split(base)
+        phys, mnt = {}, {}
+        for k, v in values.items():
+            m = self._mount_name(k)
+            if m is None:
+                phys[k] = v
+            else:
+                mnt[m[len("mount.") :]] = v
+        physics = sj.set_params(physics, phys) if phys else physics
+        return MountedParams(physics, mount._replace(**mnt)) if self.mount else physics
+
+    def check_params(self, base):
+        physics, mount = self._split(base)
+        physics = sj.check_params(physics)
+        return MountedParams(physics, _checked_mount(mount)) if self.mount else physics
+
+    def params_to_dict(self, base) -> dict[str, float]:
+        physics, mount = self._split(base)
+        out = sj.params_to_dict(physics)
+        if self.mount:
+            out.update({f"mount.{k}": float(v) for k, v in mount._asdict().items()})
+        return out
+
+    def unit(self, name: str) -> str:
+        m = self._mount_name(name)
+        return MOUNT_NAMES[m] if m is not None else super().unit(name)
 
     def nuisance_names(self, data):
         return [f"phase[{i}]" for i in range(len(data))]
@@ -93,12 +186,27 @@ class SGCMGFitModel(FitModel):
         )
 
     def check_data(self, data, base):
-        sj.check_inputs(data.inputs, base)
+        physics, mount = self._split(base)
+        sj.check_inputs(data.inputs, physics)
+        if self.mount:
+            try:
+                check_uniform(data.ts, str(data.log.path))
+            except ValueError as exc:
+                raise FitSpecError(str(exc)) from None
+            nyquist = 0.5 / float(data.ts[1] - data.ts[0])
+            if not float(mount.resonance_Hz) < nyquist:
+                raise FitSpecError(
+                    f"mount.resonance_Hz = {float(mount.resonance_Hz)} Hz is not below the Nyquist frequency "
+                    f"{nyquist:g} Hz of {data.log.path}. Fix: start the mount below it (--mount HZ)"
+                )
 
     def channels(self, kind):
         return [("angle", True)]
 
     def predict(self, params, inputs, ts, init, nuisance, *, options, forward):
+        params, mount = self._split(params)
+        k = self.mount_oversample if self.mount else 1
+        ts_sim = oversampled_times(ts, k) if k > 1 else ts
         y0 = sj.steady_initial_state(
             params,
             inputs,
@@ -116,7 +224,7 @@ class SGCMGFitModel(FitModel):
         tr = sj.simulate(
             params,
             inputs,
-            ts,
+            ts_sim,
             y0=y0,
             model=self.model,
             max_steps=s["max_steps"],
@@ -124,7 +232,26 @@ class SGCMGFitModel(FitModel):
             throw=False,
             **step,
         )
-        return {"angle": tr.theta}, tr.ok
+        if not self.mount:
+            return {"angle": tr.theta}, tr.ok
+        return {"angle": mount_reading(ts_sim, tr.theta, tr.omega, mount, k)}, tr.ok
+
+    def resonance_advice(self, frequency_Hz: float) -> str:
+        """What to do about an unexplained residual line (the fit's diagnostics print it)."""
+        if self.mount:
+            return (
+                "the mount model does not explain it: start the mount there (--mount "
+                f"{frequency_Hz:.1f}), or exclude the band"
+            )
+        return f"fit with the mount model (sgcmg fit --mount {frequency_Hz:.1f}), or exclude the band"
 
     def nuisance_grid(self):
         return np.linspace(0, 2 * math.pi, self.phase_grid, endpoint=False)
+
+
+def _checked_mount(m: MountParams) -> MountParams:
+    """The mount's values, checked where they are concrete (a traced value passes)."""
+    for name, v in m._asdict().items():
+        if isinstance(v, (int, float, np.floating)) and not (math.isfinite(v) and v > 0):
+            raise FitSpecError(f"mount.{name} = {v!r}: must be a positive number")
+    return m
