@@ -2,16 +2,17 @@
 
 Logs: ``benchmarks/mount_logs/`` (made by ``sgcmg synthesize`` from the ``*_exp.json`` beside them
 and ``data/params_true.json``: 0.8 s each, 4000 rpm with phase steps +90 -> -90 -> +45 deg and
-5000 rpm with a reversal at 41 kHz; mount 66 Hz, damping 0.05, gain 0.1).  Five friction
+5000 rpm with a reversal +90 -> -90 deg, 45 kHz drive; mount 66 Hz, damping 0.05, gain 0.1).  Five friction
 parameters free (sigma0, sigma1, F_S, F_C, omega_s), started at the paper's values (10-25 % from
 the truth), preload fixed at its true value; with the mount model its frequency, damping and gain
-are free too, started at 62 Hz, 0.08, 0.06.  Case "clean": two bundled clean logs (no mount), the
+are free too, started at 63 Hz, 0.1, 0.05.  Case "clean": two bundled clean logs (no mount), the
 same five parameters, to see the diagnostics stay silent after a real fit.
 
-    nice -n 10 python benchmarks/mount_fit.py [--cases no_mount,mount,clean]
+    nice -n 10 python benchmarks/mount_fit.py [--cases no_mount,mount,clean] [--record NAME]
 
-Writes ``benchmarks/results/mount_fit.json`` atomically after each case and skips cases already
-there (delete the file, or a case's entry, to redo it).
+Writes ``benchmarks/results/NAME.json`` (default mount_fit) atomically after each case and skips
+cases already there (delete the file, or a case's entry, to redo it).  Cases run in parallel
+processes need a record each.
 """
 
 from __future__ import annotations
@@ -28,14 +29,12 @@ import sgcmg_jax as sj
 from identification import FitOptions, SGCMGFitModel, fit, load_logs, result_document
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-OUT = REPO / "benchmarks" / "results" / "mount_fit.json"
-MOUNT_LOGS = [
-    REPO / "benchmarks" / "mount_logs" / f"{n}.csv" for n in ("steps_4000_mount66", "reversal41k_5000_mount66")
-]
+RESULTS = REPO / "benchmarks" / "results"
+MOUNT_LOGS = [REPO / "benchmarks" / "mount_logs" / f"{n}.csv" for n in ("steps_4000_mount66", "reversal_5000_mount66")]
 CLEAN_LOGS = [REPO / "data" / "logs" / f"{n}.csv" for n in ("reversal_4500", "speed_step_4500")]
 FREE = ["friction.sigma0", "friction.sigma1", "friction.F_S", "friction.F_C", "friction.omega_s"]
 MOUNT_TRUTH = {"mount.resonance_Hz": 66.0, "mount.damping_ratio": 0.05, "mount.gain": 0.1}
-MOUNT_START = {"resonance_Hz": 62.0, "damping_ratio": 0.08, "gain": 0.06}
+MOUNT_START = {"resonance_Hz": 63.0, "damping_ratio": 0.1, "gain": 0.05}
 
 
 def _case(name: str) -> dict:
@@ -98,7 +97,9 @@ def _case(name: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="no_mount,mount,clean")
+    ap.add_argument("--record", default="mount_fit")
     a = ap.parse_args()
+    OUT = RESULTS / f"{a.record}.json"
     record = json.loads(OUT.read_text()) if OUT.exists() else {}
     record["machine"] = dict(platform=platform.platform(), python=platform.python_version(), sgcmg_jax=sj.__version__)
     for name in a.cases.split(","):

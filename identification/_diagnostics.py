@@ -18,15 +18,20 @@ For every log and channel of the residuals the fit minimised (its last stage), i
 * **Spectral peaks**: bins of the Welch spectrum (Hann, segments of 2^k <= n / 1.5 samples, at
   most 4096, half overlapping) at least ``PEAK_RATIO`` times the local background (a running
   median over +-12 bins, bias-corrected) and significant (chi-square tail below 1e-3 over all
-  bins); adjacent bins make one peak, its frequency refined by a parabola through the log power.
-  A peak within max(2 bins, 2 %) of a flywheel harmonic n f_fly (or its alias below Nyquist) is
-  labelled as one; the others are unexplained.
+  bins), searched from bin 12 up (where the background window fits whole); adjacent bins make
+  one peak, its frequency refined by a parabola through the log power.  Broad bumps are searched
+  the same way on a coarse spectrum (segments of 256, ``BUMP_RATIO`` = 3 above the background)
+  where the log is long enough (n >= 1024).  A peak within max(2 bins, 2 %) of a flywheel
+  harmonic n f_fly (or the alias of the first three) is labelled as one, a peak in the band of the
+  encoder's count rate (a quantization tone) as that; a peak is a finding when it is neither a
+  tone nor small (``LINE_VARIANCE`` of the floor's variance and ``LINE_SHARE`` of the residual's).
 
 ``residual_diagnostics(problem, u)`` returns a plain dict (fit.json's ``diagnostics`` block);
 ``diagnostic_lines(diag)`` the warning lines of the printed report.  The verdict: "model
 mismatch" when any log's s exceeds ``RATIO_LIMIT`` sigma_f, its residuals are clearly coloured
-(Ljung-Box p < ``WHITE_P`` and tau > ``TAU_LIMIT``) or it has an unexplained peak; otherwise
-"model explains the data".
+(Ljung-Box p < ``WHITE_P`` and tau > ``TAU_LIMIT``) or it has a peak that is a finding (whether
+at a flywheel harmonic or not: the report words them differently); otherwise "model explains the
+data".
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ import jax.scipy.special as jsp
 import numpy as np
 
 __all__ = [
+    "BUMP_RATIO",
+    "BUMP_SEGMENT",
     "LINE_SHARE",
     "LINE_VARIANCE",
     "PEAK_RATIO",
@@ -62,6 +69,8 @@ WHITE_P = 1e-6  # ... a Ljung-Box p-value below this: coloured residuals
 PEAK_RATIO = 10.0  # a spectral peak stands this far (10 dB) above its local background
 LINE_VARIANCE = 0.25  # ... and matters when it holds this fraction of the noise floor's variance
 LINE_SHARE = 0.01  # ... and this fraction of the residual's
+BUMP_SEGMENT = 256  # Welch segment of the coarse spectrum that finds broad bumps ...
+BUMP_RATIO = 3.0  # ... standing this far (5 dB) above their background
 _PEAK_ALPHA = 1e-3  # family-wise false-alarm probability of the peak search per residual
 _BACKGROUND_HALF_WIDTH = 12  # bins either side in the running median
 _HF_BAND = (0.3, 0.5)  # of the sampling rate: where the noise floor is estimated
@@ -169,7 +178,14 @@ def _aliased(f: float, fs: float) -> float:
 
 
 def spectral_peaks(
-    x, fs: float, harmonic_of: float | None = None, count_rate: tuple[float, float] | None = None
+    x,
+    fs: float,
+    harmonic_of: float | None = None,
+    count_rate: tuple[float, float] | None = None,
+    *,
+    nperseg: int | None = None,
+    min_ratio: float = PEAK_RATIO,
+    min_bin: int = _BACKGROUND_HALF_WIDTH,
 ) -> list[dict]:
     """Peaks of x's Welch spectrum (see the module docstring), strongest first: frequency (Hz),
     power over the local background, ``variance`` in the peak above the background (x's unit^2)
@@ -177,8 +193,13 @@ def spectral_peaks(
     ``harmonic_of`` (Hz; or its alias); else ``quantization`` m where it lies in the band of the
     m-th harmonic (m <= 4, aliased) of the encoder's count rate ``count_rate`` = (low, high)
     counts per second: quantizing a ramp leaves a sawtooth at the count rate, which the noise
-    dithers only partly when it is below a count."""
-    f, psd, nu = welch(x, fs)
+    dithers only partly when it is below a count.  ``nperseg``, ``min_ratio``: the Welch segment
+    and the ratio to the background a peak needs (a coarse spectrum with a lower ratio finds broad
+    bumps, as ``diagnose_residual`` does); ``min_bin``: the first bin searched, by default where
+    the background window fits whole (below it lies the slow misfit, a trend rather than a line,
+    and a clipped window reads a steep slope as a peak: 23 Hz for a 0.8 s log at 1 kHz, 3 Hz for
+    20 s)."""
+    f, psd, nu = welch(x, fs, nperseg)
     if f.size < 8:
         return []
     df = f[1] - f[0]
@@ -190,9 +211,8 @@ def spectral_peaks(
     for _ in range(60):
         mid = math.sqrt(lo * hi)
         lo, hi = (mid, hi) if _chi2_sf(mid * nu, nu) > _PEAK_ALPHA / m else (lo, mid)
-    threshold = max(PEAK_RATIO, hi)
-    # the lowest bins hold the slow misfit (a trend, not a line): the search starts at 3 bins
-    hot = (ratio >= threshold) & (np.arange(f.size) >= 3) & (np.arange(f.size) < f.size - 1)
+    threshold = max(min_ratio, hi)
+    hot = (ratio >= threshold) & (np.arange(f.size) >= min_bin) & (np.arange(f.size) < f.size - 1)
     total = float(np.var(x))
     peaks = []
     i = 1
@@ -218,7 +238,13 @@ def spectral_peaks(
                 fc += float(0.5 * (y0 - y2) / den * df)
         share = float(np.sum(psd[a : b + 1] - bg[a : b + 1]) * df / total) if total > 0 else 0.0
         share = min(max(share, 0.0), 1.0)
-        peak = dict(frequency_Hz=fc, power_ratio=float(ratio[c]), variance=share * total, variance_share=share)
+        peak = dict(
+            frequency_Hz=fc,
+            width_Hz=float((b - a + 1) * df),
+            power_ratio=float(ratio[c]),
+            variance=share * total,
+            variance_share=share,
+        )
         if harmonic_of and harmonic_of > 0:
             tol = max(2.0 * df, 0.02 * fc)
             # harmonics below Nyquist, and the aliases of the first three (a sampled 1x, 2x, 3x)
@@ -277,6 +303,16 @@ def diagnose_residual(
     lb = ljung_box(r, differenced=differenced)
     tau = autocorrelation_time(r)
     peaks = spectral_peaks(r, fs, harmonic_of, count_rate)
+    if r.size >= 4 * BUMP_SEGMENT:
+        # broad bumps (a damped mode, the EMPS record's 440 Hz) show on a coarse, well averaged
+        # spectrum against a background +-12 coarse bins wide; lines already found are not repeated
+        coarse_df = fs / BUMP_SEGMENT
+        bumps = spectral_peaks(r, fs, harmonic_of, count_rate, nperseg=BUMP_SEGMENT, min_ratio=BUMP_RATIO)
+        for b in bumps:
+            if all(abs(b["frequency_Hz"] - p["frequency_Hz"]) > 2 * coarse_df for p in peaks):
+                peaks.append(dict(b, kind="bump"))
+    for p in peaks:
+        p.setdefault("kind", "line")
     ratio = sd / floor if floor > 0 else math.inf
     coloured = lb["p_value"] < WHITE_P and tau > TAU_LIMIT
     findings = []
@@ -471,9 +507,23 @@ def diagnostic_lines(diag: dict | None) -> list[str]:
     if not diag:
         return []
     if diag["verdict"] != "model mismatch":
-        return [f"diagnostics: {diag['verdict']} ({diag['intervals']})"]
+        return [f"diagnostics: {diag['verdict']} ({diag['intervals']})"] + _minor_lines(diag)
     lines = ["WARNING: converged or not, the model does not explain the data. Intervals: " + diag["intervals"]]
     for f in diag["findings"]:
         where = f" [{f['where']}]" if "where" in f else ""
         lines.append(f"WARNING: {f['message']}{where} -> {f['fix']}")
-    return lines
+    return lines + _minor_lines(diag)
+
+
+def _minor_lines(diag: dict) -> list[str]:
+    """A note of the spectral features too small to be findings (fit.json's diagnostics list them)."""
+    out = []
+    for e in diag.get("logs", []):
+        minor = [p for p in e["peaks"] if not p["relevant"] and "quantization" not in p]
+        if minor:
+            feats = ", ".join(
+                f"{p['frequency_Hz']:.1f} Hz" + (" (bump)" if p.get("kind") == "bump" else "")
+                for p in sorted(minor, key=lambda p: p["frequency_Hz"])
+            )
+            out.append(f"note: small residual lines in {e['log']} ({e['channel']}): {feats}")
+    return out

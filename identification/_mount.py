@@ -50,16 +50,20 @@ def _expm(a: jax.Array) -> jax.Array:
     E = exp(x) - I as (I + E)^2 - I = 2E + E^2 so that the small entries keep their precision."""
     eye = jnp.eye(a.shape[0], dtype=a.dtype)
     x = a / 2.0**_SQUARINGS
-    term = x
-    e = x
-    for k in range(2, _TAYLOR_TERMS + 1):
+
+    # loops with fixed trip counts (a scan each): short programs that compile fast, and reverse-
+    # mode differentiable
+    def taylor(k, te):
+        term, e = te
         term = term @ x / k
-        e = e + term
-    for _ in range(_SQUARINGS):
-        e = 2.0 * e + e @ e
+        return term, e + term
+
+    _, e = jax.lax.fori_loop(2, _TAYLOR_TERMS + 1, taylor, (x, x))
+    e = jax.lax.fori_loop(0, _SQUARINGS, lambda _, e: 2.0 * e + e @ e, e)
     return eye + e
 
 
+@jax.jit
 def mount_response(t, theta, omega, resonance_Hz, damping_ratio) -> jax.Array:
     """Response m(t_k) (rad) of the mount to the gimbal motion, exact for a cubic-Hermite theta.
 

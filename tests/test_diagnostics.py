@@ -186,3 +186,15 @@ def test_no_false_alarm_on_any_bundled_clean_log():
     pr, u = at_truth(paths, SGCMGFitModel())
     diag = residual_diagnostics(pr, u)
     assert diag["verdict"] == "model explains the data", [(e["log"], e["findings"]) for e in diag["logs"]]
+
+
+def test_a_broad_bump_is_found_on_the_coarse_spectrum_and_white_noise_has_none():
+    """A band of extra noise 16 Hz wide at 440 Hz, 6x the background (the EMPS record's kind)."""
+    rng = np.random.default_rng(8)
+    n = 20000
+    f = np.fft.rfftfreq(n, 1 / FS)
+    band = np.fft.rfft(rng.standard_normal(n)) * ((f > 432) & (f < 448))
+    x = rng.standard_normal(n) + math.sqrt(5.0) * np.fft.irfft(band, n)
+    (bump,) = [p for p in diagnose_residual(x, FS)["peaks"] if p["kind"] == "bump"]
+    assert bump["frequency_Hz"] == pytest.approx(440.0, abs=6.0) and bump["width_Hz"] > 8.0
+    assert diagnose_residual(rng.standard_normal(n), FS)["peaks"] == []

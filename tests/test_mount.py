@@ -1,0 +1,101 @@
+"""The stand's mount as a measurement model (identification._mount, SGCMGFitModel(mount=True)):
+derivatives against finite differences, the plug-in's names and errors, the CLI's --mount, and the
+fit's prediction against the synthetic mount log's truth."""
+
+from __future__ import annotations
+
+import math
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_diagnostics import at_truth
+
+import sgcmg_jax as sj
+from identification import FitSpecError
+from identification._diagnostics import residual_diagnostics
+from identification._mount import MountParams, mount_reading, mount_response, oversampled_times
+from identification.models import SGCMGFitModel
+from sgcmg_cli.main import main
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+T = np.linspace(0.0, 0.3, 3001)
+WD = 2 * math.pi * 70.0
+TH = 0.3 * T + 1e-4 * T * np.sin(WD * T)
+OM = 0.3 + 1e-4 * (np.sin(WD * T) + WD * T * np.cos(WD * T))
+
+
+def test_mount_response_derivatives_match_finite_differences():
+    @jax.jit
+    def f(p):
+        return mount_response(T, TH, OM, p[0], p[1])[::50]
+
+    p0 = jnp.array([66.0, 0.05])
+    jf = np.asarray(jax.jacfwd(f)(p0))
+    jr = np.asarray(jax.jacrev(f)(p0))
+    fd = np.zeros_like(jf)
+    for i, h in enumerate((1e-4, 1e-6)):
+        e = np.zeros(2)
+        e[i] = h
+        fd[:, i] = (np.asarray(f(p0 + e)) - np.asarray(f(p0 - e))) / (2 * h)
+    scale = np.abs(fd).max(axis=0)
+    np.testing.assert_allclose(jf / scale, fd / scale, atol=1e-6)
+    np.testing.assert_allclose(jr, jf, rtol=1e-10, atol=1e-12 * scale.max())
+
+
+def test_oversampled_grid_holds_the_samples_and_the_reading_adds_the_gain():
+    t = np.arange(5) * 1e-3
+    tf = oversampled_times(t, 10)
+    assert tf.size == 41 and np.allclose(tf[::10], t) and np.allclose(np.diff(tf), 1e-4)
+    tfj = np.asarray(oversampled_times(jnp.asarray(t), 10))
+    np.testing.assert_allclose(tfj, tf)
+    mp = MountParams(66.0, 0.05, 0.1)
+    thf, omf = 0.3 * tf + 1e-4 * np.sin(WD * tf), 0.3 + 1e-4 * WD * np.cos(WD * tf)
+    r = np.asarray(mount_reading(tf, thf, omf, mp, 10))
+    m = np.asarray(mount_response(tf, thf, omf, 66.0, 0.05))
+    np.testing.assert_allclose(r, thf[::10] + 0.1 * m[::10], rtol=0, atol=1e-18)
+
+
+def test_plugin_names_values_and_errors():
+    model = SGCMGFitModel(mount=True, mount_start={"resonance_Hz": 62.0})
+    assert model.default_free[-3:] == ("mount.resonance_Hz", "mount.damping_ratio", "mount.gain")
+    base = sj.paper_params()
+    assert model.resolve_name("mount_gain") == "mount.gain" and model.resolve_name("sigma0") == "friction.sigma0"
+    assert model.get_param(base, "mount.resonance_Hz") == 62.0 and model.get_param(base, "mount.gain") == 0.1
+    both = model.set_params(base, {"mount.gain": 0.2, "friction.sigma0": 1e5})
+    d = model.params_to_dict(model.check_params(both))
+    assert d["mount.gain"] == 0.2 and d["friction.sigma0"] == 1e5 and d["mount.resonance_Hz"] == 62.0
+    assert model.unit("mount.resonance_Hz") == "Hz"
+    with pytest.raises(FitSpecError, match="mount.gain"):
+        model.check_params(model.set_params(base, {"mount.gain": -1.0}))
+    with pytest.raises(FitSpecError, match="unknown"):
+        SGCMGFitModel(mount=True, mount_start={"frequency": 60.0})
+    with pytest.raises(KeyError):  # without the mount there is no mount parameter
+        SGCMGFitModel().resolve_name("mount.gain")
+    assert "--mount 66.2" in SGCMGFitModel().resonance_advice(66.2)
+
+
+def test_a_mount_above_nyquist_is_refused_before_any_solve():
+    from identification import fit, load_logs
+
+    logs = load_logs([str(REPO / "data" / "robustness" / "constant_rate_4000_mount66.csv")])
+    with pytest.raises(FitSpecError, match="Nyquist"):
+        fit(logs, ["mount.gain"], model=SGCMGFitModel(mount=True, mount_start={"resonance_Hz": 700.0}))
+
+
+def test_cli_mount_is_for_gimbal_logs_with_a_positive_frequency(capsys, tmp_path):
+    log = str(REPO / "data" / "robustness" / "constant_rate_4000_mount66.csv")
+    assert main(["fit", log, "--mount", "-5", "--out", str(tmp_path / "o")]) != 0
+    assert "--mount -5.0" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_fit_model_with_the_mount_reproduces_the_mount_log_at_its_truth():
+    """At the true parameters the mount model's prediction is the synthesizer's measurement model:
+    the residual is the encoder noise (SD at its floor, no line), and the diagnostics stay silent."""
+    path = REPO / "data" / "robustness" / "constant_rate_4000_mount66.csv"
+    pr, u = at_truth([path], SGCMGFitModel(mount=True), n=400)  # mount_start: the log's 66 Hz, 0.05, 0.1
+    (e,) = residual_diagnostics(pr, u)["logs"]
+    assert e["std_over_floor"] < 1.1 and e["findings"] == [], e
