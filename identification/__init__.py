@@ -17,6 +17,7 @@ driver: stages, checkpoints, resume).
 
 from . import models
 from ._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
+from ._diagnostics import diagnostic_lines, residual_diagnostics
 from ._errors import FitSpecError
 from ._experiment import (
     ExperimentError,
@@ -31,6 +32,7 @@ from ._experiment import (
 )
 from ._fit import fit, multistart
 from ._logs import GimbalLog, LogError, LogWarning, file_sha256, load_log, load_logs, write_log
+from ._mount import MountParams
 from ._options import FitOptions
 from ._problem import Problem
 from ._readers import emps_to_log, hsm150_to_log
@@ -73,6 +75,9 @@ __all__ = [
     "result_document",
     "write_result",
     "validate_axis",
+    "residual_diagnostics",
+    "diagnostic_lines",
+    "MountParams",
     # model plug-ins and the layers a fit is made of
     "models",
     "FitModel",

@@ -99,3 +99,34 @@ def test_the_fit_model_with_the_mount_reproduces_the_mount_log_at_its_truth():
     pr, u = at_truth([path], SGCMGFitModel(mount=True), n=400)  # mount_start: the log's 66 Hz, 0.05, 0.1
     (e,) = residual_diagnostics(pr, u)["logs"]
     assert e["std_over_floor"] < 1.1 and e["findings"] == [], e
+
+
+@pytest.mark.slow
+def test_fit_with_the_mount_model_recovers_friction_and_mount_from_away_from_the_truth():
+    """Issue 17's verification (recorded in benchmarks/results/mount_fit_mount.json by
+    benchmarks/mount_fit.py, the same fit): two 0.8 s logs through the 66 Hz mount, five friction
+    parameters started at the paper's values (8-25 % off), the mount at 63 Hz, 0.1, 0.05."""
+    from identification import FitOptions, fit, load_logs, result_document
+
+    truth = sj.load_params(REPO / "data" / "params_true.json", sj.paper_params())
+    base = sj.set_params(sj.paper_params(), {"bearing.preload": float(sj.get_param(truth, "bearing.preload"))})
+    names = ["friction.sigma0", "friction.sigma1", "friction.F_S", "friction.F_C", "friction.omega_s"]
+    logs = load_logs(
+        [str(REPO / "benchmarks" / "mount_logs" / f"{n}.csv") for n in ("steps_4000_mount66", "reversal_5000_mount66")]
+    )
+    model = SGCMGFitModel(mount=True, mount_start={"resonance_Hz": 63.0, "damping_ratio": 0.1, "gain": 0.05})
+    res = fit(
+        logs,
+        names + ["mount.resonance_Hz", "mount.damping_ratio", "mount.gain"],
+        base=base,
+        model=model,
+        options=FitOptions(progress=False),
+    )
+    covered = 0
+    for i, n in enumerate(res.names[:5]):
+        t = float(sj.get_param(truth, n))
+        assert abs(res.values[i] / t - 1) < 0.05, (n, res.values[i], t)
+        covered += res.ci95[i, 0] <= t <= res.ci95[i, 1]
+    assert covered >= 4
+    assert abs(res.values[5] / 66.0 - 1) < 0.01
+    assert result_document(res)["diagnostics"]["verdict"] == "model explains the data"
