@@ -143,6 +143,7 @@ def ljung_box(x, lags: int | None = None, *, differenced: bool = False) -> dict:
     x = np.asarray(x, np.float64)
     n = x.size
     h = int(lags or max(2, min(20, n // 5)))
+    h = max(1, min(h, n // 3))  # a short series: fewer lags, never n - k <= 0
     rho = autocorrelation(x, h)
     k0 = 2 if differenced else 1
     k = np.arange(k0, h + 1)
@@ -294,12 +295,12 @@ def diagnose_residual(
     sd = float(np.std(r))
     gain = math.sqrt(2.0) if differenced else 1.0
     hf = noise_floor_from_spectrum(r, fs, differenced=differenced)
-    if stated_noise is not None:
+    if stated_noise is not None and (stated_noise > 0 or resolution):
         floor = gain * math.sqrt(stated_noise**2 + (resolution or 0.0) ** 2 / 12.0)
         source = "stated: encoder resolution and the log's noise" if resolution else "stated: the log's noise"
     else:
         floor = gain * hf
-        source = "estimated from the residual's band 0.3-0.5 fs"
+        source = "estimated from the residual's band 0.3-0.5 fs"  # also where the stated floor is 0
     lb = ljung_box(r, differenced=differenced)
     tau = autocorrelation_time(r)
     peaks = spectral_peaks(r, fs, harmonic_of, count_rate)
@@ -313,7 +314,7 @@ def diagnose_residual(
                 peaks.append(dict(b, kind="bump"))
     for p in peaks:
         p.setdefault("kind", "line")
-    ratio = sd / floor if floor > 0 else math.inf
+    ratio = sd / floor if floor > 0 else (0.0 if sd == 0 else math.inf)
     coloured = lb["p_value"] < WHITE_P and tau > TAU_LIMIT
     findings = []
     if ratio > RATIO_LIMIT:

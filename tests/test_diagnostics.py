@@ -198,3 +198,10 @@ def test_a_broad_bump_is_found_on_the_coarse_spectrum_and_white_noise_has_none()
     (bump,) = [p for p in diagnose_residual(x, FS)["peaks"] if p["kind"] == "bump"]
     assert bump["frequency_Hz"] == pytest.approx(440.0, abs=6.0) and bump["width_Hz"] > 8.0
     assert diagnose_residual(rng.standard_normal(n), FS)["peaks"] == []
+
+
+def test_a_perfect_or_short_residual_gives_numbers_not_errors():
+    zero = diagnose_residual(np.zeros(300), FS, resolution=None, stated_noise=0.0)
+    assert zero["findings"] == [] and zero["std_over_floor"] == 0.0 and zero["ljung_box"]["p_value"] == 1.0
+    short = diagnose_residual(np.random.default_rng(9).standard_normal(12), FS)
+    assert short["ljung_box"]["lags"] <= 4 and math.isfinite(short["ljung_box"]["statistic"])
