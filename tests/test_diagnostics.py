@@ -147,44 +147,27 @@ def head(log, n: int):
     return dataclasses.replace(log, **cut)
 
 
-def at_truth(paths, model, n: int | None = None):
-    """(problem, u): the logs' (first n samples') residuals at the synthetic truth (phases from
-    the sidecars)."""
+def at_truth(paths, model, n: int | None = None, free: str = "friction.sigma0"):
+    """(problem, u_of): the logs' (first n samples') residual problem at the synthetic truth, one
+    parameter ``free`` (its value given to ``u_of(value)``, None: the truth), phases from the
+    sidecars."""
     truth = sj.load_params(REPO / "data" / "params_true.json", sj.paper_params())
     logs = [load_log(p) if n is None else head(load_log(p), n) for p in paths]
-    pr = Problem(logs, ["friction.sigma0"], truth, None, kind="levels", model=model)
-    u0 = pr.transform.to_unconstrained({"friction.sigma0": float(sj.get_param(truth, "friction.sigma0"))}, truth)
+    pr = Problem(logs, [free], truth, None, kind="levels", model=model)
     phases = [float(lg.metadata["x_experiment"]["initial"]["spin_angle_rad"]) for lg in logs]
-    return pr, jnp.asarray(np.concatenate([u0, phases]))
 
+    def u_of(value=None):
+        v = float(model.get_param(truth, free)) if value is None else value
+        return jnp.asarray(np.concatenate([pr.transform.to_unconstrained({free: v}, truth), phases]))
 
-def test_mount_log_warns_and_its_clean_twin_does_not():
-    """The robustness log (66 Hz mount) and its clean twin (same seed) at the truth, their first
-    0.4 s: the residual is the mount's motion in one, the measurement noise in the other."""
-    paths = [
-        REPO / "data" / "logs" / "constant_rate_4000.csv",
-        REPO / "data" / "robustness" / "constant_rate_4000_mount66.csv",
-    ]
-    pr, u = at_truth(paths, SGCMGFitModel(), n=400)
-    diag = residual_diagnostics(pr, u)
-    clean, mount = diag["logs"]
-    assert clean["findings"] == [] and clean["std_over_floor"] < 1.2
-    assert {"excess", "coloured", "line"} <= set(mount["findings"])
-    assert mount["std_over_floor"] > 10
-    assert diag["verdict"] == "model mismatch"
-    # the line sits at the flywheel's 66.7 Hz (4000 rpm) as well as near the mount's 66 Hz: the
-    # report says so and points to the mount model
-    (line,) = [f for f in diag["findings"] if f["kind"] in ("resonance", "flywheel_line")]
-    assert 64.0 < line["frequency_Hz"] < 69.0
-    assert "--mount" in line["fix"]
-    assert any("--mount" in ln for ln in diagnostic_lines(diag))
+    return pr, u_of
 
 
 @pytest.mark.slow
 def test_no_false_alarm_on_any_bundled_clean_log():
     paths = sorted((REPO / "data" / "logs").glob("*.csv"))
-    pr, u = at_truth(paths, SGCMGFitModel())
-    diag = residual_diagnostics(pr, u)
+    pr, u_of = at_truth(paths, SGCMGFitModel())
+    diag = residual_diagnostics(pr, u_of())
     assert diag["verdict"] == "model explains the data", [(e["log"], e["findings"]) for e in diag["logs"]]
 
 

@@ -15,7 +15,7 @@ from test_diagnostics import at_truth
 
 import sgcmg_jax as sj
 from identification import FitSpecError
-from identification._diagnostics import residual_diagnostics
+from identification._diagnostics import diagnostic_lines, residual_diagnostics
 from identification._mount import MountParams, mount_reading, mount_response, oversampled_times
 from identification.models import SGCMGFitModel
 from sgcmg_cli.main import main
@@ -92,13 +92,29 @@ def test_cli_mount_is_for_gimbal_logs_with_a_positive_frequency(capsys, tmp_path
     assert not (tmp_path / "o").exists()
 
 
-def test_the_fit_model_with_the_mount_reproduces_the_mount_log_at_its_truth():
-    """At the true parameters the mount model's prediction is the synthesizer's measurement model:
-    the residual is the encoder noise (SD at its floor, no line), and the diagnostics stay silent."""
-    path = REPO / "data" / "robustness" / "constant_rate_4000_mount66.csv"
-    pr, u = at_truth([path], SGCMGFitModel(mount=True), n=400)  # mount_start: the log's 66 Hz, 0.05, 0.1
-    (e,) = residual_diagnostics(pr, u)["logs"]
-    assert e["std_over_floor"] < 1.1 and e["findings"] == [], e
+def test_mount_log_warns_without_the_mount_model_and_not_with_it_and_its_clean_twin_never():
+    """The robustness log (66 Hz mount) and its clean twin (same seed), their first 0.4 s, at the
+    truth through the mount model: with the mount's gain ~0 (1e-300: the plain model's reading) the
+    mount log's residual is the mount's motion and the diagnostics warn, pointing to --mount, while
+    the twin's is the encoder noise; with the true gain the mount model is the synthesizer's
+    measurement model and the mount log's residual is the noise again (one compiled residual)."""
+    paths = [
+        REPO / "data" / "logs" / "constant_rate_4000.csv",
+        REPO / "data" / "robustness" / "constant_rate_4000_mount66.csv",
+    ]
+    pr, u_of = at_truth(paths, SGCMGFitModel(mount=True), n=400, free="mount.gain")  # start: 66 Hz, 0.05, 0.1
+    diag = residual_diagnostics(pr, u_of(1e-300))
+    clean, mount = diag["logs"]
+    assert clean["findings"] == [] and clean["std_over_floor"] < 1.2
+    assert {"excess", "coloured", "line"} <= set(mount["findings"]) and mount["std_over_floor"] > 10
+    assert diag["verdict"] == "model mismatch"
+    # the line sits at the flywheel's 66.7 Hz (4000 rpm) as well as near the mount's 66 Hz: the
+    # report says so and points to the mount model
+    (line,) = [f for f in diag["findings"] if f["kind"] in ("resonance", "flywheel_line")]
+    assert 64.0 < line["frequency_Hz"] < 69.0 and "--mount" in line["fix"]
+    assert any("--mount" in ln for ln in diagnostic_lines(diag))
+    _, mount = residual_diagnostics(pr, u_of())["logs"]
+    assert mount["std_over_floor"] < 1.1 and mount["findings"] == [], mount
 
 
 @pytest.mark.slow
