@@ -494,12 +494,14 @@ def _interval_trust(per_log: Sequence[dict], mismatch: bool) -> str:
 
 def fit_status(converged: bool, diag: dict | None) -> tuple[str, str]:
     """(status, status_detail) of fit.json: convergence, and whether the model explains the data."""
+    found = "; ".join(f["message"] for f in (diag or {}).get("findings", [])[:3])
     if not converged:
-        return "not converged (max iterations reached)", (diag or {}).get("verdict", "")
+        verdict = (diag or {}).get("verdict", "")
+        return "not converged (max iterations reached)", f"{verdict}: {found}" if found else verdict
     if diag is None:
         return "converged", ""
     if diag["verdict"] == "model mismatch":
-        return "converged, model mismatch", "; ".join(f["message"] for f in diag["findings"][:3])
+        return "converged, model mismatch", found
     return "converged, model explains the data", ""
 
 

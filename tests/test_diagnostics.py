@@ -132,6 +132,8 @@ def test_status_and_lines_name_the_finding_and_the_fix():
     }
     status, detail = fit_status(True, loud)
     assert status == "converged, model mismatch" and "66.2 Hz" in detail
+    status, detail = fit_status(False, loud)
+    assert status.startswith("not converged") and detail.startswith("model mismatch") and "66.2 Hz" in detail
     lines = diagnostic_lines(loud)
     assert lines[0].startswith("WARNING") and any("66.2 Hz" in ln and "--mount 66.2" in ln for ln in lines)
 
