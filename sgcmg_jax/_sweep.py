@@ -22,18 +22,22 @@ figures are NaN.  Parameter values out of their physical range are rejected befo
 
 Several devices, several hosts
 ------------------------------
-``shard=True`` lays every chunk out over all devices of ``jax.devices()``: a 1-D
+``shard=True`` lays every chunk out over all devices of ``jax.devices()``; the default
+``shard=None`` does so whenever there are several (``len(jax.devices()) > 1``: several CPU devices,
+as the ``sgcmg`` command line makes one per core, GPUs, or several processes) and runs unsharded
+on a single device; ``shard=False`` never shards.  Sharding means a 1-D
 ``jax.sharding.Mesh`` with axis ``"points"``, the batch axis placed with
 ``NamedSharding(mesh, P("points"))`` (the chunk is padded to a multiple of the device count), and
 the per-point function run under ``jax.shard_map`` so that each device integrates its own points
 with its own adaptive loop (no cross-device synchronisation per step).  The figures equal those
-of the unsharded sweep: every point is integrated by the same per-point program.
+of the unsharded sweep: every point is integrated by the same per-point program (equal step
+counts; the figures' sums may round differently, ~1e-16 relative).
 
 The same code spans several hosts.  Start every process with ``jax.distributed.initialize()``
 (coordinator address, number of processes and process id from the arguments or the cluster's
-environment, e.g. SLURM) *before* any other JAX call, then call ``sweep(..., shard=True)`` with the
-same arguments in every process (SPMD).  ``jax.devices()`` then lists the global devices, the mesh
-spans all hosts, each chunk is assembled with ``jax.make_array_from_callback`` (every process
+environment, e.g. SLURM) *before* any other JAX call, then call ``sweep(...)`` with the same
+arguments in every process (SPMD).  ``jax.devices()`` then lists the global devices (so the default
+shards), the mesh spans all hosts, each chunk is assembled with ``jax.make_array_from_callback`` (every process
 supplies the shards of its own devices from the identical host values) and the figures are
 gathered back to every process with ``multihost_utils.process_allgather``.  Each process then holds
 the whole table; write it from one (``if jax.process_index() == 0: res.to_csv(...)``).  Choose
@@ -433,7 +437,7 @@ def sweep(
     model: SGCMGModel = SGCMGModel(),
     chunk_size: int = 64,
     progress: bool = True,
-    shard: bool = False,
+    shard: bool | None = None,
     **simulate_kw,
 ) -> SweepResult:
     """Simulate one point per value and return the table of figures (``SweepResult``).
@@ -452,7 +456,10 @@ def sweep(
         None (everything at rest), a state vector (9,), or a function ``(params, inputs) -> y0``.
     model: ``SGCMGModel`` (coupled, or ``normal_model()``).
     chunk_size: points per compiled batch; bounds memory.  progress: tqdm bar over chunks.
-    shard: lay each chunk out over ``jax.devices()`` (module docstring; also multi-host).
+    shard: lay each chunk out over ``jax.devices()`` (module docstring; also multi-host).  None
+        (default): shard when ``len(jax.devices()) > 1``; True/False: always/never.  The chunk is
+        rounded up to a multiple of the device count when sharded (``info["chunk_size"]``,
+        ``info["devices"]``).
     simulate_kw: passed to ``simulate`` (rtol, atol, max_steps, solver, dt0, ...).
 
     Figures (deg/s for the gimbal rate, N m/rad for k_phi, s for lengths) are NaN where the solve
@@ -513,6 +520,8 @@ def sweep(
         if y0_array.shape != (9,):
             raise ValueError(f"y0 must be 'steady', 'rest', a state vector of shape (9,) or a function; got {y0!r}")
 
+    if shard is None:
+        shard = len(jax.devices()) > 1  # several devices: use them all (module docstring)
     mesh = _mesh() if shard else None
     n_dev = len(jax.devices()) if shard else 1
     chunk = min(int(chunk_size), n)

@@ -125,6 +125,8 @@ def test_chunking_does_not_change_the_result(speed_sweep):
     (bitwise on CPU in practice)."""
     small = sweep(sj.paper_params(), None, RPMS, ts=TS, t_stable=T_STABLE, chunk_size=2, progress=False, **TIGHT)
     assert small.info["chunk_size"] == 2 and speed_sweep.info["chunk_size"] == 3
+    # one device: the default (shard=None) runs unsharded
+    assert len(jax.devices()) == 1 and small.info["devices"] == speed_sweep.info["devices"] == 1
     assert list(small.table) == list(speed_sweep.table)
     for col in ["point", "flywheel_speed_rpm", *STATUS]:
         np.testing.assert_array_equal(small.table[col], speed_sweep.table[col], err_msg=col)
@@ -243,8 +245,9 @@ def test_sharded_sweep_equals_unsharded_on_two_devices(tmp_path):
     chunk_size=3: the sharded chunk is padded to 4 (a multiple of the devices), the unsharded sweep
     runs 3 + 1 padded.  The integration is identical (equal step counts, bitwise equal extrema);
     the per-device batch makes XLA round the analysis' sums differently (~1e-16 relative), so
-    floats are compared at 1e-12."""
-    a, b = tmp_path / "sharded.csv", tmp_path / "plain.csv"
+    floats are compared at 1e-12.  The default (shard=None) must shard here, as there are two
+    devices: the same program as shard=True (bitwise equal table), and equal to the unsharded one."""
+    a, b, c = tmp_path / "sharded.csv", tmp_path / "plain.csv", tmp_path / "default.csv"
     code = textwrap.dedent(f"""
         import sys
         sys.path.insert(0, {REPO!r})
@@ -253,18 +256,22 @@ def test_sharded_sweep_equals_unsharded_on_two_devices(tmp_path):
         from sgcmg_jax._sweep import sweep
         assert len(jax.devices()) == 2, jax.devices()
         p, ts, rpm = sj.paper_params(), np.linspace(0.0, 0.1, 101), np.array([3000.0, 4000.0, 5000.0, 6000.0])
-        for shard, path in ((True, {str(a)!r}), (False, {str(b)!r})):
-            res = sweep(p, None, rpm, ts=ts, t_stable=0.05, chunk_size=3, shard=shard, progress=False)
-            assert res.info["devices"] == (2 if shard else 1) and res.info["chunk_size"] == (4 if shard else 3)
+        for shard, path in ((True, {str(a)!r}), (False, {str(b)!r}), (None, {str(c)!r})):
+            kw = {{}} if shard is None else dict(shard=shard)
+            res = sweep(p, None, rpm, ts=ts, t_stable=0.05, chunk_size=3, progress=False, **kw)
+            sharded = shard is not False
+            assert res.info["devices"] == (2 if sharded else 1), (shard, res.info)
+            assert res.info["chunk_size"] == (4 if sharded else 3), (shard, res.info)
             res.to_csv(path)
     """)
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    sa, sb = _read_csv(a), _read_csv(b)
-    assert list(sa) == list(sb)
+    sa, sb, sc = _read_csv(a), _read_csv(b), _read_csv(c)
+    assert list(sa) == list(sb) == list(sc)
     assert sa["ok"].all() and len(sa["ok"]) == 4
     for col in sa:
+        np.testing.assert_array_equal(sc[col], sa[col], err_msg=f"default vs shard=True: {col}")
         if col in ("point", "flywheel_speed_rpm", *STATUS):
             np.testing.assert_array_equal(sa[col], sb[col], err_msg=col)
         else:
