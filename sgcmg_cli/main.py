@@ -11,6 +11,7 @@ import argparse
 import sys
 
 from . import campbell, fit, importdata, simulate, stiffness, sweep, synthesize
+from ._devices import configure_cpu_devices
 
 COMMANDS = (simulate, campbell, stiffness, sweep, synthesize, fit, importdata)
 
@@ -40,6 +41,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     a = parser.parse_args(argv)
+    configure_cpu_devices()  # before the first JAX operation; SGCMG_DEVICES=1 keeps one device
     from ._cache import enable_compilation_cache
 
     enable_compilation_cache()  # before the first compile; SGCMG_NO_CACHE=1 turns it off

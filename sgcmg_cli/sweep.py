@@ -65,7 +65,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--rtol", type=float, help="solver tolerance (default: sgcmg_jax.DEFAULT_RTOL)")
     s.add_argument("--max-steps", type=int, help="solver step limit per point (default: sgcmg_jax.DEFAULT_MAX_STEPS)")
     s.add_argument("--chunk-size", type=int, default=64, help="points per compiled batch (default 64)")
-    s.add_argument("--shard", action="store_true", help="spread each chunk over all JAX devices")
+    s.add_argument(
+        "--shard",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="spread each chunk over all JAX devices (default: when there are several; on a CPU machine "
+        "sgcmg makes one device per core, at most 8; SGCMG_DEVICES=N sets the count, 1 keeps one device)",
+    )
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--out", required=True, help="output CSV (units in the header)")
     s.set_defaults(func=cmd_sweep)
@@ -154,7 +160,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     )
     print(
         f"simulated {len(res)} points in {elapsed:.2f} s ({len(res) / max(elapsed, 1e-9):.3g} points/s, "
-        "compile included)"
+        f"compile included; {res.info['devices']} device{'s' if res.info['devices'] != 1 else ''})"
     )
     if res.failed.size:
         print(res.describe_failures())

@@ -42,7 +42,11 @@ supplies the shards of its own devices from the identical host values) and the f
 gathered back to every process with ``multihost_utils.process_allgather``.  Each process then holds
 the whole table; write it from one (``if jax.process_index() == 0: res.to_csv(...)``).  Choose
 ``chunk_size`` as a multiple of the global device count so that no device idles on padding.
-(Described, not tested here: the test suite checks several virtual CPU devices in one process.)
+On CPU the processes' collectives (the gather) go over gloo, jax's default
+``jax_cpu_collectives_implementation``.  Tested: ``tests/test_multihost.py`` runs two processes on
+one machine (coordinator on localhost, one CPU device each) and compares the table with a
+single-process unsharded sweep; ``tests/test_sweep.py`` checks two virtual CPU devices in one
+process.
 """
 
 from __future__ import annotations

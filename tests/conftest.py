@@ -32,3 +32,6 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # The CLI turns on JAX's persistent compilation cache in the user's cache folder; tests that call
 # main() in-process must not write there (tests/test_cache.py sets and clears this itself).
 os.environ.setdefault("SGCMG_NO_CACHE", "1")
+# main() gives JAX one CPU device per core when it runs before JAX has started (sgcmg_cli/_devices.py):
+# in a test worker that would change the device count of every later test, so tests keep one.
+os.environ.setdefault("SGCMG_DEVICES", "1")
