@@ -95,12 +95,13 @@ def test_two_process_sweep_equals_the_single_process_one(tmp_path):
             shard=False,
             progress=False,
         )
-        codes = []
-        for p in procs:
-            try:
-                codes.append(p.wait(timeout=max(1.0, deadline - time.monotonic())))
-            except subprocess.TimeoutExpired:
-                codes.append(None)
+        # A worker that fails leaves its peer waiting in a collective: stop at the first failure.
+        while time.monotonic() < deadline:
+            codes = [p.poll() for p in procs]
+            if None not in codes or any(c not in (None, 0) for c in codes):
+                break
+            time.sleep(0.1)
+        codes = [p.poll() for p in procs]
     finally:
         for p in procs:
             if p.poll() is None:
@@ -109,8 +110,9 @@ def test_two_process_sweep_equals_the_single_process_one(tmp_path):
         for f in logs:
             f.close()
     text = "\n".join(f"--- process {i} ---\n" + (tmp_path / f"process{i}.log").read_text()[-3000:] for i in range(2))
-    assert None not in codes, f"a worker hung past {TIMEOUT_S} s:\n{text}"
-    assert codes == [0, 0], f"worker exit codes {codes}:\n{text}"
+    assert codes == [0, 0], (
+        f"worker exit codes {codes} (None: killed, its peer failed or {TIMEOUT_S} s passed):\n{text}"
+    )
 
     assert ref.info["devices"] == 1 and ref.table["ok"].all()
     tables = [_read_csv(o) for o in outs]
