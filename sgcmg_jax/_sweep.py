@@ -31,22 +31,26 @@ on a single device; ``shard=False`` never shards.  Sharding means a 1-D
 the per-point function run under ``jax.shard_map`` so that each device integrates its own points
 with its own adaptive loop (no cross-device synchronisation per step).  The figures equal those
 of the unsharded sweep: every point is integrated by the same per-point program (equal step
-counts; the figures' sums may round differently, ~1e-16 relative).
+counts; measured bitwise equal figures, or ~1e-16 relative where the batches differ in size).
+Keep at least two points per device in a chunk: XLA compiles a batch of one point differently
+(no vector lanes) and its figures then differ from a batched run's by the solve's amplified
+rounding (measured up to 2.6e-8 relative on the 2x harmonic, a small figure; 4 points x 0.02 s).
 
 The same code spans several hosts.  Start every process with ``jax.distributed.initialize()``
 (coordinator address, number of processes and process id from the arguments or the cluster's
 environment, e.g. SLURM) *before* any other JAX call, then call ``sweep(...)`` with the same
-arguments in every process (SPMD).  ``jax.devices()`` then lists the global devices (so the default
-shards), the mesh spans all hosts, each chunk is assembled with ``jax.make_array_from_callback`` (every process
-supplies the shards of its own devices from the identical host values) and the figures are
-gathered back to every process with ``multihost_utils.process_allgather``.  Each process then holds
-the whole table; write it from one (``if jax.process_index() == 0: res.to_csv(...)``).  Choose
-``chunk_size`` as a multiple of the global device count so that no device idles on padding.
-On CPU the processes' collectives (the gather) go over gloo, jax's default
+arguments in every process (SPMD).  ``jax.devices()`` then lists the global devices (so the
+default shards), the mesh spans all hosts, each chunk is assembled with
+``jax.make_array_from_callback`` (every process supplies the shards of its own devices from the
+identical host values) and the figures are gathered back to every process with
+``multihost_utils.process_allgather``.  Each process then holds the whole table; write it from one
+(``if jax.process_index() == 0: res.to_csv(...)``).  Choose ``chunk_size`` as a multiple of the
+global device count, so that no device idles on padding, and at least twice it (above).  On CPU
+the processes' collectives (the gather) go over gloo, jax's default
 ``jax_cpu_collectives_implementation``.  Tested: ``tests/test_multihost.py`` runs two processes on
 one machine (coordinator on localhost, one CPU device each) and compares the table with a
-single-process unsharded sweep; ``tests/test_sweep.py`` checks two virtual CPU devices in one
-process.
+single-process unsharded sweep (measured: within 1.4e-16 relative); ``tests/test_sweep.py`` checks two virtual CPU
+devices in one process.
 """
 
 from __future__ import annotations

@@ -7,11 +7,12 @@ two global devices.  Every process must end with the whole table (each writes it
 with ``to_csv``); it must equal a single-process unsharded sweep computed here.  Timeouts on the
 workers turn a hang (a worker waiting for its peer forever) into a failure with their logs.
 
-The reference runs one point per compiled batch (``chunk_size=1``), as each device does in the
-two-process run (chunks of 2 over 2 devices): the same program on the same values, so the tables
-agree to rounding (measured: bitwise).  A batch of 2 on one device is not the same program: XLA
-vectorises it differently, and the figures then differ by up to 2.6e-8 relative (the 2x harmonic,
-a small figure) and 1.3e-10 (the fluctuation amplitude) at equal step counts.
+Six points in chunks of 4: two points per device per chunk, the second chunk padded (the padding
+dropped in every process).  The reference is the plain unsharded sweep with the same chunks
+(batches of 4 on one device); measured: equal step counts and figures within 1.4e-16 relative
+(two of the figures' sums round differently in a batch of 2 than of 4).  A batch of one point
+would not do (XLA compiles it without vector lanes: up to 2.6e-8 relative on the 2x harmonic, a
+small figure, at equal step counts), so the test keeps at least two points per device.
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ import sgcmg_jax as sj
 from sgcmg_jax._sweep import FIGURE_COLUMNS, STATUS_COLUMNS, sweep
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-RPMS = [3000.0, 4000.0, 5000.0, 6000.0]
-DURATION, N_TIMES, T_STABLE, CHUNK = 0.02, 21, 0.01, 2  # two chunks of 2, one point per device
+RPMS = [1000.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0]
+DURATION, N_TIMES, T_STABLE, CHUNK = 0.02, 21, 0.01, 4  # two chunks of 4 (the second padded)
 TIMEOUT_S = 240  # a worker's whole life; a hang fails the test at this point
 
 WORKER = textwrap.dedent("""
@@ -91,7 +92,7 @@ def test_two_process_sweep_equals_the_single_process_one(tmp_path):
             np.array(RPMS),
             ts=np.linspace(0.0, DURATION, N_TIMES),
             t_stable=T_STABLE,
-            chunk_size=1,  # one point per batch, as on each of the workers' devices (docstring)
+            chunk_size=CHUNK,
             shard=False,
             progress=False,
         )
