@@ -8,10 +8,12 @@ own adaptive loop.  The device count must be fixed before JAX creates its CPU ba
 JAX operation), so :func:`configure_cpu_devices` is called by ``main()`` right after the arguments
 are parsed, before any command runs.
 
-How: jax's own option ``jax_num_cpu_devices`` (the documented successor of
-``XLA_FLAGS=--xla_force_host_platform_device_count=N``).  Unlike that flag it does not change the
-environment that child processes inherit, and jax raises if it is set too late, so it can never
-be silently ignored (this module then leaves JAX alone).
+How: jax's config option ``jax_num_cpu_devices`` (jax 0.10.2's help: "Number of CPU devices to
+use. If not provided, the value of the XLA flag --xla_force_host_platform_device_count is used.
+Must be set before JAX is initialized.").  Same effect as
+``XLA_FLAGS=--xla_force_host_platform_device_count=N``, but it does not change the environment
+that child processes inherit, and jax raises if it is set too late, so it is never silently
+ignored (this module then leaves JAX alone).
 
 The count: ``SGCMG_DEVICES`` if set (a positive integer; ``1`` turns this off, ``auto`` is the
 default), else the cores this process may run on, capped at :data:`MAX_AUTO_DEVICES` (each device
