@@ -79,6 +79,7 @@ def _run(n: int, duration: float, way: str) -> dict:
         process_wall_s=round(wall, 3),
         process_cpu_s=round(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime, 3),
         sweep_s=float(m.group(2)),
+        nice=os.nice(0),  # this script's niceness, inherited by the sweep (a shared machine)
         load_before=round(load0, 2),
         load_after=round(os.getloadavg()[0], 2),
         stdout=proc.stdout.strip().splitlines()[-2],
