@@ -9,8 +9,10 @@ k_phi, and the transient length of the rocking angle phi.  The analysis function
 
 How it runs
 -----------
-The per-point function (build parameters and inputs, steady initial state, ``simulate`` with
-``throw=False``, figures) is ``vmap``-ped and jitted once; the points go through it in chunks of
+The per-point solve (build parameters and inputs, steady initial state, ``simulate`` with
+``throw=False``) is ``vmap``-ped, the figures are then taken one point at a time (``lax.map``: a
+batched least-squares call can hang jaxlib 0.10.2 on several CPU devices, see ``_run_chunk``), and
+the whole is jitted once; the points go through it in chunks of
 ``chunk_size`` (the last chunk is padded by repeating its last point and the padding is dropped),
 so memory stays bounded for thousands of points: only the figures of a chunk leave the device, and
 a chunk's trajectories live only inside the compiled function.  A second sweep with the same
@@ -30,11 +32,12 @@ on a single device; ``shard=False`` never shards.  Sharding means a 1-D
 ``NamedSharding(mesh, P("points"))`` (the chunk is padded to a multiple of the device count), and
 the per-point function run under ``jax.shard_map`` so that each device integrates its own points
 with its own adaptive loop (no cross-device synchronisation per step).  The figures equal those
-of the unsharded sweep: every point is integrated by the same per-point program (equal step
-counts; measured bitwise equal figures, or ~1e-16 relative where the batches differ in size).
-Keep at least two points per device in a chunk: XLA compiles a batch of one point differently
-(no vector lanes) and its figures then differ from a batched run's by the solve's amplified
-rounding (measured up to 2.6e-8 relative on the 2x harmonic, a small figure; 4 points x 0.02 s).
+of the unsharded sweep up to how XLA rounds the vectorised solve, which depends on the batch it
+sees: with small batches the tables agree to rounding (2 points per device vs unsharded chunks of
+3 or 4: equal step counts, ~1e-16 relative); a single-device batch of 32 rounds differently from
+one of 4 or from a device's 32 (14 of 64 points moved by up to 8 steps; the figures by up to
+1.7e-5 of the 2x harmonic's scale and 5.5e-7 of the others': the solver's tolerance), as tables
+of different chunk sizes do.
 
 The same code spans several hosts.  Start every process with ``jax.distributed.initialize()``
 (coordinator address, number of processes and process id from the arguments or the cluster's
@@ -45,7 +48,7 @@ default shards), the mesh spans all hosts, each chunk is assembled with
 identical host values) and the figures are gathered back to every process with
 ``multihost_utils.process_allgather``.  Each process then holds the whole table; write it from one
 (``if jax.process_index() == 0: res.to_csv(...)``).  Choose ``chunk_size`` as a multiple of the
-global device count, so that no device idles on padding, and at least twice it (above).  On CPU
+global device count, so that no device idles on padding.  On CPU
 the processes' collectives (the gather) go over gloo, jax's default
 ``jax_cpu_collectives_implementation``.  Tested: ``tests/test_multihost.py`` runs two processes on
 one machine (coordinator on localhost, one CPU device each) and compares the table with a
@@ -285,7 +288,7 @@ def _analysis():
 
 
 def _figures(ts, mask, omega_deg, phi, k_phi, f0):
-    """The figures of one trajectory (``_analysis`` is pure JAX: traced, vmapped)."""
+    """The figures of one trajectory (``_analysis`` is pure JAX; traced, one point at a time)."""
     an = _analysis()
     amp = an.fluctuation_amplitude(omega_deg, mask)
     std = an.fluctuation_std(omega_deg, mask)
@@ -295,7 +298,8 @@ def _figures(ts, mask, omega_deg, phi, k_phi, f0):
     return dict(amp=amp, std=std, harm=harm, k_mean=k_mean, k_amp=k_amp, tl=tl)
 
 
-def _point(theta, inputs, params, ts, t_stable, y0_array, cfg: _Config):
+def _solve_point(theta, inputs, params, ts, y0_array, cfg: _Config):
+    """One point's solve (vmapped over the chunk): status and the series the figures need."""
     from ._simulate import initial_state, simulate, steady_initial_state, trajectory_outputs
 
     p = set_params(params, {n: theta[j] for j, n in enumerate(cfg.param_names)}) if cfg.param_names else params
@@ -314,22 +318,28 @@ def _point(theta, inputs, params, ts, t_stable, y0_array, cfg: _Config):
     ok = traj.ok & params_ok(p)
     k_phi = trajectory_outputs(traj, p, inputs, cfg.model)["k_phi"]
     # Failed solves leave inf in the unsaved tail: analyse zeros instead, report NaN.
-    omega_deg = jnp.where(ok, jnp.degrees(traj.omega), 0.0)
-    phi = jnp.where(ok, traj.phi, 0.0)
-    k_phi = jnp.where(ok, k_phi, 0.0)
-    # Harmonics of the flywheel frequency: its mean over the stable period (rev/s).
-    mask = _analysis().stable_window(ts, t_stable)
-    w = mask.astype(ts.dtype)
-    f0 = jnp.sum(w * jax.vmap(inputs.flywheel_speed_rpm)(ts)) / jnp.maximum(jnp.sum(w), 1.0) / 60.0
-    out = dict(
+    return dict(
         ok=ok,
         result=jnp.asarray(traj.result._value, jnp.int32),
         num_steps=traj.num_steps,
         num_rejected_steps=traj.num_rejected_steps,
-        f0=f0,
+        speed_rpm=jax.vmap(inputs.flywheel_speed_rpm)(ts),
+        omega_deg=jnp.where(ok, jnp.degrees(traj.omega), 0.0),
+        phi=jnp.where(ok, traj.phi, 0.0),
+        k_phi=jnp.where(ok, k_phi, 0.0),
     )
-    for key, v in _figures(ts, mask, omega_deg, phi, k_phi, f0).items():
-        out[key] = jnp.where(ok, jnp.asarray(v, jnp.float64), jnp.nan)
+
+
+def _point_figures(ts, t_stable, sol):
+    """One point's figures from its ``_solve_point`` output (not batched: see ``_run_chunk``)."""
+    # Harmonics of the flywheel frequency: its mean over the stable period (rev/s).
+    mask = _analysis().stable_window(ts, t_stable)
+    w = mask.astype(ts.dtype)
+    f0 = jnp.sum(w * sol["speed_rpm"]) / jnp.maximum(jnp.sum(w), 1.0) / 60.0
+    out = {k: sol[k] for k in ("ok", "result", "num_steps", "num_rejected_steps")}
+    out["f0"] = f0
+    for key, v in _figures(ts, mask, sol["omega_deg"], sol["phi"], sol["k_phi"], f0).items():
+        out[key] = jnp.where(sol["ok"], jnp.asarray(v, jnp.float64), jnp.nan)
     return out
 
 
@@ -338,8 +348,17 @@ def _run_chunk(theta, inputs, params, ts, t_stable, y0_array, cfg: _Config):
     # theta: (chunk, number of swept parameters), inputs: leaves with a leading chunk axis.  The
     # inputs are batched even where they are fixed, so that a parameter sweep and a grid over the
     # speed and that parameter share one compiled function.
-    def batch(th, inp, prm, t, ts_, y0a):
-        return jax.vmap(lambda a, b: _point(a, b, prm, t, ts_, y0a, cfg))(th, inp)
+    #
+    # The solves are vmapped (one adaptive loop in lockstep); the figures are computed one point
+    # at a time (lax.map).  Why: the harmonic fit is a least-squares solve (LAPACK gesdd), and
+    # jaxlib 0.10.2 runs a *batched* LAPACK call by scheduling chunks of the batch on the CPU
+    # client's intra-op thread pool and blocking a pool thread until they finish.  With several
+    # CPU devices the devices' programs can occupy every pool thread that way at once, and the
+    # sweep hangs for good (seen with 2 devices on 2 cores: both pool threads in
+    # ParallelBatchMap -> BlockingCounter::Wait).  An unbatched call runs inline.
+    def batch(th, inp, prm, ts_, t_stable_, y0a):
+        sol = jax.vmap(lambda a, b: _solve_point(a, b, prm, ts_, y0a, cfg))(th, inp)
+        return jax.lax.map(lambda s: _point_figures(ts_, t_stable_, s), sol)
 
     if cfg.mesh is None:
         return batch(theta, inputs, params, ts, t_stable, y0_array)

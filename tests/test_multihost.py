@@ -10,9 +10,9 @@ workers turn a hang (a worker waiting for its peer forever) into a failure with 
 Six points in chunks of 4: two points per device per chunk, the second chunk padded (the padding
 dropped in every process).  The reference is the plain unsharded sweep with the same chunks
 (batches of 4 on one device); measured: equal step counts and figures within 1.4e-16 relative
-(two of the figures' sums round differently in a batch of 2 than of 4).  A batch of one point
-would not do (XLA compiles it without vector lanes: up to 2.6e-8 relative on the 2x harmonic, a
-small figure, at equal step counts), so the test keeps at least two points per device.
+(two of the figures' sums round differently in a batch of 2 than of 4).  Small batches keep the
+comparison at rounding level: a single-device batch of one point or of 32 is vectorised
+differently and moves the figures by up to the solver's tolerance (``_sweep`` docstring).
 """
 
 from __future__ import annotations

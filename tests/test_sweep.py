@@ -246,7 +246,17 @@ def test_sharded_sweep_equals_unsharded_on_two_devices(tmp_path):
     runs 3 + 1 padded.  The integration is identical (equal step counts, bitwise equal extrema);
     the per-device batch makes XLA round the analysis' sums differently (~1e-16 relative), so
     floats are compared at 1e-12.  The default (shard=None) must shard here, as there are two
-    devices: the same program as shard=True (bitwise equal table), and equal to the unsharded one."""
+    devices: the same program as shard=True (bitwise equal table), and equal to the unsharded one.
+
+    Then a regression test for a hang, with 32 points per device: jaxlib 0.10.2 runs a batched
+    LAPACK call (the harmonic fit's least squares) by blocking a thread of the CPU client's pool
+    until the chunks of its batch finish; with two devices on a 2-thread pool both threads could
+    block at once and the sweep never returned (4 of 4 tries hung, 3 of them in the first call,
+    before the figures were taken one point at a time).  The hang depends on timing, so that sweep
+    runs three times; a hang fails at the subprocess timeout.  (Against the unsharded sweep in
+    chunks of 32 this one is not compared at rounding level: a single-device batch of 32 is
+    vectorised differently from one of 4 or a device's 32, which moves 14 of 64 points by up to 8
+    steps, so the figures then agree to the solver tolerance only.)"""
     a, b, c = tmp_path / "sharded.csv", tmp_path / "plain.csv", tmp_path / "default.csv"
     code = textwrap.dedent(f"""
         import sys
@@ -263,10 +273,22 @@ def test_sharded_sweep_equals_unsharded_on_two_devices(tmp_path):
             assert res.info["devices"] == (2 if sharded else 1), (shard, res.info)
             assert res.info["chunk_size"] == (4 if sharded else 3), (shard, res.info)
             res.to_csv(path)
+        many = np.linspace(1000.0, 6000.0, 64)
+        first = None
+        for _ in range(3):
+            res = sweep(p, None, many, ts=ts, t_stable=0.05, chunk_size=64, progress=False)
+            assert res.info["devices"] == 2 and res.table["ok"].all(), res.info
+            first = first or res
+            for k, v in res.table.items():
+                assert np.array_equal(v, first.table[k], equal_nan=True), k  # same program, same values
+        print("ok")
     """)
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
-    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    try:
+        proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    except subprocess.TimeoutExpired as exc:
+        raise AssertionError(f"the two-device sweeps hung (no result after {exc.timeout} s)") from None
+    assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-3000:]
     sa, sb, sc = _read_csv(a), _read_csv(b), _read_csv(c)
     assert list(sa) == list(sb) == list(sc)
     assert sa["ok"].all() and len(sa["ok"]) == 4
