@@ -12,6 +12,7 @@ import os
 import sys
 
 from . import campbell, fit, importdata, simulate, stiffness, sweep, synthesize
+from ._devices import configure_cpu_devices
 
 COMMANDS = (simulate, campbell, stiffness, sweep, synthesize, fit, importdata)
 
@@ -55,7 +56,8 @@ def runtime_checks_without_callbacks() -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     a = parser.parse_args(argv)
-    runtime_checks_without_callbacks()
+    runtime_checks_without_callbacks()  # before equinox is imported
+    configure_cpu_devices()  # before the first JAX operation; SGCMG_DEVICES=1 keeps one device
     from ._cache import enable_compilation_cache
 
     enable_compilation_cache()  # before the first compile; SGCMG_NO_CACHE=1 turns it off

@@ -9,8 +9,10 @@ k_phi, and the transient length of the rocking angle phi.  The analysis function
 
 How it runs
 -----------
-The per-point function (build parameters and inputs, steady initial state, ``simulate`` with
-``throw=False``, figures) is ``vmap``-ped and jitted once; the points go through it in chunks of
+The per-point solve (build parameters and inputs, steady initial state, ``simulate`` with
+``throw=False``) is ``vmap``-ped, the figures are then taken one point at a time (``lax.map``: a
+batched least-squares call can hang jaxlib 0.10.2 on several CPU devices, see ``_run_chunk``), and
+the whole is jitted once; the points go through it in chunks of
 ``chunk_size`` (the last chunk is padded by repeating its last point and the padding is dropped),
 so memory stays bounded for thousands of points: only the figures of a chunk leave the device, and
 a chunk's trajectories live only inside the compiled function.  A second sweep with the same
@@ -22,23 +24,36 @@ figures are NaN.  Parameter values out of their physical range are rejected befo
 
 Several devices, several hosts
 ------------------------------
-``shard=True`` lays every chunk out over all devices of ``jax.devices()``: a 1-D
+``shard=True`` lays every chunk out over all devices of ``jax.devices()``; the default
+``shard=None`` does so whenever there are several (``len(jax.devices()) > 1``: several CPU devices,
+as the ``sgcmg`` command line makes one per core, GPUs, or several processes) and runs unsharded
+on a single device; ``shard=False`` never shards.  Sharding means a 1-D
 ``jax.sharding.Mesh`` with axis ``"points"``, the batch axis placed with
 ``NamedSharding(mesh, P("points"))`` (the chunk is padded to a multiple of the device count), and
 the per-point function run under ``jax.shard_map`` so that each device integrates its own points
 with its own adaptive loop (no cross-device synchronisation per step).  The figures equal those
-of the unsharded sweep: every point is integrated by the same per-point program.
+of the unsharded sweep up to how XLA rounds the vectorised solve, which depends on the batch it
+sees: with small batches the tables agree to rounding (2 points per device vs unsharded chunks of
+3 or 4: equal step counts, ~1e-16 relative); a single-device batch of 32 rounds differently from
+one of 4 or from a device's 32 (14 of 64 points moved by up to 8 steps; the figures by up to
+1.7e-5 of the 2x harmonic's scale and 5.5e-7 of the others': the solver's tolerance), as tables
+of different chunk sizes do.
 
 The same code spans several hosts.  Start every process with ``jax.distributed.initialize()``
 (coordinator address, number of processes and process id from the arguments or the cluster's
-environment, e.g. SLURM) *before* any other JAX call, then call ``sweep(..., shard=True)`` with the
-same arguments in every process (SPMD).  ``jax.devices()`` then lists the global devices, the mesh
-spans all hosts, each chunk is assembled with ``jax.make_array_from_callback`` (every process
-supplies the shards of its own devices from the identical host values) and the figures are
-gathered back to every process with ``multihost_utils.process_allgather``.  Each process then holds
-the whole table; write it from one (``if jax.process_index() == 0: res.to_csv(...)``).  Choose
-``chunk_size`` as a multiple of the global device count so that no device idles on padding.
-(Described, not tested here: the test suite checks several virtual CPU devices in one process.)
+environment, e.g. SLURM) *before* any other JAX call, then call ``sweep(...)`` with the same
+arguments in every process (SPMD).  ``jax.devices()`` then lists the global devices (so the
+default shards), the mesh spans all hosts, each chunk is assembled with
+``jax.make_array_from_callback`` (every process supplies the shards of its own devices from the
+identical host values) and the figures are gathered back to every process with
+``multihost_utils.process_allgather``.  Each process then holds the whole table; write it from one
+(``if jax.process_index() == 0: res.to_csv(...)``).  Choose ``chunk_size`` as a multiple of the
+global device count, so that no device idles on padding.  On CPU
+the processes' collectives (the gather) go over gloo, jax's default
+``jax_cpu_collectives_implementation``.  Tested: ``tests/test_multihost.py`` runs two processes on
+one machine (coordinator on localhost, one CPU device each) and compares the table with a
+single-process unsharded sweep (measured: within 1.4e-16 relative); ``tests/test_sweep.py`` checks two virtual CPU
+devices in one process.
 """
 
 from __future__ import annotations
@@ -273,7 +288,7 @@ def _analysis():
 
 
 def _figures(ts, mask, omega_deg, phi, k_phi, f0):
-    """The figures of one trajectory (``_analysis`` is pure JAX: traced, vmapped)."""
+    """The figures of one trajectory (``_analysis`` is pure JAX; traced, one point at a time)."""
     an = _analysis()
     amp = an.fluctuation_amplitude(omega_deg, mask)
     std = an.fluctuation_std(omega_deg, mask)
@@ -283,7 +298,8 @@ def _figures(ts, mask, omega_deg, phi, k_phi, f0):
     return dict(amp=amp, std=std, harm=harm, k_mean=k_mean, k_amp=k_amp, tl=tl)
 
 
-def _point(theta, inputs, params, ts, t_stable, y0_array, cfg: _Config):
+def _solve_point(theta, inputs, params, ts, y0_array, cfg: _Config):
+    """One point's solve (vmapped over the chunk): status and the series the figures need."""
     from ._simulate import initial_state, simulate, steady_initial_state, trajectory_outputs
 
     p = set_params(params, {n: theta[j] for j, n in enumerate(cfg.param_names)}) if cfg.param_names else params
@@ -302,22 +318,28 @@ def _point(theta, inputs, params, ts, t_stable, y0_array, cfg: _Config):
     ok = traj.ok & params_ok(p)
     k_phi = trajectory_outputs(traj, p, inputs, cfg.model)["k_phi"]
     # Failed solves leave inf in the unsaved tail: analyse zeros instead, report NaN.
-    omega_deg = jnp.where(ok, jnp.degrees(traj.omega), 0.0)
-    phi = jnp.where(ok, traj.phi, 0.0)
-    k_phi = jnp.where(ok, k_phi, 0.0)
-    # Harmonics of the flywheel frequency: its mean over the stable period (rev/s).
-    mask = _analysis().stable_window(ts, t_stable)
-    w = mask.astype(ts.dtype)
-    f0 = jnp.sum(w * jax.vmap(inputs.flywheel_speed_rpm)(ts)) / jnp.maximum(jnp.sum(w), 1.0) / 60.0
-    out = dict(
+    return dict(
         ok=ok,
         result=jnp.asarray(traj.result._value, jnp.int32),
         num_steps=traj.num_steps,
         num_rejected_steps=traj.num_rejected_steps,
-        f0=f0,
+        speed_rpm=jax.vmap(inputs.flywheel_speed_rpm)(ts),
+        omega_deg=jnp.where(ok, jnp.degrees(traj.omega), 0.0),
+        phi=jnp.where(ok, traj.phi, 0.0),
+        k_phi=jnp.where(ok, k_phi, 0.0),
     )
-    for key, v in _figures(ts, mask, omega_deg, phi, k_phi, f0).items():
-        out[key] = jnp.where(ok, jnp.asarray(v, jnp.float64), jnp.nan)
+
+
+def _point_figures(ts, t_stable, sol):
+    """One point's figures from its ``_solve_point`` output (not batched: see ``_run_chunk``)."""
+    # Harmonics of the flywheel frequency: its mean over the stable period (rev/s).
+    mask = _analysis().stable_window(ts, t_stable)
+    w = mask.astype(ts.dtype)
+    f0 = jnp.sum(w * sol["speed_rpm"]) / jnp.maximum(jnp.sum(w), 1.0) / 60.0
+    out = {k: sol[k] for k in ("ok", "result", "num_steps", "num_rejected_steps")}
+    out["f0"] = f0
+    for key, v in _figures(ts, mask, sol["omega_deg"], sol["phi"], sol["k_phi"], f0).items():
+        out[key] = jnp.where(sol["ok"], jnp.asarray(v, jnp.float64), jnp.nan)
     return out
 
 
@@ -326,8 +348,17 @@ def _run_chunk(theta, inputs, params, ts, t_stable, y0_array, cfg: _Config):
     # theta: (chunk, number of swept parameters), inputs: leaves with a leading chunk axis.  The
     # inputs are batched even where they are fixed, so that a parameter sweep and a grid over the
     # speed and that parameter share one compiled function.
-    def batch(th, inp, prm, t, ts_, y0a):
-        return jax.vmap(lambda a, b: _point(a, b, prm, t, ts_, y0a, cfg))(th, inp)
+    #
+    # The solves are vmapped (one adaptive loop in lockstep); the figures are computed one point
+    # at a time (lax.map).  Why: the harmonic fit is a least-squares solve (LAPACK gesdd), and
+    # jaxlib 0.10.2 runs a *batched* LAPACK call by scheduling chunks of the batch on the CPU
+    # client's intra-op thread pool and blocking a pool thread until they finish.  With several
+    # CPU devices the devices' programs can occupy every pool thread that way at once, and the
+    # sweep hangs for good (seen with 2 devices on 2 cores: both pool threads in
+    # ParallelBatchMap -> BlockingCounter::Wait).  An unbatched call runs inline.
+    def batch(th, inp, prm, ts_, t_stable_, y0a):
+        sol = jax.vmap(lambda a, b: _solve_point(a, b, prm, ts_, y0a, cfg))(th, inp)
+        return jax.lax.map(lambda s: _point_figures(ts_, t_stable_, s), sol)
 
     if cfg.mesh is None:
         return batch(theta, inputs, params, ts, t_stable, y0_array)
@@ -433,7 +464,7 @@ def sweep(
     model: SGCMGModel = SGCMGModel(),
     chunk_size: int = 64,
     progress: bool = True,
-    shard: bool = False,
+    shard: bool | None = None,
     **simulate_kw,
 ) -> SweepResult:
     """Simulate one point per value and return the table of figures (``SweepResult``).
@@ -452,7 +483,10 @@ def sweep(
         None (everything at rest), a state vector (9,), or a function ``(params, inputs) -> y0``.
     model: ``SGCMGModel`` (coupled, or ``normal_model()``).
     chunk_size: points per compiled batch; bounds memory.  progress: tqdm bar over chunks.
-    shard: lay each chunk out over ``jax.devices()`` (module docstring; also multi-host).
+    shard: lay each chunk out over ``jax.devices()`` (module docstring; also multi-host).  None
+        (default): shard when ``len(jax.devices()) > 1``; True/False: always/never.  The chunk is
+        rounded up to a multiple of the device count when sharded (``info["chunk_size"]``,
+        ``info["devices"]``).
     simulate_kw: passed to ``simulate`` (rtol, atol, max_steps, solver, dt0, ...).
 
     Figures (deg/s for the gimbal rate, N m/rad for k_phi, s for lengths) are NaN where the solve
@@ -513,6 +547,8 @@ def sweep(
         if y0_array.shape != (9,):
             raise ValueError(f"y0 must be 'steady', 'rest', a state vector of shape (9,) or a function; got {y0!r}")
 
+    if shard is None:
+        shard = len(jax.devices()) > 1  # several devices: use them all (module docstring)
     mesh = _mesh() if shard else None
     n_dev = len(jax.devices()) if shard else 1
     chunk = min(int(chunk_size), n)
