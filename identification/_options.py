@@ -37,7 +37,8 @@ class FitOptions:
         within 0.01 % of its cost for 25 iterations (~230 s) before its budget ran out.
     devices: how many of jax's devices the logs are dealt over (``None``: all of them; 1: one).
         Each device integrates its share concurrently: on a CPU started with several host devices
-        (the ``sgcmg`` command line starts one per core) a fit uses every core, where one device
+        (the ``sgcmg`` command line starts one per core; in Python ``jax.config.update(
+        "jax_num_cpu_devices", N)`` before jax's first use) a fit uses every core, where one device
         runs the logs' solves one after another.  Forward-mode problems only (Levenberg-Marquardt
         and the error bars); the answers equal the one-device ones to the solver's tolerance.
     progress: a tqdm progress bar on stderr.

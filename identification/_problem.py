@@ -99,8 +99,9 @@ class Problem:
         if self.options.devices is not None and self.options.devices > n_avail:
             raise FitSpecError(
                 f"FitOptions.devices = {self.options.devices}, but jax sees {n_avail} device(s). Fix: "
-                "devices=None (all), or on a CPU start the process with XLA_FLAGS="
-                f"--xla_force_host_platform_device_count={self.options.devices}"
+                "devices=None (all), or on a CPU give jax more before its first use: "
+                f'jax.config.update("jax_num_cpu_devices", {self.options.devices}) (or XLA_FLAGS='
+                f"--xla_force_host_platform_device_count={self.options.devices})"
             )
         n_dev = min(n_avail if self.options.devices is None else self.options.devices, len(self.datas))
         self._mesh = None
