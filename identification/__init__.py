@@ -11,7 +11,8 @@ Levenberg-Marquardt (optimistix) or optax, with Gauss-Newton error bars.
 Private modules, one concept each: ``_logio`` (the log I/O core), ``_logs`` and ``_axislog`` (the
 two formats), ``_experiment``, ``_synthesize``, ``_readers``; ``_options`` (FitOptions),
 ``_transform`` (the one constraint layer), ``_problem`` (residuals), ``_optimisers`` (LM, Adam),
-``_uncertainty`` (covariance, identifiability), ``_result`` (FitResult, fit.json), ``_fit`` (the
+``_uncertainty`` (covariance, identifiability), ``_intervals`` (Wald in the transformed
+space, which interval is reported), ``_profile`` (profile likelihood), ``_result`` (FitResult, fit.json), ``_fit`` (the
 driver: stages, checkpoints, resume).
 """
 
@@ -33,6 +34,7 @@ from ._fit import fit, multistart
 from ._logs import GimbalLog, LogError, LogWarning, file_sha256, load_log, load_logs, write_log
 from ._options import FitOptions
 from ._problem import Problem
+from ._profile import Profile, profile
 from ._readers import emps_to_log, hsm150_to_log
 from ._result import FitResult, result_document, write_result
 from ._synthesize import mount_response, synthesize
@@ -68,6 +70,8 @@ __all__ = [
     # fitting
     "fit",
     "multistart",
+    "profile",
+    "Profile",
     "FitOptions",
     "FitResult",
     "result_document",

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import FitSpecError
+from ._intervals import interval_report, transformed_wald
 from ._optimisers import RUNNERS
 from ._options import FitOptions
 from ._problem import Problem
@@ -233,7 +234,7 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
         for j, (c, _) in enumerate(problem.channels)
     }
     names = state.names
-    identifiability = dict(
+    identifiability: dict[str, Any] = dict(
         condition=unc["condition"],
         weak=unc["weak"],
         poorly=unc["poorly"],
@@ -246,6 +247,8 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
         dof=unc["dof"],
     )
     identifiability.update(problem.model.report_entries(math.sqrt(unc["s2"]), problem.scales))
+    # Wald in the transformed space beside the symmetric one, and which is reported (_intervals)
+    identifiability["intervals"] = interval_report(identifiability, names, transformed_wald(problem, vals, se))
     return FitResult(
         names=names,
         values=vals,

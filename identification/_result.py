@@ -15,6 +15,7 @@ import optimistix as optx
 
 import sgcmg_jax as sj
 
+from ._intervals import bound_text, interval_entries, interval_table_lines, reported_interval
 from ._problem import Problem
 
 
@@ -51,12 +52,12 @@ class FitResult:
     compile_time_s: float
 
     def table(self) -> str:
-        lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}"]
+        lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}   interval"]
         for i, n in enumerate(self.names):
-            lo, hi = self.ci95[i]
+            lo, hi, how = reported_interval(self.identifiability, n, self.ci95[i])
             lines.append(
-                f"{n:<18}{self.values[i]:>14.6g}{self.stderr[i]:>13.3g}   [{lo:>11.6g}, {hi:>11.6g}]"
-                f"{self.start[n]:>12.6g}"
+                f"{n:<18}{self.values[i]:>14.6g}{self.stderr[i]:>13.3g}   [{bound_text(lo):>11}, {bound_text(hi):>11}]"
+                f"{self.start[n]:>12.6g}   {how}"
             )
         lines.append(f"cost {self.cost:.6g}  iterations {self.iterations}  converged {self.converged}")
         for w in self.identifiability["weak"]:
@@ -68,6 +69,7 @@ class FitResult:
             )
         if self.identifiability["poorly"]:
             lines.append("poorly determined (std. error > 50 %): " + ", ".join(self.identifiability["poorly"]))
+        lines.extend(interval_table_lines(self.identifiability))
         return "\n".join(lines)
 
 
@@ -79,6 +81,8 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
             value=float(res.values[i]),
             stderr=float(res.stderr[i]),
             ci95=[float(res.ci95[i, 0]), float(res.ci95[i, 1])],
+            # the reported interval (transformed Wald or profile) and how it was made (_intervals)
+            **interval_entries(res.identifiability, n),
             stderr_white=float(res.identifiability["stderr_white"][n]),
             unit=res.problem.model.unit(n),
             start=res.start[n],

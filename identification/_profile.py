@@ -1,0 +1,418 @@
+"""Profile-likelihood intervals of a fitted result (``profile``).
+
+For a free parameter x with coordinate t (``_intervals.coordinate``: ln x, logit of a ratio, or
+linear), the profile is the least cost with t held and every other free parameter and nuisance
+re-optimised:
+
+    C_p(t) = min over the others of C(t, others),   C = 0.5 sum r^2 (the fit's residuals).
+
+Under Gaussian residuals with variance s^2 (the fit's estimate, SSR / dof), multiplied by the
+residuals' autocorrelation time tau where the fit inflates its error bars for coloured residuals
+(``FitOptions.coloured_residuals``), the likelihood-ratio statistic is
+
+    LR(t) = 2 (C_p(t) - C_hat) / (s^2 tau),
+
+and the 95 % interval is {x : LR <= chi2_1(0.95) = 3.841}.  The interval follows a curved valley,
+is invariant under any monotone reparametrisation and, for a model linear in its parameters,
+equals the Wald interval exactly (LR = ((x - x_hat) / se)^2 then).
+
+How it is computed: from t_hat, each side is stepped in t with a step adapted so that the signed
+root z = sqrt(LR) grows by ~0.6 per point; each point is re-optimised with the fit's
+Levenberg-Marquardt (``_optimisers.LMRunner``, the same solver and Jacobian, the held value passed
+as an argument so that nothing is recompiled between points), warm-started from the neighbouring
+point's optimum extrapolated linearly.  The crossing z = sqrt(3.841) is bracketed and refined by
+secant steps on z until |z - z_c| < z_tol.  A side that reaches the search limit (the fit's
+search box, or a factor 1e4 of the value where there is none) without crossing is reported as
+"not identifiable from these data" on that side, not as a number.
+
+Where F_C is fitted as a ratio below a free F_S, its profile holds F_C itself (not the ratio) and
+re-optimises w = ln(F_S - F_C) in place of F_S, so that F_C < F_S holds at every point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._errors import FitSpecError
+from ._intervals import NOT_IDENTIFIABLE, coordinate, flagged
+from ._optimisers import LMRunner
+
+SEARCH_FACTOR = 1e4  # a log-coordinate side ends at this factor from the value where no box is set
+LOGIT_SPAN = 15.0  # a logit-coordinate side: ratios down to ~3e-7 of the upper, up to 1 - 3e-7
+# the fit found a cost this much (in LR units) above a profile point: it had not converged
+LOWER_COST_LR = 0.1
+
+
+def _chi2_1(level: float) -> float:
+    """The ``level`` quantile of chi-squared with one degree of freedom: z_{(1+level)/2}^2."""
+    return float(jax.scipy.special.ndtri((1.0 + level) / 2.0)) ** 2
+
+
+@dataclasses.dataclass
+class Profile:
+    """The profile of one parameter.
+
+    values: the physical values profiled (ascending), with ``statistic`` LR there and ``z`` its
+    signed root (negative below the estimate).  interval: (lo, hi), physical units; None on a side
+    that never crossed (then ``status`` is "not identifiable from these data").  sides: per side
+    "crossed" or why not.  lower_cost: the lowest cost found on the profile where it lies below
+    the fit's by more than 0.1 LR units (the fit had not converged), else None.  lm_iterations,
+    points, wall_s: the cost of the profile.
+    """
+
+    name: str
+    coordinate: str
+    value: float
+    threshold: float
+    values: np.ndarray
+    statistic: np.ndarray
+    z: np.ndarray
+    interval: tuple[float | None, float | None]
+    sides: dict[str, str]
+    status: str
+    search_limits: tuple[float, float]
+    lower_cost: float | None
+    lm_iterations: int
+    points: int
+    wall_s: float
+
+    def to_json(self) -> dict:
+        return dict(
+            coordinate=self.coordinate,
+            value=self.value,
+            threshold=self.threshold,
+            interval=list(self.interval),
+            status=self.status,
+            sides=self.sides,
+            search_limits=list(self.search_limits),
+            lower_cost=self.lower_cost,
+            lm_iterations=self.lm_iterations,
+            points=self.points,
+            wall_s=self.wall_s,
+            curve=dict(values=self.values.tolist(), statistic=self.statistic.tolist(), z=self.z.tolist()),
+        )
+
+
+def _u_of_log(tr, name, logx):
+    """The fit's unconstrained u of a positive parameter from ln x (jax-traceable)."""
+    if name in tr.bounds:
+        lo, hi = tr.bounds[name]
+        s = (logx - math.log(lo)) / (math.log(hi) - math.log(lo))
+        return jnp.log(s) - jnp.log1p(-s)
+    return logx
+
+
+class _Held:
+    """The fit's residuals with parameter ``i`` held at coordinate t: a stand-in for ``Problem``
+    that ``LMRunner`` drives.  Variables v: u without entry i (with w = ln(F_S - F_C) in F_S's slot
+    where F_C is held below a free F_S).  The held t rides in the runner's argument beside the
+    normaliser, so one compiled solver serves every point of the profile."""
+
+    def __init__(self, problem, i: int, coord):
+        tr = problem.transform
+        self.problem, self.i, self.coord = problem, i, coord
+        self.options, self.n_residuals = problem.options, problem.n_residuals
+        name = tr.names[i]
+        up = tr.ratios.get(name)
+        self.j = tr.names.index(up) if up in tr.names else None
+        self.jv = None if self.j is None else (self.j if self.j < i else self.j - 1)
+        self.normaliser = np.array([problem.normaliser, 0.0])
+
+        def u_i(t):
+            if coord.kind == "log":
+                return _u_of_log(tr, name, t)
+            return t  # logit of a fixed-upper ratio and linear: t is the fit's own u
+
+        def embed(v, t):
+            u = jnp.concatenate([v[:i], jnp.reshape(u_i(t), (1,)), v[i:]])
+            if self.j is not None:
+                fs = self._upper(t, v[self.jv])
+                u = u.at[self.j].set(_u_of_log(tr, up, jnp.log(fs)))
+                u = u.at[i].set(t - jnp.log(fs - jnp.exp(t)))  # logit(F_C / F_S)
+            return u
+
+        self.embed = jax.jit(embed)
+
+        @jax.custom_jvp
+        def residuals(v, t):
+            return problem._residuals_u(embed(v, t))
+
+        @residuals.defjvp
+        def _jvp(primals, tangents):
+            # the fit's one-pass forward-mode Jacobian (Problem's), chained through the embedding
+            (v, t), (dv, dt) = primals, tangents
+            u, du = jax.jvp(embed, (v, t), (dv, dt))
+            r, jac = problem._value_and_jac_u(u)
+            return r, jac @ du
+
+        self.lm_fn_aux = lambda v, a: (residuals(v, a[1]) * a[0], None)
+
+    def _upper(self, t, w):
+        """F_S from the held ln F_C = t and the free w: F_S = L + (H - L) sigmoid(w) within F_S's
+        box (lo, H), L = max(F_C, lo), so that F_C < F_S and the box both hold for every w;
+        F_S = F_C + e^w where F_S has no box."""
+        b = self.problem.transform.bounds.get(self.problem.transform.names[self.j])
+        if b is None:
+            return jnp.exp(t) + jnp.exp(w)
+        low = jnp.maximum(jnp.exp(t), b[0])
+        return low + (b[1] - low) * jax.nn.sigmoid(w)
+
+    def start(self, u, t) -> np.ndarray:
+        """v from a full u of the fit (the held entry dropped; F_S's slot as w)."""
+        v = np.delete(np.asarray(u, np.float64), self.i)
+        if self.j is not None:
+            tr = self.problem.transform
+            fs = float(tr.to_physical(jnp.asarray(u[: self.problem.n_phys]), self.problem.base)[tr.names[self.j]])
+            fc = math.exp(t)
+            b = tr.bounds.get(tr.names[self.j])
+            if b is None:
+                v[self.jv] = math.log(max(fs - fc, 1e-9 * fs))
+            else:
+                low = max(fc, b[0])
+                f = min(max((fs - low) / (b[1] - low), 1e-9), 1 - 1e-9)
+                v[self.jv] = math.log(f / (1 - f))
+        return v
+
+    def cost(self, v, t) -> float:
+        return self.problem.cost(self.embed(jnp.asarray(v), jnp.asarray(t)))
+
+
+def _limits(tr, base, name, coord, t_hat, se_t) -> tuple[float, float]:
+    if coord.kind == "log":
+        lo, hi = t_hat - math.log(SEARCH_FACTOR), t_hat + math.log(SEARCH_FACTOR)
+        if name in tr.bounds:
+            blo, bhi = (math.log(b) for b in tr.bounds[name])
+            m = 1e-3 * (bhi - blo)  # the bounded transform's u is infinite at the box
+            lo, hi = max(lo, blo + m), min(hi, bhi - m)
+        up = tr.ratios.get(name)
+        if up is not None and up in tr.bounds:  # F_C held below a free F_S: F_S's box caps it
+            bhi = math.log(tr.bounds[up][1])
+            hi = min(hi, bhi - 1e-3)
+        return lo, hi
+    if coord.kind == "logit":
+        return t_hat - LOGIT_SPAN, t_hat + LOGIT_SPAN
+    span = 1e3 * max(se_t if math.isfinite(se_t) else 0.0, abs(t_hat), 1.0)
+    return t_hat - span, t_hat + span
+
+
+def profile(
+    result,
+    names: Sequence[str] | str | None = None,
+    *,
+    level: float = 0.95,
+    max_points: int = 25,
+    z_tol: float = 0.01,
+    max_iterations_per_point: int = 30,
+    chunk: int = 3,
+    progress: bool = False,
+) -> dict[str, Profile]:
+    """Profile-likelihood intervals of ``result`` (an ``identification.FitResult``).
+
+    names: the free parameters to profile; None (default): those the identifiability report flags
+    (poorly determined, in a correlated pair, leading a weak combination); "all": every free one.
+    level: the confidence level (threshold chi2_1(level) on LR = 2 dC / (s^2 tau)).
+    max_points: profile points per side, refinements included.  z_tol: the crossing is refined
+    until |sqrt(LR) - sqrt(threshold)| < z_tol.  max_iterations_per_point, chunk: the LM budget of
+    one point, and how often (iterations) its stagnation test (``FitOptions.stagnation_rtol``) runs.
+
+    Returns {name: Profile}.  The result's report is updated in place:
+    ``result.identifiability["intervals"][name]`` then reports the profile interval (or "not
+    identifiable from these data") and ``result.identifiability["profiles"][name]`` holds the curve,
+    so that ``write_result`` and ``FitResult.table`` show them.
+    """
+    problem = result.problem
+    if names is None:
+        todo = flagged(result.identifiability, result.names)
+    elif isinstance(names, str) and names == "all":
+        todo = list(result.names)
+    else:
+        if isinstance(names, str):
+            names = [names]
+        todo = []
+        for n in names:
+            try:
+                rn = problem.model.resolve_name(n)
+            except (KeyError, ValueError):
+                rn = n
+            if rn not in result.names:
+                raise FitSpecError(f"cannot profile {n!r}: not a free parameter of this fit (free: {result.names})")
+            todo.append(rn)
+    if not (isinstance(level, float) and 0 < level < 1):
+        raise FitSpecError(f"level = {level!r}: must be a number in (0, 1), e.g. 0.95")
+    if not (isinstance(max_points, int) and max_points >= 2):
+        raise FitSpecError(f"max_points = {max_points!r}: must be a whole number >= 2")
+    if not z_tol > 0:
+        raise FitSpecError(f"z_tol = {z_tol!r}: must be > 0")
+    idf = result.identifiability
+    var = idf["residual_std"] ** 2 * idf["error_bar_inflation"] ** 2  # s^2 tau, residual units
+    crit = _chi2_1(level)
+    u_hat = np.asarray(result.u, np.float64)
+    c_hat = problem.cost(u_hat)
+    out = {}
+    for n in todo:
+        if progress:
+            print(f"profile {n} ...", flush=True)
+        out[n] = _profile_one(result, n, u_hat, c_hat, var, crit, max_points, z_tol, max_iterations_per_point, chunk)
+    _record(result, out, level)
+    return out
+
+
+def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_its, chunk) -> Profile:
+    t0 = time.perf_counter()
+    problem = result.problem
+    tr = problem.transform
+    i = tr.names.index(name)
+    coord = coordinate(tr, problem.base, name)
+    x_hat = float(result.values[i])
+    t_hat = coord.to_t(x_hat)
+    se_t = abs(coord.dt_dx(x_hat)) * float(result.stderr[i])
+    limits = _limits(tr, problem.base, name, coord, t_hat, se_t)
+    held = _Held(problem, i, coord)
+    runner = LMRunner(held)  # type: ignore[arg-type]  # duck-typed: options, n_residuals, lm_fn_aux
+    stag = problem.options.stagnation_rtol
+    zc = math.sqrt(crit)
+    stats = {"its": 0, "step": LMRunner.initial_state}
+    pts: list[tuple[float, float]] = [(t_hat, 0.0)]
+
+    def solve(t, v0):
+        held.normaliser = np.array([problem.normaliser, t])
+        v, its = np.asarray(v0, np.float64), 0
+        c_prev = held.cost(v, t)
+        while its < max_its:
+            v, stats["step"], done, conv = runner.chunk(v, stats["step"], min(chunk, max_its - its))
+            its += done
+            c = held.cost(v, t)
+            if conv or c_prev - c <= stag * abs(c):
+                c_prev = c
+                break
+            c_prev = c
+        stats["its"] += its
+        lr = 2.0 * (c_prev - c_hat) / var
+        pts.append((t, lr))
+        return v, lr
+
+    def root(lr):
+        return math.sqrt(max(lr, 0.0)) if math.isfinite(lr) else math.inf
+
+    v_hat = held.start(u_hat, t_hat)
+    crossing, sides = {}, {}
+    # a first step of half a standard error in t, at most a factor ~1.6 in a log coordinate
+    h0 = min(max(0.5 * se_t, 1e-6 * max(abs(t_hat), 1.0)), 0.5 if coord.kind != "linear" else math.inf)
+    if not math.isfinite(h0):
+        h0 = 0.1 * max(abs(t_hat), 1.0)
+    for side, d in (("lower", -1.0), ("upper", 1.0)):
+        limit = limits[0] if d < 0 else limits[1]
+        ta, za, va, v_older, h_old = t_hat, 0.0, v_hat, None, None
+        h, n_pts = h0, 0
+        sides[side] = "search limit reached without crossing"
+        while True:
+            if n_pts >= max_points:
+                sides[side] = f"no crossing within {max_points} points"
+                break
+            tb = ta + d * h
+            at_limit = (tb - limit) * d >= 0
+            if at_limit:
+                tb = limit
+            v0 = va if v_older is None or h_old is None else va + (va - v_older) * (abs(tb - ta) / h_old)
+            vb, lr = solve(tb, v0)
+            n_pts += 1
+            zb = root(lr)
+            if zb >= zc:
+                t_star, n_pts = _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points)
+                crossing[side] = t_star
+                sides[side] = "crossed"
+                break
+            if at_limit:
+                break
+            h_old, v_older = abs(tb - ta), va
+            h = h * min(max(0.6 / max(zb - za, 1e-9), 0.5), 3.0)
+            if coord.kind != "linear":
+                h = min(h, 1.0)
+            ta, za, va = tb, zb, vb
+    pts.sort()
+    ts = np.array([p[0] for p in pts])
+    lrs = np.array([p[1] for p in pts])
+    vals = np.array([float(coord.from_t(float(t))) for t in ts])
+    z = np.sign(ts - t_hat) * np.sqrt(np.clip(lrs, 0, None))
+    lo = float(coord.from_t(crossing["lower"])) if "lower" in crossing else None
+    hi = float(coord.from_t(crossing["upper"])) if "upper" in crossing else None
+    status = "identified" if len(crossing) == 2 else NOT_IDENTIFIABLE
+    lower = float(c_hat + 0.5 * var * lrs.min()) if lrs.min() < -LOWER_COST_LR else None
+    return Profile(
+        name=name,
+        coordinate=coord.kind,
+        value=x_hat,
+        threshold=crit,
+        values=vals,
+        statistic=lrs,
+        z=z,
+        interval=(lo, hi),
+        sides=sides,
+        status=status,
+        search_limits=(float(coord.from_t(limits[0])), float(coord.from_t(limits[1]))),
+        lower_cost=lower,
+        lm_iterations=stats["its"],
+        points=len(pts) - 1,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+def _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points):
+    """The t where z crosses zc between a (below) and b (above): secant steps on z (bisection
+    where b failed to simulate), each point warm-started between a's and b's optima."""
+    for _ in range(max_points - n_pts):
+        if math.isfinite(zb) and zb > za:
+            t = ta + (zc - za) / (zb - za) * (tb - ta)
+        else:
+            t = 0.5 * (ta + tb)
+        if not (min(ta, tb) < t < max(ta, tb)):
+            t = 0.5 * (ta + tb)
+        f = (t - ta) / (tb - ta)
+        v, lr = solve(t, va + f * (vb - va))
+        n_pts += 1
+        z = root(lr)
+        if abs(z - zc) < z_tol:
+            return t, n_pts
+        if z < zc:
+            ta, za, va = t, z, v
+        else:
+            tb, zb, vb = t, z, v
+    # budget spent: the secant estimate of the last bracket
+    if math.isfinite(zb) and zb > za:
+        return ta + (zc - za) / (zb - za) * (tb - ta), n_pts
+    return 0.5 * (ta + tb), n_pts
+
+
+def _record(result, profiles: dict[str, Profile], level: float) -> None:
+    """Write the profiles into the result's report (which interval is reported, and why)."""
+    idf = result.identifiability
+    ivs = idf.setdefault("intervals", {})
+    docs = idf.setdefault("profiles", {})
+    for n, pr in profiles.items():
+        docs[n] = pr.to_json()
+        iv = ivs.setdefault(n, {})
+        iv["profile"] = list(pr.interval)
+        iv["profile_status"] = pr.status
+        iv["reported"] = "profile"
+        iv["ci95_reported"] = list(pr.interval)
+        thr = f"LR = 2 dC / (s^2 tau) <= chi2_1({level:g}) = {pr.threshold:.3f}"
+        if pr.status == NOT_IDENTIFIABLE:
+            open_sides = [s for s, v in pr.sides.items() if v != "crossed"]
+            iv["why"] = (
+                f"profile likelihood ({thr}): {NOT_IDENTIFIABLE}: on the {' and '.join(open_sides)} side "
+                f"the statistic stays below the threshold up to the search limit {pr.search_limits}"
+            )
+        else:
+            iv["why"] = (
+                f"profile likelihood ({thr}, the others re-optimised): follows the curved valley of the "
+                "cost, invariant to the parametrisation; the Wald intervals are kept for comparison"
+            )
+        if pr.lower_cost is not None:
+            iv["why"] += f"; the profile found a lower cost ({pr.lower_cost:.6g}) than the fit: refit"

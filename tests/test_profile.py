@@ -1,0 +1,171 @@
+"""Intervals of a fit: Wald in the transformed space and profile likelihood (issue 18).
+
+References independent of the code: closed-form linear least squares (where profile and Wald
+coincide exactly), the closed-form profile of a model linear in all but one parameter, and finite
+differences of the residuals in the transformed coordinate.  The fits run through the fitter
+itself (``identification.fit``) on closed-form plug-ins (``tests/profile_models.py``), never
+started at the truth.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from profile_models import LinearModel, RiseModel, rise_profile_ssr, toy_log
+from scipy.optimize import brentq
+
+import identification as idn
+
+CHI2 = 3.841458820694124
+OPTS = idn.FitOptions(progress=False, coloured_residuals=False)
+T_LIN = np.linspace(0.0, 3.0, 200)
+T_RISE = np.linspace(0.05, 1.0, 40)
+
+
+@pytest.fixture(scope="module")
+def linear_fit():
+    m = LinearModel()
+    lg = toy_log(m, dict(F_S=2.0, F_C=1.0, offset=0.5), T_LIN, 0.05, seed=1)
+    res = idn.fit([lg], model=m, start=dict(F_S=3.0, F_C=0.6, offset=0.1), options=OPTS)
+    return res, lg
+
+
+def _rise_fit(k_true, noise, seed, options=OPTS):
+    m = RiseModel()
+    lg = toy_log(m, dict(A=1.0, k=k_true), T_RISE, noise, seed)
+    return idn.fit([lg], model=m, start=dict(A=0.7, k=1.6 * k_true), options=options), lg
+
+
+def test_linear_model_profile_equals_wald_equals_closed_form(linear_fit, tmp_path):
+    res, lg = linear_fit
+    # closed form: ordinary least squares on the basis, s^2 = SSR / (n - p)
+    g1, g2 = LinearModel.basis(T_LIN)
+    X = np.column_stack([g1, g2, np.ones_like(T_LIN)])
+    beta, *_ = np.linalg.lstsq(X, lg.y, rcond=None)
+    r = lg.y - X @ beta
+    s2 = r @ r / (T_LIN.size - 3)
+    se = np.sqrt(s2 * np.diag(np.linalg.inv(X.T @ X)))
+    np.testing.assert_allclose(res.values, beta, rtol=1e-7)
+    np.testing.assert_allclose(res.stderr, se, rtol=1e-6)
+    prof = idn.profile(res, "all", z_tol=1e-5)
+    assert set(prof) == {"F_S", "F_C", "offset"}
+    for i, n in enumerate(res.names):
+        lo, hi = prof[n].interval
+        assert prof[n].status == "identified"
+        # profile (F_C held below a free F_S included) == symmetric Wald, to 1e-4 of a std. error
+        assert abs(lo - (beta[i] - 1.959963984540054 * se[i])) < 1e-4 * se[i], n
+        assert abs(hi - (beta[i] + 1.959963984540054 * se[i])) < 1e-4 * se[i], n
+        # the profile's own points lie on the closed-form parabola LR = ((x - x_hat) / se)^2
+        p = prof[n]
+        np.testing.assert_allclose(p.statistic, ((p.values - beta[i]) / se[i]) ** 2, atol=1e-6)
+    iv = res.identifiability["intervals"]
+    # transformed Wald: asymmetric for the log-coordinate F_S, the symmetric one for the signed offset
+    lo, hi = iv["F_S"]["transformed_wald"]
+    assert lo > 0 and (hi - res.values[0]) > (res.values[0] - lo)
+    np.testing.assert_allclose(iv["offset"]["transformed_wald"], iv["offset"]["wald"], rtol=1e-12)
+    # fit.json: the symmetric interval stays, the reported one is the profile
+    doc = idn.write_result(res, tmp_path / "fit.json")
+    back = json.loads((tmp_path / "fit.json").read_text())
+    assert back["parameters"]["F_S"]["interval"] == "profile"
+    assert back["parameters"]["F_S"]["ci95"] == doc["parameters"]["F_S"]["ci95"]
+    assert back["identifiability"]["profiles"]["F_C"]["status"] == "identified"
+    assert "profile" in res.table().splitlines()[1]
+
+
+def test_nonlinear_profile_matches_the_closed_form_profile():
+    res, lg = _rise_fit(2.0, 0.1, seed=3)
+    prof = idn.profile(res, ["k"], z_tol=1e-4)["k"]
+    # for fixed k the model is linear in A: the profile SSR in closed form, its crossings by brentq
+    kh = float(res.values[1])
+    s2 = res.identifiability["residual_std"] ** 2
+    ssr_min = rise_profile_ssr(kh, T_RISE, lg.y)
+
+    def f(k):
+        return rise_profile_ssr(k, T_RISE, lg.y) - ssr_min - CHI2 * s2
+
+    lo, hi = brentq(f, kh / 100, kh, xtol=1e-12), brentq(f, kh, 100 * kh, xtol=1e-12)
+    assert abs(prof.interval[0] / lo - 1) < 1e-4 and abs(prof.interval[1] / hi - 1) < 1e-4
+    # asymmetric, and not the Wald interval: the curvature of the valley matters here
+    wald = res.identifiability["intervals"]["k"]["wald"]
+    assert abs(wald[0] - lo) > 0.05 * (hi - lo)
+    assert prof.lm_iterations > 0 and prof.points >= 4 and prof.lower_cost is None
+
+
+def test_flat_side_is_reported_not_identifiable():
+    # k = 40 on t >= 0.05: the rise is over before the data start, so k has no upper bound
+    res, _ = _rise_fit(40.0, 0.05, seed=3)
+    prof = idn.profile(res, ["k"])["k"]
+    assert prof.interval[0] is not None and prof.interval[1] is None
+    assert prof.status == "not identifiable from these data"
+    assert prof.sides == {"lower": "crossed", "upper": "search limit reached without crossing"}
+    assert np.all(prof.statistic[prof.values > res.values[1]] < CHI2)  # flat all the way
+    table = res.table()
+    assert "not identifiable from these data" in table and "open]" in table
+    assert res.identifiability["intervals"]["k"]["ci95_reported"][1] is None
+
+
+def _fd_se_in_coordinate(res, name, to_t, from_t):
+    """The Gauss-Newton std. error of t(name) from central differences of the residuals in t
+    (the other parameters as they are: the physical values), s^2 from the fit."""
+    pr = res.problem
+    x = np.array(res.values, np.float64)
+    i = res.names.index(name)
+    t0 = to_t(x[i])
+    cols = []
+    for j in range(len(x)):
+        h = 1e-6 * max(abs(x[j]), 1.0)
+        if j == i:
+            xp, xm = x.copy(), x.copy()
+            xp[j], xm[j] = from_t(t0 + 1e-6), from_t(t0 - 1e-6)
+            h = 1e-6
+        else:
+            xp, xm = x.copy(), x.copy()
+            xp[j] += h
+            xm[j] -= h
+        rp = np.asarray(pr.residuals_x(jnp.asarray(xp)))
+        rm = np.asarray(pr.residuals_x(jnp.asarray(xm)))
+        cols.append((rp - rm) / (2 * h))
+    J = np.column_stack(cols)
+    s2 = res.identifiability["residual_std"] ** 2
+    return math.sqrt(s2 * np.linalg.inv(J.T @ J)[i, i])
+
+
+def test_transformed_wald_stays_in_the_physical_range():
+    # high noise: the symmetric interval of k reaches below 0, the log-space one cannot
+    res, _ = _rise_fit(2.0, 0.6, seed=5)
+    iv = res.identifiability["intervals"]["k"]
+    assert iv["wald"][0] < 0 < iv["transformed_wald"][0]
+    se_t = _fd_se_in_coordinate(res, "k", math.log, math.exp)
+    assert abs(iv["se_t"] / se_t - 1) < 1e-5
+    kh = res.values[1]
+    np.testing.assert_allclose(iv["transformed_wald"], [kh * math.exp(-1.96 * se_t), kh * math.exp(1.96 * se_t)], rtol=1e-3)
+    # flagged (std. error > 50 %): the report says so and recommends a profile
+    assert "k" in res.identifiability["poorly"] and "run a profile" in iv["why"]
+    # names=None profiles exactly the flagged ones
+    flagged = {"k"} | {n for c in res.identifiability["correlated"] for n in c["pair"]}
+    assert set(idn.profile(res, max_points=2)) == flagged
+
+
+def test_logit_coordinate_of_a_ratio_below_a_fixed_upper():
+    # F_S fixed: F_C / F_S is a bounded ratio, its transformed Wald stays inside (0, F_S)
+    m = LinearModel()
+    lg = toy_log(m, dict(F_S=2.0, F_C=1.9, offset=0.5), T_LIN[:40], 0.3, seed=2)
+    res = idn.fit([lg], ["F_C", "offset"], model=m, base=dict(F_S=2.0, F_C=1.0, offset=0.5), options=OPTS)
+    iv = res.identifiability["intervals"]["F_C"]
+    assert iv["coordinate"] == "logit"
+    assert 0 < iv["transformed_wald"][0] < iv["transformed_wald"][1] < 2.0
+    se_t = _fd_se_in_coordinate(res, "F_C", lambda x: math.log(x / (2 - x)), lambda t: 2 / (1 + math.exp(-t)))
+    assert abs(iv["se_t"] / se_t - 1) < 1e-5
+    assert "logit-Wald" in res.table()
+
+
+def test_profile_rejects_bad_requests(linear_fit):
+    res, _ = linear_fit
+    with pytest.raises(idn.FitSpecError, match="not a free parameter"):
+        idn.profile(res, ["sigma0"])
+    with pytest.raises(idn.FitSpecError, match="level"):
+        idn.profile(res, ["F_S"], level=95)
