@@ -210,7 +210,8 @@ def profile(
     max_points: int = 25,
     z_tol: float = 0.01,
     max_iterations_per_point: int = 30,
-    chunk: int = 3,
+    chunk: int = 2,
+    lr_tol: float = 1e-2,
     progress: bool = False,
 ) -> dict[str, Profile]:
     """Profile-likelihood intervals of ``result`` (an ``identification.FitResult``).
@@ -220,7 +221,9 @@ def profile(
     level: the confidence level (threshold chi2_1(level) on LR = 2 dC / (s^2 tau)).
     max_points: profile points per side, refinements included.  z_tol: the crossing is refined
     until |sqrt(LR) - sqrt(threshold)| < z_tol.  max_iterations_per_point, chunk: the LM budget of
-    one point, and how often (iterations) its stagnation test (``FitOptions.stagnation_rtol``) runs.
+    one point, and how often (iterations) its stagnation test runs: a point is done when a chunk
+    lowers the cost by less than ``FitOptions.stagnation_rtol`` of it and less than ``lr_tol`` in
+    LR units, or rejects every step after progress.
 
     Returns {name: Profile}.  The result's report is updated in place:
     ``result.identifiability["intervals"][name]`` then reports the profile interval (or "not
@@ -248,8 +251,8 @@ def profile(
         raise FitSpecError(f"level = {level!r}: must be a number in (0, 1), e.g. 0.95")
     if not (isinstance(max_points, int) and max_points >= 2):
         raise FitSpecError(f"max_points = {max_points!r}: must be a whole number >= 2")
-    if not z_tol > 0:
-        raise FitSpecError(f"z_tol = {z_tol!r}: must be > 0")
+    if not (z_tol > 0 and lr_tol > 0):
+        raise FitSpecError(f"z_tol = {z_tol!r}, lr_tol = {lr_tol!r}: must be > 0")
     idf = result.identifiability
     var = idf["residual_std"] ** 2 * idf["error_bar_inflation"] ** 2  # s^2 tau, residual units
     crit = _chi2_1(level)
@@ -259,12 +262,14 @@ def profile(
     for n in todo:
         if progress:
             print(f"profile {n} ...", flush=True)
-        out[n] = _profile_one(result, n, u_hat, c_hat, var, crit, max_points, z_tol, max_iterations_per_point, chunk)
+        out[n] = _profile_one(
+            result, n, u_hat, c_hat, var, crit, max_points, z_tol, max_iterations_per_point, chunk, lr_tol
+        )
     _record(result, out, level)
     return out
 
 
-def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_its, chunk) -> Profile:
+def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_its, chunk, lr_tol) -> Profile:
     t0 = time.perf_counter()
     problem = result.problem
     tr = problem.transform
@@ -283,16 +288,24 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
 
     def solve(t, v0):
         held.normaliser = np.array([problem.normaliser, t])
-        v, its = np.asarray(v0, np.float64), 0
+        v, its, idle, moved = np.asarray(v0, np.float64), 0, 0, False
+        stats["step"] = LMRunner.initial_state  # a converged neighbour's trust region may be tiny
         c_prev = held.cost(v, t)
         while its < max_its:
             v, stats["step"], done, conv = runner.chunk(v, stats["step"], min(chunk, max_its - its))
             its += done
             c = held.cost(v, t)
-            if conv or c_prev - c <= stag * abs(c):
-                c_prev = c
+            # A chunk of only rejected steps (no decrease at all) after progress: LM is at the
+            # floor (its own step test rarely fires there).  Before any progress it is LM shrinking
+            # a too large trust region, not convergence (that point would sit too high and cut the
+            # interval short): one more chunk.  A small decrease ends the point too (the fit's
+            # stagnation test).
+            idle = idle + 1 if c >= c_prev else 0
+            moved = moved or c < c_prev
+            small = 0 < c_prev - c <= min(stag * abs(c), 0.5 * lr_tol * var)
+            c_prev = min(c, c_prev)
+            if conv or small or (idle and moved) or idle >= 2:
                 break
-            c_prev = c
         stats["its"] += its
         lr = 2.0 * (c_prev - c_hat) / var
         pts.append((t, lr))
@@ -308,6 +321,9 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
     if not math.isfinite(h0):
         h0 = 0.1 * max(abs(t_hat), 1.0)
     for side, d in (("lower", -1.0), ("upper", 1.0)):
+        # each side starts from the fit's optimum with LM's initial trust region: the other side's
+        # refinement may have left it tiny
+        stats["step"] = LMRunner.initial_state
         limit = limits[0] if d < 0 else limits[1]
         ta, za, va, v_older, h_old = t_hat, 0.0, v_hat, None, None
         h, n_pts = h0, 0

@@ -61,6 +61,17 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="N seeded starts within a factor 2 of the start; keeps the lowest cost (no checkpoints)",
     )
     f.add_argument("--seed", type=int, default=0, help="seed of the multistart draws")
+    f.add_argument(
+        "--profile",
+        action="store_true",
+        help="profile-likelihood 95 %% intervals for every free parameter (each point re-optimised: a "
+        "few LM iterations per point, ~10-15 points per parameter); reported instead of the Wald ones",
+    )
+    f.add_argument(
+        "--profile-flagged",
+        action="store_true",
+        help="profile only the parameters the identifiability report flags (weak, correlated, poorly)",
+    )
     f.add_argument("--no-plots", action="store_true")
     f.set_defaults(func=cmd_fit)
     return f
@@ -135,6 +146,10 @@ def cmd_fit(a: argparse.Namespace) -> int:
             checkpoint=os.path.join(a.out, "checkpoint.json"),
             resume=a.resume,
         )
+    if a.profile or a.profile_flagged:
+        from identification import profile
+
+        profile(res, "all" if a.profile else None, progress=True)  # reported in res's table and fit.json
     command = "sgcmg " + " ".join(shlex.quote(x) for x in sys.argv[1:]) if sys.argv else None
     validation = _validate(res, model, a.validate) if a.validate else None
     os.makedirs(a.out, exist_ok=True)
@@ -225,3 +240,7 @@ def _plots(res, out):
     ax[1].set_title("cost history")
     save(fig, "fit_summary.png")
     print(f"wrote {out}/fit_logs.png, {out}/fit_summary.png")
+    from .profile_plot import plot_profiles
+
+    if plot_profiles(res, os.path.join(out, "fit_profiles.png")):
+        print(f"wrote {out}/fit_profiles.png")

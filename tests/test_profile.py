@@ -51,7 +51,7 @@ def test_linear_model_profile_equals_wald_equals_closed_form(linear_fit, tmp_pat
     se = np.sqrt(s2 * np.diag(np.linalg.inv(X.T @ X)))
     np.testing.assert_allclose(res.values, beta, rtol=1e-7)
     np.testing.assert_allclose(res.stderr, se, rtol=1e-6)
-    prof = idn.profile(res, "all", z_tol=1e-5)
+    prof = idn.profile(res, "all", z_tol=1e-5, lr_tol=1e-8)
     assert set(prof) == {"F_S", "F_C", "offset"}
     for i, n in enumerate(res.names):
         lo, hi = prof[n].interval
@@ -74,11 +74,15 @@ def test_linear_model_profile_equals_wald_equals_closed_form(linear_fit, tmp_pat
     assert back["parameters"]["F_S"]["ci95"] == doc["parameters"]["F_S"]["ci95"]
     assert back["identifiability"]["profiles"]["F_C"]["status"] == "identified"
     assert "profile" in res.table().splitlines()[1]
+    # the plot: one panel per profile (curve, threshold, intervals)
+    from sgcmg_cli.profile_plot import plot_profiles
+
+    assert plot_profiles(res, tmp_path / "p.png") and (tmp_path / "p.png").stat().st_size > 10_000
 
 
 def test_nonlinear_profile_matches_the_closed_form_profile():
     res, lg = _rise_fit(2.0, 0.1, seed=3)
-    prof = idn.profile(res, ["k"], z_tol=1e-4)["k"]
+    prof = idn.profile(res, ["k"], z_tol=1e-4, lr_tol=1e-7)["k"]
     # for fixed k the model is linear in A: the profile SSR in closed form, its crossings by brentq
     kh = float(res.values[1])
     s2 = res.identifiability["residual_std"] ** 2
@@ -142,7 +146,9 @@ def test_transformed_wald_stays_in_the_physical_range():
     se_t = _fd_se_in_coordinate(res, "k", math.log, math.exp)
     assert abs(iv["se_t"] / se_t - 1) < 1e-5
     kh = res.values[1]
-    np.testing.assert_allclose(iv["transformed_wald"], [kh * math.exp(-1.96 * se_t), kh * math.exp(1.96 * se_t)], rtol=1e-3)
+    np.testing.assert_allclose(
+        iv["transformed_wald"], [kh * math.exp(-1.96 * se_t), kh * math.exp(1.96 * se_t)], rtol=1e-3
+    )
     # flagged (std. error > 50 %): the report says so and recommends a profile
     assert "k" in res.identifiability["poorly"] and "run a profile" in iv["why"]
     # names=None profiles exactly the flagged ones
@@ -169,3 +175,47 @@ def test_profile_rejects_bad_requests(linear_fit):
         idn.profile(res, ["sigma0"])
     with pytest.raises(idn.FitSpecError, match="level"):
         idn.profile(res, ["F_S"], level=95)
+
+
+@pytest.mark.slow  # ~20 s on an idle machine, 40-80 s on the shared one: a real ODE fit and two profiles
+def test_cli_profile_reports_profile_intervals_and_plots_them(tmp_path, capsys):
+    """`sgcmg fit --profile` on a short synthetic open-loop axis log (Coulomb friction, 2 free)."""
+    import sgcmg_jax as sj
+    from sgcmg_cli.main import main
+
+    ts = np.round(np.arange(0.0, 1.0, 1e-3), 9)
+    truth = dict(inertia=2.0, viscous=3.0, F_C=1.5, offset=0.3)
+    force = 6.0 * np.sin(4.0 * ts) + 2.0 * np.sign(np.sin(2.1 * ts))
+    inp = sj.AxisInputs.open_loop(ts, force)
+    tr = sj.simulate_axis(
+        sj.AxisParams(**truth, eps_v=1e-3), inp, ts, model=sj.AxisModel("coulomb"), rtol=1e-10, atol=1e-12
+    )
+    q = np.asarray(tr.q) + 2e-6 * np.random.default_rng(4).normal(size=ts.size)
+    lg = idn.write_axis_log(
+        tmp_path / "est",
+        t=ts,
+        axis="linear",
+        position=q,
+        sample_period_s=1e-3,
+        sidecar={"encoder_resolution": 1e-7, "initial": {"velocity": 0.0}},
+        force=force,
+    )
+    out = tmp_path / "out"
+    args = ["fit", str(lg.path), "--friction", "coulomb", "--free", "viscous,F_C", "--fix", "eps_v=1e-3"]
+    fixed = ["--fix", "offset=0.3", "--fix", "inertia=2.0"]
+    assert main([*args, *fixed, "--max-iterations", "20", "--profile", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads((out / "fit.json").read_text())
+    for n, t in truth.items():
+        if n in ("offset", "inertia"):
+            continue
+        p = doc["parameters"][n]
+        assert p["interval"] == "profile" and p["ci95"] != p["ci95_reported"]
+        lo, hi = p["ci95_reported"]
+        assert lo < t < hi, f"{n}: truth {t} outside the profile interval [{lo}, {hi}]"
+        # well determined here: profile, Wald and transformed Wald agree to a few % of the width
+        w = p["ci95"]
+        assert abs(lo - w[0]) < 0.05 * (w[1] - w[0]) and abs(hi - w[1]) < 0.05 * (w[1] - w[0])
+        assert doc["identifiability"]["profiles"][n]["lm_iterations"] > 0
+    assert text.count(" profile\n") == 2
+    assert (out / "fit_profiles.png").stat().st_size > 10_000
