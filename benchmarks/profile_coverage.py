@@ -8,9 +8,9 @@ weakly determined and the model is curved in it: the case where a Wald interval 
 
 Each realisation records, per parameter, whether each interval holds the truth (a profile side that
 never crossed counts as open: it holds the truth on that side).  The record goes atomically to
-benchmarks/results/profile_coverage.json after every realisation; a rerun resumes it.
+benchmarks/results/profile_coverage[_CONFIG].json after every realisation; a rerun resumes it.
 
-Run: nice -n 10 python benchmarks/profile_coverage.py [--n 100]
+Run: nice -n 10 python benchmarks/profile_coverage.py [--n 100] [--config rise|early]
 """
 
 from __future__ import annotations
@@ -37,8 +37,17 @@ import identification as idn  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
 
 TRUTH = dict(A=1.0, k=3.0)
-CONFIG = dict(n_samples=15, noise=0.2, t0=0.05, t1=1.0)
-RESULT = HERE / "results" / "profile_coverage.json"
+CONFIGS = {
+    # 15 samples over most of the rise: k weakly determined, its Wald interval often below 0
+    "rise": dict(n_samples=15, noise=0.2, t0=0.05, t1=1.0),
+    # 30 samples of the early rise only (y ~ A k t): a curved, banana-shaped A-k valley
+    "early": dict(n_samples=30, noise=0.05, t0=0.02, t1=0.35),
+}
+CONFIG = CONFIGS["rise"]
+
+
+def result_path(name: str) -> pathlib.Path:
+    return HERE / "results" / ("profile_coverage.json" if name == "rise" else f"profile_coverage_{name}.json")
 
 
 def realisation(seed: int, config=CONFIG) -> dict:
@@ -91,18 +100,18 @@ def summarise(runs: list[dict]) -> dict:
     return out
 
 
-def study(n: int, path=None, seed0: int = 1000) -> dict:
+def study(n: int, path=None, seed0: int = 1000, config=CONFIG) -> dict:
     """n realisations (seeds seed0, seed0 + 1, ...), resumed from ``path`` if it holds some."""
-    doc = dict(truth=TRUTH, config=CONFIG, runs=[])
+    doc = dict(truth=TRUTH, config=config, runs=[])
     if path is not None and pathlib.Path(path).exists():
         doc = json.loads(pathlib.Path(path).read_text())
-        if doc.get("config") != CONFIG or doc.get("truth") != TRUTH:
+        if doc.get("config") != config or doc.get("truth") != TRUTH:
             raise SystemExit(f"{path} holds another study's record; move it away to start afresh")
     done = {r["seed"] for r in doc["runs"]}
     for s in range(seed0, seed0 + n):
         if s in done:
             continue
-        doc["runs"].append(realisation(s))
+        doc["runs"].append(realisation(s, config))
         doc["summary"] = summarise(doc["runs"])
         doc["n"] = len(doc["runs"])
         doc["wall_s_per_realisation"] = float(np.mean([r["wall_s"] for r in doc["runs"]]))
@@ -115,8 +124,9 @@ def study(n: int, path=None, seed0: int = 1000) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--n", type=int, default=100, help="realisations (default 100)")
+    ap.add_argument("--config", choices=sorted(CONFIGS), default="rise")
     a = ap.parse_args(argv)
-    doc = study(a.n, RESULT)
+    doc = study(a.n, result_path(a.config), config=CONFIGS[a.config])
     print(json.dumps(doc["summary"], indent=1))
 
 

@@ -223,7 +223,8 @@ def profile(
     until |sqrt(LR) - sqrt(threshold)| < z_tol.  max_iterations_per_point, chunk: the LM budget of
     one point, and how often (iterations) its stagnation test runs: a point is done when a chunk
     lowers the cost by less than ``FitOptions.stagnation_rtol`` of it and less than ``lr_tol`` in
-    LR units, or rejects every step after progress.
+    LR units, or rejects every step after progress.  progress: print each point (value, LR, LM
+    iterations) as it is done.
 
     Returns {name: Profile}.  The result's report is updated in place:
     ``result.identifiability["intervals"][name]`` then reports the profile interval (or "not
@@ -263,13 +264,13 @@ def profile(
         if progress:
             print(f"profile {n} ...", flush=True)
         out[n] = _profile_one(
-            result, n, u_hat, c_hat, var, crit, max_points, z_tol, max_iterations_per_point, chunk, lr_tol
+            result, n, u_hat, c_hat, var, crit, max_points, z_tol, max_iterations_per_point, chunk, lr_tol, progress
         )
     _record(result, out, level)
     return out
 
 
-def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_its, chunk, lr_tol) -> Profile:
+def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_its, chunk, lr_tol, progress) -> Profile:
     t0 = time.perf_counter()
     problem = result.problem
     tr = problem.transform
@@ -309,6 +310,8 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
         stats["its"] += its
         lr = 2.0 * (c_prev - c_hat) / var
         pts.append((t, lr))
+        if progress:
+            print(f"  {name} = {float(coord.from_t(float(t))):.6g}: LR {lr:.3f} ({its} LM iterations)", flush=True)
         return v, lr
 
     def root(lr):
@@ -321,9 +324,6 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
     if not math.isfinite(h0):
         h0 = 0.1 * max(abs(t_hat), 1.0)
     for side, d in (("lower", -1.0), ("upper", 1.0)):
-        # each side starts from the fit's optimum with LM's initial trust region: the other side's
-        # refinement may have left it tiny
-        stats["step"] = LMRunner.initial_state
         limit = limits[0] if d < 0 else limits[1]
         ta, za, va, v_older, h_old = t_hat, 0.0, v_hat, None, None
         h, n_pts = h0, 0
