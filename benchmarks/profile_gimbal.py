@@ -45,10 +45,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", choices=["issue", "main"])
     ap.add_argument("--names", default=None, help="comma-separated parameters to profile (default: the flagged)")
+    ap.add_argument("--suffix", default="", help="appended to the record's and plot's names (a second process)")
     a = ap.parse_args(argv)
     out = REPO / "out" / "profile_gimbal" / a.case
     out.mkdir(parents=True, exist_ok=True)
-    record_path = HERE / "results" / f"profile_gimbal_{a.case}.json"
+    record_path = HERE / "results" / f"profile_gimbal_{a.case}{a.suffix}.json"
     model = idn.SGCMGFitModel()
     opts = idn.FitOptions(progress=False)
     if a.case == "issue":
@@ -100,7 +101,7 @@ def main(argv=None):
     print(res.table(), flush=True)
     names = a.names.split(",") if a.names else rec["flagged"]
     for n in names:
-        prof = idn.profile(res, [n])[model.resolve_name(n)]
+        prof = idn.profile(res, [n], progress=True)[model.resolve_name(n)]
         d = prof.to_json()
         rec["profiles"][prof.name] = d
         rec["parameters"][prof.name]["profile"] = list(prof.interval)
@@ -113,7 +114,7 @@ def main(argv=None):
             f"{prof.points} points, {prof.wall_s:.0f} s",
             flush=True,
         )
-        plot_profiles(res, REPO / "docs" / "figures" / f"profile_gimbal_{a.case}.png")
+        plot_profiles(res, REPO / "docs" / "figures" / f"profile_gimbal_{a.case}{a.suffix}.png")
     print(res.table())
 
 

@@ -79,6 +79,7 @@ class Profile:
     status: str
     search_limits: tuple[float, float]
     lower_cost: float | None
+    lower_cost_at: float | None
     lm_iterations: int
     points: int
     wall_s: float
@@ -93,6 +94,7 @@ class Profile:
             sides=self.sides,
             search_limits=list(self.search_limits),
             lower_cost=self.lower_cost,
+            lower_cost_at=self.lower_cost_at,
             lm_iterations=self.lm_iterations,
             points=self.points,
             wall_s=self.wall_s,
@@ -284,8 +286,10 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
     runner = LMRunner(held)  # type: ignore[arg-type]  # duck-typed: options, n_residuals, lm_fn_aux
     stag = problem.options.stagnation_rtol
     zc = math.sqrt(crit)
-    stats = {"its": 0, "step": LMRunner.initial_state}
-    pts: list[tuple[float, float]] = [(t_hat, 0.0)]
+    # ref: the lowest cost seen; where a profile point undercuts the fit (a fit stopped on a flat
+    # floor), later points are measured from it and every LR is recomputed from it at the end
+    stats = {"its": 0, "step": LMRunner.initial_state, "ref": c_hat, "ref_t": t_hat}
+    pts: list[tuple[float, float]] = [(t_hat, c_hat)]
 
     def solve(t, v0):
         held.normaliser = np.array([problem.normaliser, t])
@@ -308,8 +312,10 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
             if conv or small or (idle and moved) or idle >= 2:
                 break
         stats["its"] += its
-        lr = 2.0 * (c_prev - c_hat) / var
-        pts.append((t, lr))
+        if c_prev < stats["ref"]:
+            stats["ref"], stats["ref_t"] = c_prev, t
+        lr = 2.0 * (c_prev - stats["ref"]) / var
+        pts.append((t, c_prev))
         if progress:
             print(f"  {name} = {float(coord.from_t(float(t))):.6g}: LR {lr:.3f} ({its} LM iterations)", flush=True)
         return v, lr
@@ -354,13 +360,13 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
             ta, za, va = tb, zb, vb
     pts.sort()
     ts = np.array([p[0] for p in pts])
-    lrs = np.array([p[1] for p in pts])
+    lrs = 2.0 * (np.array([p[1] for p in pts]) - stats["ref"]) / var
     vals = np.array([float(coord.from_t(float(t))) for t in ts])
     z = np.sign(ts - t_hat) * np.sqrt(np.clip(lrs, 0, None))
     lo = float(coord.from_t(crossing["lower"])) if "lower" in crossing else None
     hi = float(coord.from_t(crossing["upper"])) if "upper" in crossing else None
     status = "identified" if len(crossing) == 2 else NOT_IDENTIFIABLE
-    lower = float(c_hat + 0.5 * var * lrs.min()) if lrs.min() < -LOWER_COST_LR else None
+    lower = float(stats["ref"]) if 2.0 * (c_hat - stats["ref"]) / var > LOWER_COST_LR else None
     return Profile(
         name=name,
         coordinate=coord.kind,
@@ -374,6 +380,7 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
         status=status,
         search_limits=(float(coord.from_t(limits[0])), float(coord.from_t(limits[1]))),
         lower_cost=lower,
+        lower_cost_at=None if lower is None else float(coord.from_t(float(stats["ref_t"]))),
         lm_iterations=stats["its"],
         points=len(pts) - 1,
         wall_s=time.perf_counter() - t0,
@@ -384,13 +391,13 @@ def _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points):
     """The t where z crosses zc between a (below) and b (above): secant steps on z (bisection
     where b failed to simulate), each point warm-started between a's and b's optima."""
     for _ in range(max_points - n_pts):
+        # a secant step kept within 10-90 % of the bracket: where b is far above the threshold (a
+        # steep wall, e.g. F_C pushed against F_S) the plain secant would crawl from a
         if math.isfinite(zb) and zb > za:
-            t = ta + (zc - za) / (zb - za) * (tb - ta)
+            f = min(max((zc - za) / (zb - za), 0.1), 0.9)
         else:
-            t = 0.5 * (ta + tb)
-        if not (min(ta, tb) < t < max(ta, tb)):
-            t = 0.5 * (ta + tb)
-        f = (t - ta) / (tb - ta)
+            f = 0.5
+        t = ta + f * (tb - ta)
         v, lr = solve(t, va + f * (vb - va))
         n_pts += 1
         z = root(lr)
@@ -401,9 +408,8 @@ def _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points):
         else:
             tb, zb, vb = t, z, v
     # budget spent: the secant estimate of the last bracket
-    if math.isfinite(zb) and zb > za:
-        return ta + (zc - za) / (zb - za) * (tb - ta), n_pts
-    return 0.5 * (ta + tb), n_pts
+    f = min(max((zc - za) / (zb - za), 0.0), 1.0) if math.isfinite(zb) and zb > za else 0.5
+    return ta + f * (tb - ta), n_pts
 
 
 def _record(result, profiles: dict[str, Profile], level: float) -> None:
@@ -431,4 +437,8 @@ def _record(result, profiles: dict[str, Profile], level: float) -> None:
                 "cost, invariant to the parametrisation; the Wald intervals are kept for comparison"
             )
         if pr.lower_cost is not None:
-            iv["why"] += f"; the profile found a lower cost ({pr.lower_cost:.6g}) than the fit: refit"
+            iv["why"] += (
+                f"; the profile found a lower cost ({pr.lower_cost:.6g} at {pr.name} = {pr.lower_cost_at:.6g}) "
+                "than the fit: the fit had stopped on a flat floor, LR is measured from the lower cost, and a "
+                "side finished before it was found may be too narrow: refit from there and profile again"
+            )

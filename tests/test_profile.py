@@ -219,3 +219,38 @@ def test_cli_profile_reports_profile_intervals_and_plots_them(tmp_path, capsys):
         assert doc["identifiability"]["profiles"][n]["lm_iterations"] > 0
     assert text.count(" profile\n") == 2
     assert (out / "fit_profiles.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow  # ~20 realisations of a fit and two profiles: 2-10 minutes on 2 shared cores
+def test_coverage_study_reproduces_its_record_and_stays_physical():
+    """The Monte Carlo of benchmarks/profile_coverage.py (numbers in docs/identification.md): its
+    first 20 realisations rerun here give the recorded intervals; over the whole record the
+    transformed-Wald and profile intervals of A and k never reach 0 while the symmetric Wald one
+    of k does, and each interval's coverage is within 3 binomial standard errors of 95 %."""
+    import pathlib
+    import sys
+
+    bench = pathlib.Path(__file__).resolve().parents[1] / "benchmarks"
+    sys.path.insert(0, str(bench))
+    import profile_coverage as pc
+
+    record = json.loads(pc.result_path("rise").read_text())
+    fresh = pc.study(20, None, config=pc.CONFIGS["rise"])
+    for new, old in zip(fresh["runs"], record["runs"][:20]):
+        assert new["seed"] == old["seed"]
+        for n in pc.TRUTH:
+            a, b = new["parameters"][n], old["parameters"][n]
+            np.testing.assert_allclose(a["wald"], b["wald"], rtol=1e-6)
+            np.testing.assert_allclose(a["transformed_wald"], b["transformed_wald"], rtol=1e-6)
+            assert (a["profile"][1] is None) == (b["profile"][1] is None)
+            assert a["covered"] == b["covered"]
+    runs = record["runs"]
+    for r in runs:
+        for n in pc.TRUTH:
+            p = r["parameters"][n]
+            assert p["transformed_wald"][0] > 0 and (p["profile"][0] is None or p["profile"][0] > 0)
+    assert sum(r["parameters"]["k"]["wald"][0] < 0 for r in runs) > 0
+    for n, s in pc.summarise(runs).items():
+        for kind in ("wald", "transformed_wald", "profile"):
+            c = s[kind]["coverage"]
+            assert abs(c - 0.95) < 3 * math.sqrt(0.95 * 0.05 / len(runs)), (n, kind, c)
