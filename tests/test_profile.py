@@ -254,3 +254,22 @@ def test_coverage_study_reproduces_its_record_and_stays_physical():
         for kind in ("wald", "transformed_wald", "profile"):
             c = s[kind]["coverage"]
             assert abs(c - 0.95) < 3 * math.sqrt(0.95 * 0.05 / len(runs)), (n, kind, c)
+
+
+def test_crossing_refinement_is_not_trapped_by_a_steep_wall():
+    """A bracket whose outer point lies far above the threshold (F_C pushed against F_S on the
+    gimbal: LR ~ 6e6) must still converge on the crossing, not crawl from the inner point."""
+    from identification._profile import _refine
+
+    calls = []
+
+    def solve(t, v0):  # LR = (t / 0.1)^2 below a wall at t = 1, 6e6 beyond it
+        calls.append(t)
+        return v0, (t / 0.1) ** 2 if t < 1 else 6e6
+
+    def root(lr):
+        return math.sqrt(max(lr, 0.0))
+
+    zc = math.sqrt(CHI2)
+    t, n = _refine(solve, root, 0.1, 1.0, np.zeros(1), 3.0, math.sqrt(6e6), np.zeros(1), zc, 1e-3, 0, 25)
+    assert abs(t - 0.1 * zc) < 1e-3 * 0.1 and len(calls) < 15
