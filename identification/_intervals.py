@@ -160,6 +160,12 @@ def interval_table_lines(identifiability: dict) -> list[str]:
     for n, iv in ivs.items():
         if iv["reported"] == "profile" and iv.get("profile_status") == NOT_IDENTIFIABLE:
             lines.append(f"{n}: {NOT_IDENTIFIABLE} ({iv['why']})")
+    weak = [n for n, iv in ivs.items() if iv["reported"] != "profile" and "run a profile" in iv["why"]]
+    if weak:
+        lines.append(
+            f"flagged, interval from a linearisation: {', '.join(weak)}: profile them for intervals to "
+            "believe (sgcmg fit --profile-flagged, identification.profile)"
+        )
     return lines
 
 

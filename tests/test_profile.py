@@ -151,6 +151,7 @@ def test_transformed_wald_stays_in_the_physical_range():
     )
     # flagged (std. error > 50 %): the report says so and recommends a profile
     assert "k" in res.identifiability["poorly"] and "run a profile" in iv["why"]
+    assert "flagged, interval from a linearisation: k" in res.table()
     # names=None profiles exactly the flagged ones
     flagged = {"k"} | {n for c in res.identifiability["correlated"] for n in c["pair"]}
     assert set(idn.profile(res, max_points=2)) == flagged
