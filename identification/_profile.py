@@ -345,6 +345,13 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
             v0 = va if v_older is None or h_old is None else va + (va - v_older) * (abs(tb - ta) / h_old)
             vb, lr = solve(tb, v0)
             n_pts += 1
+            if lr > 100 * crit and v0 is not va:
+                # an extrapolated start can land where the model fails to simulate (a flat, huge
+                # misfit LM cannot leave): before taking it as the crossing, start from the neighbour
+                vb2, lr2 = solve(tb, va)
+                n_pts += 1
+                if lr2 < lr:
+                    vb, lr = vb2, lr2
             zb = root(lr)
             if zb >= zc:
                 t_star, n_pts = _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points)
@@ -388,8 +395,8 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
 
 
 def _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points):
-    """The t where z crosses zc between a (below) and b (above): secant steps on z (bisection
-    where b failed to simulate), each point warm-started between a's and b's optima."""
+    """The t where z crosses zc between a (below) and b (above): secant steps on z, kept within
+    10-90 % of the bracket (bisection where b is not finite)."""
     for _ in range(max_points - n_pts):
         # a secant step kept within 10-90 % of the bracket: where b is far above the threshold (a
         # steep wall, e.g. F_C pushed against F_S) the plain secant would crawl from a
@@ -398,7 +405,9 @@ def _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points):
         else:
             f = 0.5
         t = ta + f * (tb - ta)
-        v, lr = solve(t, va + f * (vb - va))
+        # warm start between the optima of a and b, unless b sits far above the threshold (its
+        # optimum may be a failed simulation's): then from a
+        v, lr = solve(t, va + f * (vb - va) if zb**2 < 100 * zc**2 else va)
         n_pts += 1
         z = root(lr)
         if abs(z - zc) < z_tol:
