@@ -329,7 +329,7 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
     h0 = min(max(0.5 * se_t, 1e-6 * max(abs(t_hat), 1.0)), 0.5 if coord.kind != "linear" else math.inf)
     if not math.isfinite(h0):
         h0 = 0.1 * max(abs(t_hat), 1.0)
-    for side, d in (("lower", -1.0), ("upper", 1.0)):
+    for side, d in (("upper", 1.0), ("lower", -1.0)):
         limit = limits[0] if d < 0 else limits[1]
         ta, za, va, v_older, h_old = t_hat, 0.0, v_hat, None, None
         h, n_pts = h0, 0
