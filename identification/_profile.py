@@ -395,12 +395,12 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
 
 
 def _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points):
-    """The t where z crosses zc between a (below) and b (above): secant steps on z, kept within
-    10-90 % of the bracket (bisection where b is not finite)."""
+    """The t where z crosses zc between a (below) and b (above): bisection while z_b > 4 z_c,
+    then secant steps on z kept within 10-90 % of the bracket."""
     for _ in range(max_points - n_pts):
-        # a secant step kept within 10-90 % of the bracket: where b is far above the threshold (a
-        # steep wall, e.g. F_C pushed against F_S) the plain secant would crawl from a
-        if math.isfinite(zb) and zb > za:
+        # bisection while b is far above the threshold (a steep wall, e.g. F_C pushed against
+        # F_S: the plain secant would crawl from a), then secant steps kept within 10-90 %
+        if math.isfinite(zb) and zb > za and zb < 4 * zc:
             f = min(max((zc - za) / (zb - za), 0.1), 0.9)
         else:
             f = 0.5
