@@ -1,9 +1,21 @@
-"""Levenberg-Marquardt (optimistix) vs Adam (optax) on the same fit, side by side in one run.
+"""Levenberg-Marquardt (optimistix), L-BFGS and Adam (optax) on the same fit, side by side.
 
-Problem: three synthetic, noise-free logs of 0.3 s (4000 rpm, 6000 rpm, a phase reversal at 41 kHz
-and 5000 rpm), six free parameters (sigma0, sigma1, F_S, F_C, omega_s, preload) started +-50 % from
-the truth.  Usage: python benchmarks/fit_methods.py [--adam-steps 600]; writes
-benchmarks/results/fit_methods.json.
+Problem (the scenario of ``tests/test_fit.py``, imported, not copied): three synthetic, noise-free
+gimbal logs (4000 rpm, 6000 rpm, a phase reversal at 41 kHz and 5000 rpm), six free parameters
+(sigma0, sigma1, F_S, F_C, omega_s, preload) started +-50 % from the truth; every method gets the
+same logs, start, stages and residuals.  Per method: iterations, Jacobian (LM) or value-and-gradient
+(L-BFGS, Adam) evaluations, wall time, final cost, worst parameter error.  At LM's solution the
+condition numbers of the Gauss-Newton Hessian J^T J in the fitted variables u, plain and with its
+diagonal scaled out (the best a diagonal preconditioner such as Adam's can do), explain Adam.
+
+Usage::
+
+    python benchmarks/fit_methods.py            # the issue's size: 0.3 s logs; ~1 h on 2 cores
+    python benchmarks/fit_methods.py --quick    # a smoke run: 0.2 s logs, a few iterations
+
+Writes ``benchmarks/results/fit_methods.json`` (``fit_methods_quick.json`` with ``--quick``)
+atomically after each method; a rerun with the same settings keeps the rows already there
+(``--fresh`` discards them), so a killed run resumes at the next method.
 """
 
 from __future__ import annotations
@@ -14,6 +26,7 @@ import json
 import os
 import pathlib
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -22,62 +35,130 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
 from test_fit import TRUTH, _make_logs, _start  # noqa: E402  (the test's scenario, not a copy)
 
 import identification as idn  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
 
+SIZES = {
+    # duration of each log (s), iteration budgets, chunk sizes (LM's default chunk: 5)
+    "full": dict(duration=0.3, lm=40, lbfgs=120, adam=300, lbfgs_chunk=10, adam_chunk=50),
+    "quick": dict(duration=0.2, lm=4, lbfgs=6, adam=4, lbfgs_chunk=3, adam_chunk=2),
+}
+ADAM_LR = (0.05, 5e-4)  # Adam's step size, decayed exponentially from the first to the second
 
-def run(method, logs, iterations, lr):
+
+def _options(method, size):
+    kw = dict(method=method, max_iterations=size[method], progress=False)
+    if method == "lbfgs":
+        kw["checkpoint_every"] = size["lbfgs_chunk"]
+    if method == "adam":
+        kw.update(
+            checkpoint_every=size["adam_chunk"], adam_learning_rate=ADAM_LR[0], adam_final_learning_rate=ADAM_LR[1]
+        )
+    return idn.FitOptions(**kw)
+
+
+def _conditioning(res) -> dict:
+    """Condition numbers of J^T J at the solution, J the Jacobian of the residuals in u (the
+    fitted, transformed variables, nuisances included)."""
+    jac = np.asarray(jax.jacfwd(res.problem.residuals_u)(jnp.asarray(res.u)))
+    h = jac.T @ jac
+    d = 1.0 / np.sqrt(np.diag(h))
+    return dict(cond_JTJ=float(np.linalg.cond(h)), cond_JTJ_diagonal_scaled=float(np.linalg.cond(h * np.outer(d, d))))
+
+
+def run(method, logs, size) -> dict:
+    load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
-    res = idn.fit(
-        logs,
-        list(TRUTH),
-        start=_start(),
-        options=idn.FitOptions(
-            method=method,
-            max_iterations=iterations,
-            progress=False,
-            adam_learning_rate=lr,
-            checkpoint_every=5 if method == "lm" else 50,
-        ),
-    )
+    res = idn.fit(logs, list(TRUTH), start=_start(), options=_options(method, size))
     wall = time.perf_counter() - t0
     errs = {n: float(v / TRUTH[n.split(".")[1]] - 1) for n, v in zip(res.names, res.values)}
-    return dict(
+    row = dict(
         method=method,
         iterations=res.iterations,
+        evaluations=res.evaluations,
+        evaluation_kind="Jacobian (forward mode)" if method == "lm" else "value and gradient (reverse mode)",
         wall_s=wall,
+        setup_s=res.compile_time_s,
         final_cost=res.cost,
+        start_cost=res.history[0],
         converged=res.converged,
         max_rel_error=max(abs(e) for e in errs.values()),
         rel_errors=errs,
+        cost_history=res.history,
+        load_average_before_after=[load0, os.getloadavg()[0]],
+        options=dict(
+            max_iterations=size[method],
+            **({"adam_learning_rate": list(ADAM_LR)} if method == "adam" else {}),
+        ),
     )
+    if method == "lm":
+        row.update(_conditioning(res))
+    return row
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--adam-steps", type=int, default=600)
-    ap.add_argument("--lr", type=float, default=0.05)
-    a = ap.parse_args()
-    with tempfile.TemporaryDirectory() as d:
-        logs = _make_logs(pathlib.Path(d), 0.3)
-        rows = [run("lm", logs, 40, a.lr), run("adam", logs, a.adam_steps, a.lr)]
+def _commit():
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=HERE, capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def _print(rows):
+    print("| method | iterations | evaluations | wall (s) | final cost | worst parameter error | converged |")
+    print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(
-            f"{r['method']:>5}: {r['iterations']:4d} iterations, {r['wall_s']:7.1f} s, cost {r['final_cost']:.3g}, "
-            f"max relative parameter error {r['max_rel_error']:.2e}"
+            f"| {r['method']} | {r['iterations']} | {r['evaluations']} {r['evaluation_kind']} | {r['wall_s']:.0f} | "
+            f"{r['final_cost']:.3g} | {r['max_rel_error']:.2e} | {r['converged']} |"
         )
-    doc = dict(
-        date=datetime.datetime.now().isoformat(timespec="seconds"),
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a smoke run (0.2 s logs, a few iterations)")
+    ap.add_argument("--methods", default="lm,lbfgs,adam", help="comma-separated, in this order")
+    ap.add_argument("--fresh", action="store_true", help="discard rows already recorded")
+    a = ap.parse_args(argv)
+    name = "quick" if a.quick else "full"
+    size = SIZES[name]
+    out = HERE / "results" / ("fit_methods_quick.json" if a.quick else "fit_methods.json")
+    settings = dict(size=name, **size, adam_learning_rate=list(ADAM_LR), free=list(TRUTH), start="test_fit._start")
+    doc = None
+    if out.exists() and not a.fresh:
+        old = json.loads(out.read_text(encoding="utf-8"))
+        if old.get("settings") == settings:
+            doc = old
+    if doc is None:
+        doc = dict(settings=settings, rows=[])
+        if out.exists() and not a.quick:  # the record before this script compared L-BFGS too
+            prev = json.loads(out.read_text(encoding="utf-8"))
+            doc["previous_record"] = prev.get("previous_record", prev) if "settings" not in prev else None
+    doc.update(
+        command="python benchmarks/fit_methods.py" + (" --quick" if a.quick else ""),
         machine=platform.platform(),
         cpus=os.cpu_count(),
         jax=jax.__version__,
-        rows=rows,
+        commit=_commit(),
     )
-    out = HERE / "results" / "fit_methods.json"
-    sj.atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
-    print(f"wrote {out}")
+    done = {r["method"] for r in doc["rows"]}
+    with tempfile.TemporaryDirectory() as d:
+        logs = _make_logs(pathlib.Path(d), size["duration"])
+        for method in a.methods.split(","):
+            if method in done:
+                print(f"{method}: recorded already (--fresh to rerun)")
+                continue
+            row = run(method, logs, size)
+            row["date"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+            doc["rows"].append(row)
+            sj.atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
+            print(f"{method}: done, wrote {out}", flush=True)
+    _print(doc["rows"])
 
 
 if __name__ == "__main__":

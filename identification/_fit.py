@@ -44,6 +44,7 @@ class FitState:
     stages; stage_iterations / iterations: done in this stage / in all.  history: the cost after
     each chunk (the first entry of each stage: its start).  normaliser: the residual scale of the
     stage (start cost O(1)); solver_state: the runner's (LM: its trust-region step size).
+    evaluations: the runners' Jacobian or gradient evaluations so far.
     """
 
     names: list[str]
@@ -56,6 +57,7 @@ class FitState:
     normaliser: float | None = None
     solver_state: Any = None
     converged: bool = False
+    evaluations: int = 0
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -201,7 +203,9 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
         converged = False
         while not converged and state.stage_iterations < budget:
             steps = min(options.checkpoint_every, budget - state.stage_iterations)
+            evaluated = getattr(runner, "evaluations", 0)
             u, solver_state, done, converged = runner.chunk(u, solver_state, steps)
+            state.evaluations += getattr(runner, "evaluations", 0) - evaluated
             state.stage_iterations += done
             state.iterations += done
             state.history.append(pr.cost(u))
@@ -263,6 +267,7 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
         u=u,
         wall_time_s=time.perf_counter() - t_start,
         compile_time_s=setup_time,
+        evaluations=state.evaluations,
     )
 
 

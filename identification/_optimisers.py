@@ -14,6 +14,7 @@ import numpy as np
 import optax
 import optimistix as optx
 
+from ._errors import FitSpecError
 from ._problem import Problem
 
 
@@ -31,6 +32,7 @@ class LMRunner:
     def __init__(self, problem: Problem):
         o = problem.options
         self.problem = problem
+        self.evaluations = 0  # Jacobian evaluations: optimistix linearises once per step
         self.solver = optx.LevenbergMarquardt(rtol=o.lm_rtol, atol=o.lm_atol)
         fn = problem.lm_fn_aux
         n = problem.n_residuals
@@ -49,6 +51,7 @@ class LMRunner:
         for _ in range(steps):
             y, st, _ = self._step(y, st, args)
             done += 1
+            self.evaluations += 1
             stop, result = self._term(y, st, args)
             if bool(stop):
                 converged = bool(result == optx.RESULTS.successful)
@@ -56,8 +59,41 @@ class LMRunner:
         return np.asarray(y), float(st.search_state.step_size), done, converged
 
 
-class AdamRunner:
-    """optax Adam on the same cost, with its state checkpointed as plain lists."""
+def _restore(template, saved):
+    """An optax state rebuilt from the plain lists of its leaves (``_saved``), in ``template``'s
+    tree structure and dtypes: float64 lists read back from JSON are bit-identical, so a resumed
+    fit continues on the same path."""
+    if saved is None:
+        return template
+    leaves, tdef = jax.tree_util.tree_flatten(template)
+    if len(saved) != len(leaves):
+        raise FitSpecError(
+            f"checkpointed optimiser state has {len(saved)} parts, this optimiser {len(leaves)}: the "
+            "checkpoint belongs to other settings; delete it or drop --resume"
+        )
+    return jax.tree_util.tree_unflatten(tdef, [jnp.asarray(x, dtype=leaf.dtype) for x, leaf in zip(saved, leaves)])
+
+
+def _saved(state) -> list:
+    return [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(state)]
+
+
+class LBFGSRunner:
+    """optax L-BFGS with its zoom line search (strong Wolfe conditions) on the fit's cost.
+
+    The cost is that of Levenberg-Marquardt, f(u) = 1/2 sum (a r_i(u))^2 over the same residuals,
+    transformed parameters and stages (a: the stage's normaliser, so f = 1/2 at the start), its
+    gradient by reverse mode through diffrax (``RecursiveCheckpointAdjoint``): one backward pass
+    for all free parameters and nuisances, where LM's forward-mode Jacobian carries one tangent
+    per unknown.  One iteration: the direction -H^-1 g from the last ``lbfgs_memory`` steps, then
+    the line search, each of whose trials is one value-and-gradient evaluation (the accepted
+    trial's gradient starts the next iteration).  Converged when g^T H^-1 g / 2, the decrease the
+    quadratic model still predicts, is below ``lbfgs_rtol`` times the cost.
+
+    The solver state (memory, last value and gradient, line-search step) is checkpointed as the
+    plain lists of its leaves, so a resumed fit continues on the same path.  ``evaluations``
+    counts value-and-gradient evaluations done by this runner.
+    """
 
     forward = False  # a reverse-mode gradient: diffrax's ForwardMode adjoint cannot be reversed
     initial_state = None
@@ -65,33 +101,101 @@ class AdamRunner:
     def __init__(self, problem: Problem):
         o = problem.options
         self.problem = problem
-        self.opt = optax.adam(o.adam_learning_rate)
-        self._vg = jax.jit(jax.value_and_grad(lambda u, a: 0.5 * jnp.sum((problem._residuals_u(u) * a) ** 2)))
+        self.rtol = o.lbfgs_rtol
+        self.evaluations = 0
+        # optax.lbfgs() is this chain (with scale(-1) between); kept apart so that the direction,
+        # and with it the predicted decrease, is at hand.  Initial guess 1: the quasi-Newton step
+        # is the natural first trial (optax's advice for L-BFGS).
+        direction = optax.scale_by_lbfgs(memory_size=o.lbfgs_memory)
+        search = optax.scale_by_zoom_linesearch(max_linesearch_steps=20, initial_guess_strategy="one")
+        residuals = problem.residuals_u
+
+        def cost(u, a):
+            return 0.5 * jnp.sum((residuals(u) * a) ** 2)
+
+        def init(u):
+            return direction.init(u), search.init(u)
+
+        def step(u, state, a):
+            fn = lambda v: cost(v, a)  # noqa: E731
+            value, grad = optax.value_and_grad_from_state(fn)(u, state=state)
+            p_grad, s_dir = direction.update(grad, state[0], u)
+            d = -jnp.asarray(p_grad)  # u is one flat array, so are the updates
+            upd, s_ls = search.update(d, state[1], u, value=value, grad=grad, value_fn=fn)
+            trials = optax.tree.get(s_ls, "num_linesearch_steps")
+            return u + jnp.asarray(upd), (s_dir, s_ls), value, -jnp.vdot(jnp.asarray(grad), d), trials
+
+        self._step = jax.jit(step)
+        self._init = jax.jit(init)
+
+    def chunk(self, u0: np.ndarray, saved_state, steps: int):
+        a = jnp.asarray(self.problem.normaliser)
+        u = jnp.asarray(u0)
+        state = _restore(self._init(u), saved_state)
+        fresh = not np.isfinite(float(optax.tree.get(state, "value")))
+        converged, done = False, 0
+        for _ in range(steps):
+            u, state, value, decrement, trials = self._step(u, state, a)
+            self.evaluations += int(trials) + fresh  # a fresh state computes its own gradient first
+            fresh = False
+            done += 1
+            if 0.5 * float(decrement) <= self.rtol * float(value):
+                converged = True
+                break
+        return np.asarray(u), _saved(state), done, converged
+
+
+class AdamRunner:
+    """optax Adam on the same cost, with its state checkpointed as plain lists.
+
+    For stochastic or mini-batched objectives; on a deterministic fit L-BFGS or LM converge in
+    far fewer gradient evaluations (``FitOptions.adam_final_learning_rate`` says why).  With
+    ``adam_final_learning_rate`` the step size decays exponentially from ``adam_learning_rate``
+    to it over ``max_iterations`` steps (the step count is in the checkpointed state).
+    ``evaluations`` counts value-and-gradient evaluations (one per step).
+    """
+
+    forward = False  # a reverse-mode gradient: diffrax's ForwardMode adjoint cannot be reversed
+    initial_state = None
+
+    def __init__(self, problem: Problem):
+        o = problem.options
+        self.problem = problem
+        self.evaluations = 0
+        lr = o.adam_learning_rate
+        if o.adam_final_learning_rate is not None:
+            lr = optax.exponential_decay(
+                lr,
+                transition_steps=1,
+                decay_rate=(o.adam_final_learning_rate / lr) ** (1.0 / o.max_iterations),
+                end_value=o.adam_final_learning_rate,
+            )
+        self.opt = optax.adam(lr)
+        self._vg = jax.jit(jax.value_and_grad(lambda u, a: 0.5 * jnp.sum((problem.residuals_u(u) * a) ** 2)))
         self._upd = jax.jit(lambda g, s, u: self.opt.update(g, s, u))
 
     def chunk(self, u0: np.ndarray, saved_state, steps: int):
         a = jnp.asarray(self.problem.normaliser)
         u = jnp.asarray(u0)
-        state = self.opt.init(u)
-        if saved_state is not None:
-            leaves, tdef = jax.tree_util.tree_flatten(state)
-            state = jax.tree_util.tree_unflatten(
-                tdef, [jnp.asarray(x, dtype=leaf.dtype) for x, leaf in zip(saved_state, leaves)]
-            )
+        state = _restore(self.opt.init(u), saved_state)
         prev = None
         converged = False
         done = 0
         for _ in range(steps):
             done += 1
             val, g = self._vg(u, a)
+            self.evaluations += 1
             upd, state = self._upd(g, state, u)
             u = optax.apply_updates(u, upd)
             if prev is not None and abs(prev - float(val)) <= self.problem.options.lm_rtol * abs(float(val)):
                 converged = True
                 break
             prev = float(val)
-        saved = [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(state)]
-        return np.asarray(u), saved, done, converged
+        return np.asarray(u), _saved(state), done, converged
 
 
-RUNNERS: dict[str, type[LMRunner] | type[AdamRunner]] = {"lm": LMRunner, "adam": AdamRunner}
+RUNNERS: dict[str, type[LMRunner] | type[LBFGSRunner] | type[AdamRunner]] = {
+    "lm": LMRunner,
+    "lbfgs": LBFGSRunner,
+    "adam": AdamRunner,
+}

@@ -7,7 +7,7 @@ import math
 
 from ._errors import FitSpecError
 
-METHODS = ("lm", "adam")
+METHODS = ("lm", "lbfgs", "adam")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -15,7 +15,9 @@ class FitOptions:
     """Settings of a fit, generic to every model plug-in.
 
     method: "lm" (optimistix Levenberg-Marquardt, forward-mode Jacobian through diffrax; the
-        default) or "adam" (optax, reverse-mode gradient).
+        default), "lbfgs" (optax L-BFGS with its zoom line search, reverse-mode gradient; see
+        ``identification._optimisers.LBFGSRunner``) or "adam" (optax, reverse-mode gradient: for
+        stochastic or mini-batched use; on a deterministic fit it is far slower than either).
     max_iterations: optimiser iterations over all stages together.
     checkpoint_every: iterations per chunk; a checkpoint is written after each chunk, so a killed
         fit resumes on the same path to the same answer.
@@ -27,7 +29,18 @@ class FitOptions:
         own defaults (``FitModel.solver_defaults``: the gimbal 1e-8, 1e-8, 400 000; the axis 1e-7,
         1e-9, 1 000 000).
     lm_rtol, lm_atol: Levenberg-Marquardt's step-size convergence test (optimistix's).
+    lbfgs_memory: the number of past steps L-BFGS keeps for its inverse-Hessian estimate.
+    lbfgs_rtol: L-BFGS converges when the decrease its quadratic model still predicts,
+        g^T H^-1 g / 2 (g the gradient, H^-1 the L-BFGS inverse Hessian), is below lbfgs_rtol
+        times the cost: near the minimum the cost is then within that fraction of its floor.
     adam_learning_rate: the Adam step size in the unconstrained (mostly log) parameters.
+    adam_final_learning_rate: ``None`` (default) keeps the step size constant; a number decays it
+        exponentially from ``adam_learning_rate`` to this value over ``max_iterations`` steps of a
+        stage, then holds it.  Adam is a first-order method with a diagonal scaling: on an
+        ill-conditioned deterministic fit (the gimbal's Gauss-Newton Hessian in u has a condition
+        number ~1e9, the benchmark record ``benchmarks/results/fit_methods.json``) it needs of
+        the order of that many steps whatever the schedule; it is kept for stochastic or
+        mini-batched objectives, where a line search does not apply.
     stagnation_rtol: the last stage also ends when a whole chunk lowers the cost by less than
         this fraction (with noisy data that is far below one unit of the noise variance in the sum
         of squares).
@@ -49,7 +62,10 @@ class FitOptions:
     max_steps: int | None = None
     lm_rtol: float = 1e-7
     lm_atol: float = 1e-9
+    lbfgs_memory: int = 10
+    lbfgs_rtol: float = 1e-10
     adam_learning_rate: float = 0.05
+    adam_final_learning_rate: float | None = None
     stagnation_rtol: float = 1e-6
     homotopy_stagnation_rtol: float = 1e-3
     progress: bool = True
@@ -58,7 +74,7 @@ class FitOptions:
     def __post_init__(self):
         if self.method not in METHODS:
             raise FitSpecError(f"unknown method {self.method!r}: use one of {', '.join(map(repr, METHODS))}")
-        for name in ("max_iterations", "checkpoint_every"):
+        for name in ("max_iterations", "checkpoint_every", "lbfgs_memory"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a whole number >= 1")
@@ -68,10 +84,17 @@ class FitOptions:
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a positive number (or None)")
-        for name in ("lm_rtol", "lm_atol", "adam_learning_rate"):
+        for name in ("lm_rtol", "lm_atol", "lbfgs_rtol", "adam_learning_rate"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise FitSpecError(f"FitOptions.{name} = {v!r}: must be a positive number")
+        v = self.adam_final_learning_rate
+        ok = isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= self.adam_learning_rate
+        if v is not None and not ok:
+            raise FitSpecError(
+                f"FitOptions.adam_final_learning_rate = {v!r}: must be a positive number no larger than "
+                f"adam_learning_rate ({self.adam_learning_rate!r}), or None for a constant step size"
+            )
         for name in ("stagnation_rtol", "homotopy_stagnation_rtol"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0):

@@ -49,6 +49,7 @@ class FitResult:
     u: np.ndarray
     wall_time_s: float
     compile_time_s: float
+    evaluations: int = 0  # Jacobians (LM) or value-and-gradients (L-BFGS, Adam) the optimiser made
 
     def table(self) -> str:
         lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}"]
@@ -97,6 +98,7 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
         cost=res.cost,
         cost_history=res.history,
         iterations=res.iterations,
+        evaluations=res.evaluations,
         status="converged" if res.converged else "not converged (max iterations reached)",
         method=res.problem.options.method,
         identifiability=res.identifiability,

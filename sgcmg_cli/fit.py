@@ -49,7 +49,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     f.add_argument("--start", help="JSON file of start values for free parameters")
     f.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI", help="search bounds")
     # identification.FitOptions checks it too; named here so that --help needs no JAX import
-    f.add_argument("--method", choices=["lm", "adam"], default="lm")
+    f.add_argument("--method", choices=["lm", "lbfgs", "adam"], default="lm")
     f.add_argument("--max-iterations", type=int, default=60)
     f.add_argument("--out", default="fit_out", help="output folder (default fit_out)")
     f.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
