@@ -105,9 +105,14 @@ class LBFGSRunner:
         self.evaluations = 0
         # optax.lbfgs() is this chain (with scale(-1) between); kept apart so that the direction,
         # and with it the predicted decrease, is at hand.  Initial guess 1: the quasi-Newton step
-        # is the natural first trial (optax's advice for L-BFGS).
+        # is the natural first trial (optax's advice for L-BFGS).  Hager and Zhang's approximate
+        # Wolfe test accepts a step that raises the cost by up to approx_dec_rtol of it (optax's
+        # default 1e-6 let a fit climb by that much at its floor); lbfgs_rtol keeps it within the
+        # convergence test's own tolerance.
         direction = optax.scale_by_lbfgs(memory_size=o.lbfgs_memory)
-        search = optax.scale_by_zoom_linesearch(max_linesearch_steps=20, initial_guess_strategy="one")
+        search = optax.scale_by_zoom_linesearch(
+            max_linesearch_steps=20, initial_guess_strategy="one", approx_dec_rtol=o.lbfgs_rtol
+        )
         residuals = problem.residuals_u
 
         def cost(u, a):
