@@ -15,7 +15,8 @@ Usage::
 
 Writes ``benchmarks/results/fit_methods.json`` (``fit_methods_quick.json`` with ``--quick``)
 atomically after each method; a rerun with the same settings keeps the rows already there
-(``--fresh`` discards them), so a killed run resumes at the next method.
+(``--fresh`` discards them), so a killed run resumes at the next method, and methods may be run
+one at a time (``--methods lbfgs``); each row records its commit.
 """
 
 from __future__ import annotations
@@ -155,6 +156,7 @@ def main(argv=None):
                 continue
             row = run(method, logs, size)
             row["date"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
+            row["commit"] = doc["commit"]  # rows may come from separate runs (--methods)
             doc["rows"].append(row)
             sj.atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
             print(f"{method}: done, wrote {out}", flush=True)

@@ -122,27 +122,37 @@ class LBFGSRunner:
             return direction.init(u), search.init(u)
 
         def step(u, state, a):
-            fn = lambda v: cost(v, a)  # noqa: E731
-            value, grad = optax.value_and_grad_from_state(fn)(u, state=state)
+            # the value and gradient at u: the line search's accepted trial, stored in its state
+            value, grad = state[1].value, state[1].grad
             p_grad, s_dir = direction.update(grad, state[0], u)
             d = -jnp.asarray(p_grad)  # u is one flat array, so are the updates
-            upd, s_ls = search.update(d, state[1], u, value=value, grad=grad, value_fn=fn)
+            upd, s_ls = search.update(d, state[1], u, value=value, grad=grad, value_fn=lambda v: cost(v, a))
             trials = optax.tree.get(s_ls, "num_linesearch_steps")
             return u + jnp.asarray(upd), (s_dir, s_ls), value, -jnp.vdot(jnp.asarray(grad), d), trials
 
+        # a fresh state's first value and gradient come from their own program, not from a branch
+        # of the step's: one reverse-mode program fewer in the step to compile
+        self._value_and_grad = jax.jit(jax.value_and_grad(cost))
         self._step = jax.jit(step)
         self._init = jax.jit(init)
+
+    def value_and_grad(self, u) -> tuple[float, np.ndarray]:
+        """The cost f(u) = 1/2 sum (a r_i(u))^2 and its reverse-mode gradient, as the runner uses them."""
+        v, g = self._value_and_grad(jnp.asarray(u), jnp.asarray(self.problem.normaliser))
+        return float(v), np.asarray(g)
 
     def chunk(self, u0: np.ndarray, saved_state, steps: int):
         a = jnp.asarray(self.problem.normaliser)
         u = jnp.asarray(u0)
         state = _restore(self._init(u), saved_state)
-        fresh = not np.isfinite(float(optax.tree.get(state, "value")))
+        if not np.isfinite(float(state[1].value)):  # fresh: no line search has run yet
+            value, grad = self._value_and_grad(u, a)
+            self.evaluations += 1
+            state = (state[0], state[1]._replace(value=value, grad=grad))
         converged, done = False, 0
         for _ in range(steps):
             u, state, value, decrement, trials = self._step(u, state, a)
-            self.evaluations += int(trials) + fresh  # a fresh state computes its own gradient first
-            fresh = False
+            self.evaluations += int(trials)
             done += 1
             if 0.5 * float(decrement) <= self.rtol * float(value):
                 converged = True
