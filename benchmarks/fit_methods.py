@@ -45,7 +45,7 @@ import sgcmg_jax as sj  # noqa: E402
 
 SIZES = {
     # duration of each log (s), iteration budgets, chunk sizes (LM's default chunk: 5)
-    "full": dict(duration=0.3, lm=40, lbfgs=120, adam=300, lbfgs_chunk=10, adam_chunk=50),
+    "full": dict(duration=0.3, lm=40, lbfgs=120, adam=150, lbfgs_chunk=10, adam_chunk=25),
     "quick": dict(duration=0.2, lm=4, lbfgs=6, adam=4, lbfgs_chunk=3, adam_chunk=2),
 }
 ADAM_LR = (0.05, 5e-4)  # Adam's step size, decayed exponentially from the first to the second
@@ -91,10 +91,6 @@ def run(method, logs, size) -> dict:
         rel_errors=errs,
         cost_history=res.history,
         load_average_before_after=[load0, os.getloadavg()[0]],
-        options=dict(
-            max_iterations=size[method],
-            **({"adam_learning_rate": list(ADAM_LR)} if method == "adam" else {}),
-        ),
     )
     if method == "lm":
         row.update(_conditioning(res))
@@ -120,6 +116,27 @@ def _print(rows):
         )
 
 
+def _row_options(method, size) -> dict:
+    out = dict(max_iterations=size[method])
+    if method != "lm":
+        out["checkpoint_every"] = size[f"{method}_chunk"]
+    if method == "adam":
+        out["adam_learning_rate"] = list(ADAM_LR)
+    return out
+
+
+def _recorded(out, problem, size) -> dict | None:
+    """The record in ``out`` if it is of this problem, with only the rows run at today's settings."""
+    if not out.exists():
+        return None
+    doc = json.loads(out.read_text(encoding="utf-8"))
+    settings = doc.get("settings") or {}
+    if {k: settings.get(k) for k in problem} != problem:
+        return None
+    doc["rows"] = [r for r in doc["rows"] if r.get("options") == _row_options(r["method"], size)]
+    return doc
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="a smoke run (0.2 s logs, a few iterations)")
@@ -129,24 +146,20 @@ def main(argv=None):
     name = "quick" if a.quick else "full"
     size = SIZES[name]
     out = HERE / "results" / ("fit_methods_quick.json" if a.quick else "fit_methods.json")
-    settings = dict(size=name, **size, adam_learning_rate=list(ADAM_LR), free=list(TRUTH), start="test_fit._start")
-    doc = None
-    if out.exists() and not a.fresh:
-        old = json.loads(out.read_text(encoding="utf-8"))
-        if old.get("settings") == settings:
-            doc = old
+    problem = dict(duration=size["duration"], free=list(TRUTH), start="test_fit._start")
+    doc = None if a.fresh else _recorded(out, problem, size)
     if doc is None:
-        doc = dict(settings=settings, rows=[])
-        if out.exists() and not a.quick:  # the record before this script compared L-BFGS too
+        doc = dict(settings=dict(problem, size=name), rows=[])
+        if out.exists() and not a.quick:  # the record from before L-BFGS: LM and Adam, 2026-12-12
             prev = json.loads(out.read_text(encoding="utf-8"))
-            doc["previous_record"] = prev.get("previous_record", prev) if "settings" not in prev else None
+            doc["previous_record"] = prev.get("previous_record") if "settings" in prev else prev
     doc.update(
         command="python benchmarks/fit_methods.py" + (" --quick" if a.quick else ""),
         machine=platform.platform(),
         cpus=os.cpu_count(),
         jax=jax.__version__,
-        commit=_commit(),
     )
+    commit = _commit()
     done = {r["method"] for r in doc["rows"]}
     with tempfile.TemporaryDirectory() as d:
         logs = _make_logs(pathlib.Path(d), size["duration"])
@@ -155,9 +168,14 @@ def main(argv=None):
                 print(f"{method}: recorded already (--fresh to rerun)")
                 continue
             row = run(method, logs, size)
-            row["date"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-            row["commit"] = doc["commit"]  # rows may come from separate runs (--methods)
-            doc["rows"].append(row)
+            row.update(
+                date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+                commit=commit,  # rows may come from separate runs (--methods)
+                options=_row_options(method, size),
+            )
+            # another run (--methods) may have written rows meanwhile: keep them
+            now = (None if a.fresh else _recorded(out, problem, size)) or doc
+            doc["rows"] = [r for r in now["rows"] if r["method"] != method] + [row]
             sj.atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
             print(f"{method}: done, wrote {out}", flush=True)
     _print(doc["rows"])
