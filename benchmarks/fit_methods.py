@@ -27,6 +27,7 @@ import json
 import os
 import pathlib
 import platform
+import signal
 import subprocess
 import sys
 import tempfile
@@ -45,7 +46,7 @@ import sgcmg_jax as sj  # noqa: E402
 
 SIZES = {
     # duration of each log (s), iteration budgets, chunk sizes (LM's default chunk: 5)
-    "full": dict(duration=0.3, lm=40, lbfgs=120, adam=150, lbfgs_chunk=10, adam_chunk=25),
+    "full": dict(duration=0.3, lm=40, lbfgs=120, adam=150, lbfgs_chunk=5, adam_chunk=25),
     "quick": dict(duration=0.2, lm=4, lbfgs=6, adam=4, lbfgs_chunk=3, adam_chunk=2),
 }
 ADAM_LR = (0.05, 5e-4)  # Adam's step size, decayed exponentially from the first to the second
@@ -71,11 +72,40 @@ def _conditioning(res) -> dict:
     return dict(cond_JTJ=float(np.linalg.cond(h)), cond_JTJ_diagonal_scaled=float(np.linalg.cond(h * np.outer(d, d))))
 
 
-def run(method, logs, size) -> dict:
+class _Deadline(Exception):
+    pass
+
+
+def _alarm(signum, frame):
+    raise _Deadline
+
+
+def run(method, logs, size, deadline=None) -> dict | None:
+    """One fit.  ``deadline`` (a Unix time): a fit still running then is stopped, and its row is
+    made from its last checkpoint (written after every chunk), marked ``stopped_at_deadline``."""
     load0 = os.getloadavg()[0]
-    t0 = time.perf_counter()
-    res = idn.fit(logs, list(TRUTH), start=_start(), options=_options(method, size))
-    wall = time.perf_counter() - t0
+    options = _options(method, size)
+    ckpt = pathlib.Path(tempfile.mkdtemp()) / "checkpoint.json"
+    stopped = False
+    t0, c0 = time.perf_counter(), time.process_time()
+    if deadline is not None:
+        signal.signal(signal.SIGALRM, _alarm)
+        signal.alarm(max(1, int(deadline - time.time())))
+    try:
+        res = idn.fit(logs, list(TRUTH), start=_start(), options=options, checkpoint=ckpt)
+    except _Deadline:
+        stopped = True
+    finally:
+        signal.alarm(0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    if stopped and not ckpt.exists():
+        print(f"{method}: stopped at the deadline before its first checkpoint; nothing recorded")
+        return None
+    if stopped:
+        # no iterations left: the resumed fit only makes the result at the checkpointed point
+        done = json.loads(ckpt.read_text(encoding="utf-8"))["iterations"]
+        options = options.replace(max_iterations=done)
+        res = idn.fit(logs, list(TRUTH), start=_start(), options=options, checkpoint=ckpt, resume=True)
     errs = {n: float(v / TRUTH[n.split(".")[1]] - 1) for n, v in zip(res.names, res.values)}
     row = dict(
         method=method,
@@ -83,6 +113,8 @@ def run(method, logs, size) -> dict:
         evaluations=res.evaluations,
         evaluation_kind="Jacobian (forward mode)" if method == "lm" else "value and gradient (reverse mode)",
         wall_s=wall,
+        cpu_s=cpu,  # process time, all threads: the shared machine's load moves wall time, less this
+        stopped_at_deadline=stopped,
         setup_s=res.compile_time_s,
         final_cost=res.cost,
         start_cost=res.history[0],
@@ -142,6 +174,9 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="a smoke run (0.2 s logs, a few iterations)")
     ap.add_argument("--methods", default="lm,lbfgs,adam", help="comma-separated, in this order")
     ap.add_argument("--fresh", action="store_true", help="discard rows already recorded")
+    ap.add_argument(
+        "--deadline", help="UTC time HH:MM: a fit still running then stops and is recorded from its checkpoint"
+    )
     a = ap.parse_args(argv)
     name = "quick" if a.quick else "full"
     size = SIZES[name]
@@ -160,6 +195,11 @@ def main(argv=None):
         jax=jax.__version__,
     )
     commit = _commit()
+    deadline = None
+    if a.deadline:
+        hh, mm = map(int, a.deadline.split(":"))
+        now = datetime.datetime.now(datetime.UTC)
+        deadline = now.replace(hour=hh, minute=mm, second=0, microsecond=0).timestamp()
     done = {r["method"] for r in doc["rows"]}
     with tempfile.TemporaryDirectory() as d:
         logs = _make_logs(pathlib.Path(d), size["duration"])
@@ -167,7 +207,9 @@ def main(argv=None):
             if method in done:
                 print(f"{method}: recorded already (--fresh to rerun)")
                 continue
-            row = run(method, logs, size)
+            row = run(method, logs, size, deadline)
+            if row is None:
+                continue
             row.update(
                 date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                 commit=commit,  # rows may come from separate runs (--methods)
