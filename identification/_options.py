@@ -36,11 +36,15 @@ class FitOptions:
     adam_learning_rate: the Adam step size in the unconstrained (mostly log) parameters.
     adam_final_learning_rate: ``None`` (default) keeps the step size constant; a number decays it
         exponentially from ``adam_learning_rate`` to this value over ``max_iterations`` steps of a
-        stage, then holds it.  Adam is a first-order method with a diagonal scaling: on an
-        ill-conditioned deterministic fit (the gimbal's Gauss-Newton Hessian in u has a condition
-        number ~1e9, the benchmark record ``benchmarks/results/fit_methods.json``) it needs of
-        the order of that many steps whatever the schedule; it is kept for stochastic or
-        mini-batched objectives, where a line search does not apply.
+        stage, then holds it.  Adam is a first-order method with a diagonal scaling, and no
+        schedule makes it converge on a deterministic fit of the gimbal in a budget worth
+        running: at the benchmark's minimum (``benchmarks/results/fit_methods.json``) the
+        Gauss-Newton Hessian J^T J in u has a condition number of 4.2e6, still 1.0e5 with its
+        diagonal scaled out (the best a diagonal scaling can do).  Even an optimally tuned
+        momentum method needs ~sqrt(1e5) ~ 300 steps per factor e of error, ~3000 steps from
+        +-50 % to 1e-4, at one reverse-mode gradient (~4 s for the benchmark's three 0.3 s logs)
+        each; measured, 300 constant-rate steps ended with a 96 % parameter error.  Adam is kept
+        for stochastic or mini-batched objectives, where a line search does not apply.
     stagnation_rtol: the last stage also ends when a whole chunk lowers the cost by less than
         this fraction (with noisy data that is far below one unit of the noise variance in the sum
         of squares).

@@ -118,7 +118,7 @@ def test_lbfgs_chunks_resume_on_the_same_path(reverse_problem):
 @pytest.mark.slow
 def test_lbfgs_reaches_the_levenberg_marquardt_minimum(tmp_path):
     """From a start 25-80 % away from the truth, L-BFGS ends at LM's minimum: the same cost to
-    1e-6 relative and the same parameters to 1e-4 (measured: 1.2e-9 and 3e-6, docs/identification.md).
+    1e-6 relative and the same parameters to 1e-4 (measured: 1.7e-7 and 3.6e-6, docs/identification.md).
     A noisy log, so that the minimum has a cost to compare (noise-free, both costs go to ~0)."""
     logs = [_log(tmp_path, 0.4)]
     model = idn.model_for_logs(logs)
@@ -135,6 +135,9 @@ def test_lbfgs_reaches_the_levenberg_marquardt_minimum(tmp_path):
         for m in ("lm", "lbfgs")
     }
     lm, lb = fits["lm"], fits["lbfgs"]
+    for m, r in fits.items():  # the figures docs/identification.md quotes (pytest -s shows them)
+        print(f"{m}: {r.iterations} iterations, {r.evaluations} evaluations, cost {r.cost!r}, {r.wall_time_s:.0f} s")
+    print(f"cost ratio - 1: {lb.cost / lm.cost - 1:.2e}; parameters: {np.max(np.abs(lb.values / lm.values - 1)):.2e}")
     assert lb.names == lm.names
     assert abs(lb.cost / lm.cost - 1) < 1e-6, (lb.cost, lm.cost)
     np.testing.assert_allclose(lb.values, lm.values, rtol=1e-4)
