@@ -88,7 +88,11 @@ class LBFGSRunner:
     per unknown.  One iteration: the direction -H^-1 g from the last ``lbfgs_memory`` steps, then
     the line search, each of whose trials is one value-and-gradient evaluation (the accepted
     trial's gradient starts the next iteration).  Converged when g^T H^-1 g / 2, the decrease the
-    quadratic model still predicts, is below ``lbfgs_rtol`` times the cost.
+    quadratic model still predicts, is below ``lbfgs_rtol`` times the cost, in an iteration whose
+    line search accepted at least half the quasi-Newton step with a sufficient decrease (after a
+    run of backtracked short steps H^-1 is small too, and so is the prediction: without this
+    guard L-BFGS stopped the gimbal benchmark's increments stage at 44 % of its start cost, after
+    15 iterations and 106 evaluations).
 
     The solver state (memory, last value and gradient, line-search step) is checkpointed as the
     plain lists of its leaves, so a resumed fit continues on the same path.  ``evaluations``
@@ -127,8 +131,13 @@ class LBFGSRunner:
             p_grad, s_dir = direction.update(grad, state[0], u)
             d = -jnp.asarray(p_grad)  # u is one flat array, so are the updates
             upd, s_ls = search.update(d, state[1], u, value=value, grad=grad, value_fn=lambda v: cost(v, a))
-            trials = optax.tree.get(s_ls, "num_linesearch_steps")
-            return u + jnp.asarray(upd), (s_dir, s_ls), value, -jnp.vdot(jnp.asarray(grad), d), trials
+            get = lambda name: jnp.asarray(optax.tree.get(s_ls, name))  # noqa: E731
+            # the quadratic model is trusted only where the line search took (nearly) its full
+            # step with a sufficient decrease: after backtracking to tiny steps the L-BFGS memory
+            # holds tiny steps, H^-1 shrinks, and the predicted decrease with it
+            trusted = (get("learning_rate") >= 0.5) & (get("decrease_error") <= 0)
+            predicted = jnp.where(trusted, -0.5 * jnp.vdot(jnp.asarray(grad), d), jnp.inf)
+            return u + jnp.asarray(upd), (s_dir, s_ls), value, predicted, get("num_linesearch_steps")
 
         # a fresh state's first value and gradient come from their own program, not from a branch
         # of the step's: one reverse-mode program fewer in the step to compile
@@ -151,10 +160,10 @@ class LBFGSRunner:
             state = (state[0], state[1]._replace(value=value, grad=grad))
         converged, done = False, 0
         for _ in range(steps):
-            u, state, value, decrement, trials = self._step(u, state, a)
+            u, state, value, predicted, trials = self._step(u, state, a)
             self.evaluations += int(trials)
             done += 1
-            if 0.5 * float(decrement) <= self.rtol * float(value):
+            if float(predicted) <= self.rtol * float(value):
                 converged = True
                 break
         return np.asarray(u), _saved(state), done, converged
