@@ -46,6 +46,7 @@ class FitState:
     stages; stage_iterations / iterations: done in this stage / in all.  history: the cost after
     each chunk (the first entry of each stage: its start).  normaliser: the residual scale of the
     stage (start cost O(1)); solver_state: the runner's (LM: its trust-region step size).
+    evaluations: the runners' Jacobian or gradient evaluations so far.
     """
 
     names: list[str]
@@ -58,6 +59,7 @@ class FitState:
     normaliser: float | None = None
     solver_state: Any = None
     converged: bool = False
+    evaluations: int = 0
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -203,7 +205,9 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
         converged = False
         while not converged and state.stage_iterations < budget:
             steps = min(options.checkpoint_every, budget - state.stage_iterations)
+            evaluated = getattr(runner, "evaluations", 0)
             u, solver_state, done, converged = runner.chunk(u, solver_state, steps)
+            state.evaluations += getattr(runner, "evaluations", 0) - evaluated
             state.stage_iterations += done
             state.iterations += done
             state.history.append(pr.cost(u))
@@ -269,6 +273,7 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
         compile_time_s=setup_time,
         # does the model explain the data? (residual SD vs noise floor, whiteness, spectral lines)
         diagnostics=residual_diagnostics(problem, u),
+        evaluations=state.evaluations,
     )
 
 

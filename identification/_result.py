@@ -52,6 +52,7 @@ class FitResult:
     wall_time_s: float
     compile_time_s: float
     diagnostics: dict | None = None  # identification._diagnostics.residual_diagnostics
+    evaluations: int = 0  # Jacobians (LM) or value-and-gradients (L-BFGS, Adam) the optimiser made
 
     def table(self) -> str:
         lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}   interval"]
@@ -104,6 +105,7 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
         cost=res.cost,
         cost_history=res.history,
         iterations=res.iterations,
+        evaluations=res.evaluations,
         status=fit_status(res.converged, res.diagnostics)[0],
         status_detail=fit_status(res.converged, res.diagnostics)[1],
         diagnostics=res.diagnostics,
