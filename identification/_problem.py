@@ -199,11 +199,20 @@ class Problem:
             v = jnp.concatenate(leaves) if leaves else jnp.zeros(0)
             return jnp.pad(v, (0, length - v.size))
 
-        def body():
-            branches = [lambda d=d: flat(d) for d in range(len(self._shares))]
-            return jax.lax.switch(jax.lax.axis_index("logs"), branches)[None]
+        def by_index(i):
+            return jax.lax.switch(i, [lambda d=d: flat(d) for d in range(len(self._shares))])
 
-        rows = jax.shard_map(body, mesh=self._mesh, in_specs=(), out_specs=P("logs"), check_vma=False)()
+        # every traced value the branches close over (parameters, nuisances) enters shard_map as an
+        # explicit, replicated argument: a closed-over array that carries a sharding of this mesh
+        # from an earlier sharded result cannot be indexed inside the manual region
+        converted, consts = jax.closure_convert(by_index, jnp.int32(0))
+
+        def body(*c):
+            return converted(jax.lax.axis_index("logs"), *c)[None]
+
+        rows = jax.shard_map(
+            body, mesh=self._mesh, in_specs=tuple(P() for _ in consts), out_specs=P("logs"), check_vma=False
+        )(*consts)
         out: list[Any] = [None] * self.n_logs
         for d, sh in enumerate(shapes):
             leaves, tdef = jax.tree_util.tree_flatten(sh)
