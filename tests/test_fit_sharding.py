@@ -88,7 +88,13 @@ def test_residuals_and_jacobian_on_two_devices_equal_one_device(tmp_path):
             start = {{pr.model.resolve_name(k): v for k, v in _start().items() if k in names}}
             u = np.concatenate([pr.transform.to_unconstrained(start, pr.base), [0.3, 1.3, 2.0]])
             r, jac = pr._value_and_jac_u(jax.numpy.asarray(u))
-            out[dev] = dict(r=np.asarray(r).tolist(), jac=np.asarray(jac).tolist(), sharded=pr._mesh is not None)
+            # a next point computed from sharded results carries the mesh's sharding (as LM's does):
+            # it must evaluate too (the main job once failed there)
+            g = jac.T @ r
+            u2 = jax.numpy.asarray(u) - 1e-3 * g / jax.numpy.linalg.norm(g)
+            r2 = pr.residuals_u(u2)
+            out[dev] = dict(r=np.asarray(r).tolist(), jac=np.asarray(jac).tolist(), r2=np.asarray(r2).tolist(),
+                            sharded=pr._mesh is not None)
         print(json.dumps(out))
     """)
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "JAX_PLATFORMS": "cpu"}
@@ -102,6 +108,8 @@ def test_residuals_and_jacobian_on_two_devices_equal_one_device(tmp_path):
     assert r1.shape == r2.shape and j1.shape == j2.shape
     # residuals in encoder counts: the solver's tolerance is far below one count
     assert np.max(np.abs(r1 - r2)) < 1e-3 * max(1.0, np.max(np.abs(r1)))
+    n1, n2 = np.asarray(one["r2"]), np.asarray(two["r2"])
+    assert np.max(np.abs(n1 - n2)) < 1e-3 * max(1.0, np.max(np.abs(n1)))
     # the forward-mode Jacobian is itself accurate to ~1e-3 at the default tolerance (against
     # rtol 1e-9: benchmarks/search_tolerance.py), so two compilations agree to about that (2.2e-3
     # measured); a log's rows or a parameter's column out of place would differ by O(1)
