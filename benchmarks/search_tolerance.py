@@ -25,9 +25,10 @@ from __future__ import annotations
 import json
 import pathlib
 import sys
+import tempfile
 
 HERE = pathlib.Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+sys.path[:0] = [str(HERE), str(HERE.parent / "tests")]
 
 import jax  # noqa: E402
 
@@ -35,12 +36,29 @@ jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
+import test_fit  # noqa: E402  (tests/: the fit tests' scenarios)
 from _common import REPO, RESULTS, machine_info  # noqa: E402
 
 import identification as idn  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
 
 RTOLS = (1e-10, 1e-8, 3e-8, 1e-7, 1e-6, 3e-6, 1e-5)
+
+
+def _jacobian_errors(logs, model, base, names, values, phases, kind) -> dict[float, float]:
+    """Per rtol after the first: the largest relative column error of the forward-mode Jacobian
+    of ``names`` at ``values`` (and the flywheel ``phases``) against the one at ``RTOLS[0]``."""
+    out, ref = {}, None
+    for rtol in RTOLS:
+        pr = idn.Problem(logs, list(names), base, options=idn.FitOptions(rtol=rtol, atol=rtol), kind=kind, model=model)
+        u = np.concatenate([pr.transform.to_unconstrained(values, base), phases])
+        jac = np.asarray(jax.jacfwd(pr.residuals_u)(jnp.asarray(u)))
+        if ref is None:
+            ref = jac
+            continue
+        cols = np.linalg.norm(jac - ref, axis=0) / np.linalg.norm(ref, axis=0)
+        out[rtol] = float(np.max(cols)) if np.all(np.isfinite(cols)) else float("inf")
+    return out
 
 
 def main() -> None:
@@ -73,44 +91,13 @@ def main() -> None:
                 )
             )
     jac_logs = [lg for lg in logs if lg.path.stem in ("constant_rate_4000", "reversal_4500")]
-    jac_err = {}
-    ref = None
-    for rtol in RTOLS:
-        pr = idn.Problem(
-            jac_logs, list(model.default_free), base, options=idn.FitOptions(rtol=rtol, atol=rtol), model=model
-        )
-        u = np.concatenate([pr.transform.to_unconstrained(model.params_to_dict(base), base), [0.3, 0.3]])
-        jac = np.asarray(jax.jacfwd(pr.residuals_u)(jnp.asarray(u)))
-        if ref is None:
-            ref = jac
-            continue
-        cols = np.linalg.norm(jac - ref, axis=0) / np.linalg.norm(ref, axis=0)
-        jac_err[rtol] = float(np.max(cols)) if np.all(np.isfinite(cols)) else float("inf")
-    import tempfile
-
-    import test_fit  # tests/ (on the path via _common): the fit tests' scenarios
-
-    jac_err_start = {}
+    jac_err = _jacobian_errors(
+        jac_logs, model, base, model.default_free, model.params_to_dict(base), [0.3, 0.3], "levels"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         tlogs = test_fit._make_logs(pathlib.Path(tmp), 0.3)
         start = {model.resolve_name(k): v for k, v in test_fit._start().items()}
-        ref = None
-        for rtol in RTOLS:
-            pr = idn.Problem(
-                tlogs,
-                list(start),
-                base,
-                options=idn.FitOptions(rtol=rtol, atol=rtol),
-                kind="increments",
-                model=model,
-            )
-            u = np.concatenate([pr.transform.to_unconstrained(start, base), [0.3, 1.3, 2.0]])
-            jac = np.asarray(jax.jacfwd(pr.residuals_u)(jnp.asarray(u)))
-            if ref is None:
-                ref = jac
-                continue
-            cols = np.linalg.norm(jac - ref, axis=0) / np.linalg.norm(ref, axis=0)
-            jac_err_start[rtol] = float(np.max(cols)) if np.all(np.isfinite(cols)) else float("inf")
+        jac_err_start = _jacobian_errors(tlogs, model, base, start, start, [0.3, 1.3, 2.0], "increments")
     worst = {r: max(x["max_error_counts"] for x in rows if x["rtol"] == r) for r in RTOLS[1:]}
     ratio = {r: float(np.mean([x["steps_ratio_to_default"] for x in rows if x["rtol"] == r])) for r in RTOLS[1:]}
     print(
