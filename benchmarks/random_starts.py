@@ -10,8 +10,9 @@ global minimum at the truth (cost 0), so a start "reaches the global minimum" wh
 value is within 1e-2 relative of the truth.  Failures are listed with their start factors, final
 cost and worst parameter, so that what they have in common shows.
 
-Resumable: the record ``benchmarks/results/random_starts.json`` is rewritten atomically after every
-start and the starts already in it (for the same settings) are skipped.
+Resumable: the record ``benchmarks/results/random_starts.json`` (``random_starts_{D}s.json`` for
+another ``--duration``) is rewritten atomically after every start and the starts already in it (for
+the same settings) are skipped; a record of other settings is started afresh.
 """
 
 from __future__ import annotations
@@ -61,7 +62,9 @@ def main() -> None:
     ap.add_argument("--max-iterations", type=int, default=60)
     a = ap.parse_args()
     settings = dict(n=a.n, duration=a.duration, seed=a.seed, max_iterations=a.max_iterations)
-    doc = json.loads(OUT.read_text()) if OUT.exists() else {}
+    # one record per log duration, so that a study at other settings never overwrites another's
+    out = OUT if a.duration == 2.0 else OUT.with_name(f"random_starts_{a.duration:g}s.json")
+    doc = json.loads(out.read_text()) if out.exists() else {}
     if doc.get("settings") != settings:
         doc = dict(settings=settings, runs={})
     doc["machine"] = machine_info()
@@ -103,7 +106,7 @@ def main() -> None:
                 failures={i: r for i, r in doc["runs"].items() if not r["global_minimum"]},
             )
             RESULTS.mkdir(exist_ok=True)
-            sj.atomic_write_text(OUT, json.dumps(doc, indent=2) + "\n")
+            sj.atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
             r = doc["runs"][str(k)]
             print(
                 f"start {k}: cost {r['cost']:.3g}, {r['iterations']} it, worst {worst} {r['worst_relative_error']:.2e}, "

@@ -58,7 +58,7 @@ sys.path.insert(0, str(HERE))
 import _common as C  # noqa: E402  (puts tests/ on sys.path)
 import baselines as B  # noqa: E402
 
-CASES = ("forward", "sweep", "gradient", "fit", "cold")
+CASES = ("forward", "sweep", "gradient", "fit", "cold", "main")
 # the free set of tests/test_fit.py::test_noisy_quantised_logs... (preload fixed at the truth)
 FREE = ["sigma0", "sigma1", "F_S", "F_C", "omega_s"]
 FIXED = {"preload": 6.0}
@@ -954,6 +954,76 @@ def case_cold(a) -> dict:
 
 
 # ------------------------------------------------------------------------------------------------
+# the README's main job
+
+
+def case_main(a) -> dict:
+    """``sgcmg fit data/logs`` as the README runs it: compile included (persistent cache off, as on
+    a fresh clone), then again with a warm cache; the answer compared with the reference record
+    (benchmarks/results/main_job_reference.json: the fit before the compile-once work)."""
+    root = HERE.parent
+    exe = shutil.which("sgcmg") or os.path.join(os.path.dirname(sys.executable), "sgcmg")
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="sgcmg-bench-"))
+    env = {k: v for k, v in os.environ.items() if k not in ("SGCMG_NO_CACHE", "JAX_COMPILATION_CACHE_DIR")}
+    out: dict = dict(command="sgcmg fit data/logs --out DIR")
+    for label, extra in (
+        ("no_cache", {"SGCMG_NO_CACHE": "1"}),
+        ("empty_cache", {"SGCMG_CACHE_DIR": str(tmp / "cache")}),
+        ("warm_cache", {"SGCMG_CACHE_DIR": str(tmp / "cache")}),
+    ):
+        if a.quick and label != "no_cache":
+            continue
+        t0 = time.perf_counter()
+        r = subprocess.run(
+            [exe, "fit", "data/logs", "--out", str(tmp / label), "--no-plots"],
+            cwd=root,
+            env={**env, **extra},
+            capture_output=True,
+            text=True,
+        )
+        wall = time.perf_counter() - t0
+        if r.returncode != 0:
+            raise RuntimeError(f"sgcmg fit failed ({label}): {r.stderr[-2000:]}")
+        doc = json.loads((tmp / label / "fit.json").read_text())
+        out[label] = dict(
+            wall_s=wall,
+            fit_s=doc["wall_time_s"],
+            iterations=doc["iterations"],
+            cost=doc["cost"],
+            status=doc["status"],
+            values={n: p["value"] for n, p in doc["parameters"].items()},
+            stderr={n: p["stderr"] for n, p in doc["parameters"].items()},
+            load=C.load(),
+        )
+        print(f"  {label}: {wall:.1f} s (fit {doc['wall_time_s']:.1f} s, {doc['iterations']} iterations)", flush=True)
+    ref_path = HERE / "results" / "main_job_reference.json"
+    if ref_path.exists():
+        ref = json.loads(ref_path.read_text())
+        now = out["no_cache"]
+        shift = {n: (now["values"][n] - ref["values"][n]) / ref["stderr"][n] for n in ref["values"]}
+        out["reference"] = dict(
+            path=str(ref_path.relative_to(root)),
+            wall_s=ref["wall_s"],
+            iterations=ref["iterations"],
+            shift_in_stderr=shift,
+            max_abs_shift_in_stderr=max(abs(v) for v in shift.values()),
+        )
+        out["targets"] = dict(
+            same_answer=dict(
+                target="main job: every value within 0.1 standard error of the reference",
+                value=out["reference"]["max_abs_shift_in_stderr"],
+                met=bool(out["reference"]["max_abs_shift_in_stderr"] <= 0.1),
+            )
+        )
+    out.setdefault("targets", {})["main_90s"] = dict(
+        target="main job <= 90 s, compile included",
+        value=out["no_cache"]["wall_s"],
+        met=bool(out["no_cache"]["wall_s"] <= 90),
+    )
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
 # table
 
 
@@ -1185,6 +1255,36 @@ def table(record: dict) -> list[list[str]]:
                 "",
             ]
         )
+    if "main" in cs:
+        c = cs["main"]
+        for k, lab in (
+            ("no_cache", "persistent cache off (a fresh clone)"),
+            ("empty_cache", "empty persistent cache"),
+            ("warm_cache", "warm cache (second run)"),
+        ):
+            if k in c:
+                rows.append(
+                    [
+                        "main job" if k == "no_cache" else "",
+                        c["command"] if k == "no_cache" else "",
+                        f"{_f(c[k]['wall_s'])} s",
+                        "-",
+                        f"{lab}; fit {_f(c[k]['fit_s'])} s, {c[k]['iterations']} it, cost {c[k]['cost']:.6g}",
+                        "",
+                    ]
+                )
+        if "reference" in c:
+            r = c["reference"]
+            rows.append(
+                [
+                    "",
+                    f"reference ({r['path']})",
+                    f"{_f(r['wall_s'])} s",
+                    "-",
+                    f"{r['iterations']} it; values now within {_f(r['max_abs_shift_in_stderr'], '.3f')} SE of it",
+                    f"ours {_f(C.ratio(r['wall_s'], c['no_cache']['wall_s']))}x faster",
+                ]
+            )
     return rows
 
 
@@ -1262,7 +1362,9 @@ def main(argv=None) -> int:
         date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     )
     a._record = record
-    fns = dict(forward=case_forward, sweep=case_sweep, gradient=case_gradient, fit=case_fit, cold=case_cold)
+    fns = dict(
+        forward=case_forward, sweep=case_sweep, gradient=case_gradient, fit=case_fit, cold=case_cold, main=case_main
+    )
     for name in CASES:
         if name not in cases:
             continue

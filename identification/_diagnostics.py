@@ -384,12 +384,11 @@ def residual_diagnostics(problem, u) -> dict:
         channel: residual SD against the noise floor, whiteness, spectral lines) and the
         ``thresholds`` used.
     """
-    r_all = np.asarray(problem.residuals_u(jnp.asarray(u)))
-    offs = np.cumsum([0] + list(problem.n_per_log))
+    blocks = problem.residual_blocks(problem.residuals_u(jnp.asarray(u)))
     differenced = problem.kind == "increments"
     per_log = []
     for i, d in enumerate(problem.datas):
-        ri = r_all[offs[i] : offs[i + 1]].reshape(len(problem.channels), -1)
+        ri = blocks[i]
         fs = 1.0 / float(np.median(np.diff(d.ts)))
         for j, (c, _) in enumerate(problem.channels):
             res, noise, f_fly = _stated(d.log, c)

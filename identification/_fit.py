@@ -212,10 +212,17 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
             state.normaliser = 1.0 / math.sqrt(2 * cost0) if cost0 > 0 else 1.0
             state.history.append(cost0)
         pr.normaliser = state.normaliser
-        runner = runner_type(pr)
-        solver_state = runner_type.initial_state if state.solver_state is None else state.solver_state
         last = k == len(stages) - 1
         stagnation_rtol = options.stagnation_rtol if last else options.homotopy_stagnation_rtol
+        runner = runner_type(pr)
+        # a run of accepted steps that each change the cost by less than the stage's test ends it
+        # within a chunk (Levenberg-Marquardt; the others test per chunk)
+        if hasattr(runner, "stall_rtol"):
+            runner.stall_rtol = stagnation_rtol
+        if hasattr(runner, "converged_se"):
+            runner.converged_se = options.converged_se if last else options.homotopy_converged_se
+            runner.dof = max(pr.n_residuals - pr.n_pad - len(u) - pr.n_logs * pr.n_profiled, 1)
+        solver_state = runner_type.initial_state if state.solver_state is None else state.solver_state
         converged = False
         while not converged and state.stage_iterations < budget:
             steps = min(options.checkpoint_every, budget - state.stage_iterations)
@@ -224,7 +231,11 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
             state.evaluations += getattr(runner, "evaluations", 0) - evaluated
             state.stage_iterations += done
             state.iterations += done
-            state.history.append(pr.cost(u))
+            # the cost from the optimiser's own last evaluation where it has one (no new solve)
+            last = getattr(runner, "residuals_and_jacobian", lambda _u: None)(u)
+            if last is not None:
+                pr.remember_jacobian(u, *last)
+            state.history.append(0.5 * float(np.sum(last[0] ** 2)) if last is not None else pr.cost(u))
             # stagnation over a whole chunk also ends the stage (LM keeps shrinking its trust
             # region on a flat floor without meeting its step-size test)
             before, after = state.history[-2], state.history[-1]
@@ -245,9 +256,7 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
     p = problem.n_phys
     vals, se = unc["x"][:p], unc["se"][:p]
     # rms of the fitted residuals (of the samples or of their increments), per channel, in its unit
-    r_all = np.asarray(problem.residuals_u(jnp.asarray(u)))
-    offs = np.cumsum([0] + problem.n_per_log)
-    per = [r_all[offs[i] : offs[i + 1]].reshape(len(problem.channels), -1) for i in range(problem.n_logs)]
+    per = problem.residual_blocks(problem.residuals_u(jnp.asarray(u)))
     rms = {
         c: float(np.sqrt(np.mean(np.square(np.concatenate([p_[j] for p_ in per])))) * problem.scales[c])
         for j, (c, _) in enumerate(problem.channels)

@@ -310,8 +310,7 @@ def information_matrix(
     p = pr.n_phys
     u_phys = jnp.asarray(pr.transform.to_unconstrained(dict(zip(im.names, im.values)), pr.base))
     u = jnp.concatenate([u_phys, jnp.asarray([_nuisance_of(d) for d in im.datas])])
-    r, jac_u = jax.jit(pr._value_and_jac_u)(u)
-    jac_u = np.asarray(jac_u)
+    r, jac_u = pr.value_and_jac_u(u)
     if not (np.all(np.isfinite(jac_u)) and np.all(np.abs(np.asarray(r)) < 0.5 * pr.model.failed_residual)):
         raise FitSpecError(
             "a planned experiment could not be simulated at these parameters (no information). "
@@ -405,7 +404,7 @@ def fit_crlb(problem: Problem, unc: Mapping[str, Any]) -> dict[str, float] | Non
         var = np.diag(np.asarray(unc["cov"]))[:p] / float(unc["inflation"]) / float(unc["s2"]) * sig[0] ** 2
     else:
         x = np.asarray(unc["x"])
-        jac = np.asarray(jax.jacfwd(problem.residuals_x)(jnp.asarray(x)))
+        _, jac = problem.value_and_jac_x(unc["u"])
         w = np.repeat(1.0 / sig, problem.n_per_log)
         colscale = np.where(np.abs(x) > 0, np.abs(x), 1.0)
         colscale[p:] = 1.0

@@ -7,6 +7,9 @@ on the same path.  ``RUNNERS`` maps ``FitOptions.method`` to its runner.
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -18,45 +21,151 @@ from ._errors import FitSpecError
 from ._problem import Problem
 
 
+# The solver's programs, module-level so that every runner of equal settings and shapes (the
+# stages of a fit, a second fit, a profile's points) reuses them: the solver and the residual
+# function are static (compared by value and by identity), the problem's data ride in ``args``.
+@eqx.filter_jit
+def _lm_init(solver, fn, y, args, n):
+    return solver.init(fn, y, args, {}, jax.ShapeDtypeStruct((n,), jnp.float64), None, frozenset())
+
+
+@eqx.filter_jit
+def _lm_step(solver, fn, y, st, args):
+    return solver.step(fn, y, args, {}, st, frozenset())
+
+
+@eqx.filter_jit
+def _lm_terminate(solver, fn, y, st, args):
+    return solver.terminate(fn, y, args, {}, st, frozenset())
+
+
+# The static half (jaxprs of linear operators, say) of the solver state that ``step`` returns, by
+# the inputs' static half and shapes.  ``init``'s state has other static objects than ``step``'s, so
+# the first chunk's step would be traced and compiled twice (~17 s more for the bundled job); a
+# state from ``init`` is given the step's static half instead (``_step_ready``).
+_STEP_STATIC: dict = {}
+
+
+def _step_ready(solver, fn, y, st, args, saved=None):
+    """``init``'s state ``st`` (its arrays replaced by ``saved``'s where given: a checkpointed state)
+    with the static half and the array types that ``step`` returns."""
+    dyn, static = eqx.partition((y, st, args), eqx.is_array)
+    leaves, tdef = jax.tree_util.tree_flatten(static)
+    key = (solver, fn, tdef, tuple(leaves), tuple((x.shape, x.dtype) for x in jax.tree_util.tree_leaves(dyn)))
+    if key not in _STEP_STATIC:
+        out = eqx.filter_eval_shape(_lm_step, solver, fn, y, st, args)
+        _STEP_STATIC[key] = eqx.partition(out[1], lambda x: isinstance(x, jax.ShapeDtypeStruct))
+    shapes, static = _STEP_STATIC[key]
+    arrays = eqx.filter(st, eqx.is_array)
+    if saved is not None:
+        arrays = _restore(arrays, saved)
+    return eqx.combine(jax.tree_util.tree_map(_typed, arrays, shapes), static)
+
+
+def _typed(x, s):
+    # an array of the type the step returns; its weak scalars are made from Python numbers (the
+    # only way to a weak type), since any other type would trace the step again
+    if s.weak_type and s.shape == ():
+        v = np.asarray(x).item()
+        return jnp.asarray(v)
+    return jnp.asarray(x, s.dtype)
+
+
+@eqx.filter_jit
+def _gn_distance(st, dof):
+    """The Gauss-Newton step's length in standard errors at the state's point: ||P r|| / s, P the
+    projection onto the Jacobian's columns, s^2 = ||r||^2 / dof (invariant to the normaliser)."""
+    r = st.f_info.residual
+    jac = st.f_info.jac.as_matrix()
+    delta, *_ = jnp.linalg.lstsq(jac, r)
+    return jnp.linalg.norm(jac @ delta) / jnp.sqrt(jnp.sum(r**2) / dof)
+
+
 class LMRunner:
     """optimistix Levenberg-Marquardt driven step by step, so that a fit can checkpoint.
 
     A chunk re-initialises the solver at the last accepted point with the saved trust-region step
     size (its damping); an uninterrupted fit runs the same chunks, so a resumed fit follows the
-    same path to the same answer.
+    same path to the same answer.  Within a chunk the stage also ends when ``stall_steps``
+    consecutive accepted steps each lowered the cost by less than ``stall_rtol`` of it (a flat
+    floor that optimistix's step-size test does not see), which the fit driver sets per stage.
+
+    ``problem`` offers ``lm_fn_aux`` (optimistix's ``fn(y, args) -> (residuals, aux)``), ``n_residuals``,
+    ``normaliser`` and, optionally, ``lm_args()`` (default: the normaliser).
     """
 
     forward = True  # Gauss-Newton Jacobians by forward-mode sensitivities
     initial_state = 1.0  # optimistix's initial trust-region step size
 
-    def __init__(self, problem: Problem):
+    def __init__(self, problem: Problem, stall_rtol: float = 0.0, stall_steps: int = 2):
         o = problem.options
         self.problem = problem
         self.evaluations = 0  # Jacobian evaluations: optimistix linearises once per step
         self.solver = optx.LevenbergMarquardt(rtol=o.lm_rtol, atol=o.lm_atol)
-        fn = problem.lm_fn_aux
-        n = problem.n_residuals
-        f_struct = jax.ShapeDtypeStruct((n,), jnp.float64)
-        solver = self.solver
-        self._init = eqx.filter_jit(lambda y, a: solver.init(fn, y, a, {}, f_struct, None, frozenset()))
-        self._step = eqx.filter_jit(lambda y, st, a: solver.step(fn, y, a, {}, st, frozenset()))
-        self._term = eqx.filter_jit(lambda y, st, a: solver.terminate(fn, y, a, {}, st, frozenset()))
+        self.stall_rtol, self.stall_steps = stall_rtol, stall_steps
+        # the statistical stop (FitOptions.converged_se): off unless the driver sets both
+        self.converged_se: float | None = None
+        self.dof: int | None = None
+        self.distance: float | None = None  # the last accepted point's, in standard errors
+        self._last = None  # (y, solver state, args) after the last chunk
 
-    def chunk(self, u0: np.ndarray, step_size: float, steps: int):
-        args = jnp.asarray(self.problem.normaliser)
+    def _args(self):
+        lm_args = getattr(self.problem, "lm_args", None)
+        return lm_args() if lm_args is not None else jnp.asarray(self.problem.normaliser)
+
+    def chunk(self, u0: np.ndarray, saved, steps: int):
+        """``saved``: a trust-region step size (a fresh stage: the solver starts at ``u0``), or the
+        whole solver state a chunk returned (its arrays as lists: the next chunk continues where
+        the last stopped, with no step spent re-evaluating its point, on a resumed fit too)."""
+        fn, solver = self.problem.lm_fn_aux, self.solver
+        args = self._args()
         y = jnp.asarray(u0)
-        st = self._init(y, args)
-        st = eqx.tree_at(lambda s: s.search_state.step_size, st, jnp.asarray(step_size, jnp.float64))
+        st = _lm_init(solver, fn, y, args, self.problem.n_residuals)
+        ref, stalled = None, 0
+        if isinstance(saved, dict):
+            st = _step_ready(solver, fn, y, st, args, saved["state"])
+            ref, stalled = saved["stall"]
+        else:
+            st = eqx.tree_at(lambda s: s.search_state.step_size, st, jnp.asarray(saved, jnp.float64))
+            st = _step_ready(solver, fn, y, st, args)
+        # the stall test's costs are unnormalised (the normaliser: a number, or the profile's pair)
+        a2 = float(np.ravel(np.asarray(self.problem.normaliser))[0]) ** 2
         done, converged = 0, False
         for _ in range(steps):
-            y, st, _ = self._step(y, st, args)
+            y_new, st, _ = _lm_step(solver, fn, y, st, args)
             done += 1
             self.evaluations += 1
-            stop, result = self._term(y, st, args)
+            moved = not bool(jnp.array_equal(y_new, y))
+            y = y_new
+            if moved and self.stall_rtol > 0:
+                c = 0.5 * float(jnp.sum(st.f_info.residual**2)) / a2
+                stalled = stalled + 1 if ref is not None and ref - c <= self.stall_rtol * abs(c) else 0
+                ref = c
+            if moved and self.converged_se and self.dof:
+                self.distance = float(_gn_distance(st, self.dof))
+                if self.distance < self.converged_se:
+                    converged = True
+                    break
+            stop, result = _lm_terminate(solver, fn, y, st, args)
             if bool(stop):
                 converged = bool(result == optx.RESULTS.successful)
                 break
-        return np.asarray(y), float(st.search_state.step_size), done, converged
+            if stalled >= self.stall_steps:
+                converged = True
+                break
+        if done:
+            self._last = (y, st, args)
+        return np.asarray(y), dict(state=_saved_arrays(st), stall=[ref, stalled]), done, converged
+
+    def residuals_and_jacobian(self, u):
+        """(residuals, Jacobian) at ``u`` from the solver's own last linearisation, undoing the
+        normaliser, where ``u`` is the last chunk's answer (optimistix's first step evaluates
+        the start, so after any step its state holds the accepted point's); else None."""
+        if self._last is None or not np.array_equal(np.asarray(self._last[0]), np.asarray(u)):
+            return None
+        _, st, _ = self._last
+        a = float(self.problem.normaliser)
+        return np.asarray(st.f_info.residual) / a, np.asarray(st.f_info.jac.as_matrix()) / a
 
 
 def _restore(template, saved):
@@ -78,6 +187,57 @@ def _saved(state) -> list:
     return [np.asarray(x).tolist() for x in jax.tree_util.tree_leaves(state)]
 
 
+def _saved_arrays(state) -> list:
+    """The array leaves of a state holding other objects too (an optimistix state's operators)."""
+    return _saved(eqx.filter(state, eqx.is_array))
+
+
+def _cost(u, core, a):
+    """f(u) = 1/2 sum (a r_i(u))^2: the cost L-BFGS and Adam minimise (LM's, a its normaliser)."""
+    return 0.5 * jnp.sum((core.residuals_u(u) * a) ** 2)
+
+
+@eqx.filter_jit
+def _value_and_grad(core, u, a):
+    return jax.value_and_grad(_cost)(u, core, a)
+
+
+@functools.cache
+def _lbfgs_parts(memory: int, rtol: float):
+    """optax.lbfgs() is this chain (with scale(-1) between); kept apart so that the direction, and
+    with it the predicted decrease, is at hand.  Initial guess 1: the quasi-Newton step is the
+    natural first trial (optax's advice for L-BFGS).  Hager and Zhang's approximate Wolfe test
+    accepts a step that raises the cost by up to approx_dec_rtol of it (optax's default 1e-6 let a
+    fit climb by that much at its floor); lbfgs_rtol keeps it within the convergence test's own
+    tolerance.  Cached: the same transformation objects, so the compiled step is found again."""
+    direction = optax.scale_by_lbfgs(memory_size=memory)
+    search = optax.scale_by_zoom_linesearch(max_linesearch_steps=20, initial_guess_strategy="one", approx_dec_rtol=rtol)
+    return direction, search
+
+
+@eqx.filter_jit
+def _lbfgs_init(memory, rtol, u):
+    direction, search = _lbfgs_parts(memory, rtol)
+    return direction.init(u), search.init(u)
+
+
+@eqx.filter_jit
+def _lbfgs_step(memory, rtol, core, u, state, a):
+    direction, search = _lbfgs_parts(memory, rtol)
+    # the value and gradient at u: the line search's accepted trial, stored in its state
+    value, grad = state[1].value, state[1].grad
+    p_grad, s_dir = direction.update(grad, state[0], u)
+    d = -jnp.asarray(p_grad)  # u is one flat array, so are the updates
+    upd, s_ls = search.update(d, state[1], u, value=value, grad=grad, value_fn=lambda v: _cost(v, core, a))
+    get = lambda name: jnp.asarray(optax.tree.get(s_ls, name))  # noqa: E731
+    # the quadratic model is trusted only where the line search took (nearly) its full step with
+    # a sufficient decrease: after backtracking to tiny steps the L-BFGS memory holds tiny steps,
+    # H^-1 shrinks, and the predicted decrease with it
+    trusted = (get("learning_rate") >= 0.5) & (get("decrease_error") <= 0)
+    predicted = jnp.where(trusted, -0.5 * jnp.vdot(jnp.asarray(grad), d), jnp.inf)
+    return u + jnp.asarray(upd), (s_dir, s_ls), value, predicted, get("num_linesearch_steps")
+
+
 class LBFGSRunner:
     """optax L-BFGS with its zoom line search (strong Wolfe conditions) on the fit's cost.
 
@@ -96,7 +256,8 @@ class LBFGSRunner:
 
     The solver state (memory, last value and gradient, line-search step) is checkpointed as the
     plain lists of its leaves, so a resumed fit continues on the same path.  ``evaluations``
-    counts value-and-gradient evaluations done by this runner.
+    counts value-and-gradient evaluations done by this runner.  The programs are module-level
+    (``_lbfgs_step``, ``_value_and_grad``): every stage and fit of equal settings reuses them.
     """
 
     forward = False  # a reverse-mode gradient: diffrax's ForwardMode adjoint cannot be reversed
@@ -106,67 +267,45 @@ class LBFGSRunner:
         o = problem.options
         self.problem = problem
         self.rtol = o.lbfgs_rtol
+        self.memory = o.lbfgs_memory
         self.evaluations = 0
-        # optax.lbfgs() is this chain (with scale(-1) between); kept apart so that the direction,
-        # and with it the predicted decrease, is at hand.  Initial guess 1: the quasi-Newton step
-        # is the natural first trial (optax's advice for L-BFGS).  Hager and Zhang's approximate
-        # Wolfe test accepts a step that raises the cost by up to approx_dec_rtol of it (optax's
-        # default 1e-6 let a fit climb by that much at its floor); lbfgs_rtol keeps it within the
-        # convergence test's own tolerance.
-        direction = optax.scale_by_lbfgs(memory_size=o.lbfgs_memory)
-        search = optax.scale_by_zoom_linesearch(
-            max_linesearch_steps=20, initial_guess_strategy="one", approx_dec_rtol=o.lbfgs_rtol
-        )
-        residuals = problem.residuals_u
-
-        def cost(u, a):
-            return 0.5 * jnp.sum((residuals(u) * a) ** 2)
-
-        def init(u):
-            return direction.init(u), search.init(u)
-
-        def step(u, state, a):
-            # the value and gradient at u: the line search's accepted trial, stored in its state
-            value, grad = state[1].value, state[1].grad
-            p_grad, s_dir = direction.update(grad, state[0], u)
-            d = -jnp.asarray(p_grad)  # u is one flat array, so are the updates
-            upd, s_ls = search.update(d, state[1], u, value=value, grad=grad, value_fn=lambda v: cost(v, a))
-            get = lambda name: jnp.asarray(optax.tree.get(s_ls, name))  # noqa: E731
-            # the quadratic model is trusted only where the line search took (nearly) its full
-            # step with a sufficient decrease: after backtracking to tiny steps the L-BFGS memory
-            # holds tiny steps, H^-1 shrinks, and the predicted decrease with it
-            trusted = (get("learning_rate") >= 0.5) & (get("decrease_error") <= 0)
-            predicted = jnp.where(trusted, -0.5 * jnp.vdot(jnp.asarray(grad), d), jnp.inf)
-            return u + jnp.asarray(upd), (s_dir, s_ls), value, predicted, get("num_linesearch_steps")
-
-        # a fresh state's first value and gradient come from their own program, not from a branch
-        # of the step's: one reverse-mode program fewer in the step to compile
-        self._value_and_grad = jax.jit(jax.value_and_grad(cost))
-        self._step = jax.jit(step)
-        self._init = jax.jit(init)
 
     def value_and_grad(self, u) -> tuple[float, np.ndarray]:
         """The cost f(u) = 1/2 sum (a r_i(u))^2 and its reverse-mode gradient, as the runner uses them."""
-        v, g = self._value_and_grad(jnp.asarray(u), jnp.asarray(self.problem.normaliser))
+        v, g = _value_and_grad(self.problem.core, jnp.asarray(u), jnp.asarray(self.problem.normaliser))
         return float(v), np.asarray(g)
 
     def chunk(self, u0: np.ndarray, saved_state, steps: int):
-        a = jnp.asarray(self.problem.normaliser)
+        core, a = self.problem.core, jnp.asarray(self.problem.normaliser)
         u = jnp.asarray(u0)
-        state = _restore(self._init(u), saved_state)
+        state: Any = _restore(_lbfgs_init(self.memory, self.rtol, u), saved_state)
         if not np.isfinite(float(state[1].value)):  # fresh: no line search has run yet
-            value, grad = self._value_and_grad(u, a)
+            value, grad = _value_and_grad(core, u, a)
             self.evaluations += 1
             state = (state[0], state[1]._replace(value=value, grad=grad))
         converged, done = False, 0
         for _ in range(steps):
-            u, state, value, predicted, trials = self._step(u, state, a)
+            u, state, value, predicted, trials = _lbfgs_step(self.memory, self.rtol, core, u, state, a)
             self.evaluations += int(trials)
             done += 1
             if float(predicted) <= self.rtol * float(value):
                 converged = True
                 break
         return np.asarray(u), _saved(state), done, converged
+
+
+@functools.cache
+def _adam(lr: float, final: float | None, n: int):
+    if final is None:
+        return optax.adam(lr)
+    return optax.adam(
+        optax.exponential_decay(lr, transition_steps=1, decay_rate=(final / lr) ** (1.0 / n), end_value=final)
+    )
+
+
+@eqx.filter_jit
+def _adam_update(settings, g, s, u):
+    return _adam(*settings).update(g, s, u)
 
 
 class AdamRunner:
@@ -186,20 +325,11 @@ class AdamRunner:
         o = problem.options
         self.problem = problem
         self.evaluations = 0
-        lr = o.adam_learning_rate
-        if o.adam_final_learning_rate is not None:
-            lr = optax.exponential_decay(
-                lr,
-                transition_steps=1,
-                decay_rate=(o.adam_final_learning_rate / lr) ** (1.0 / o.max_iterations),
-                end_value=o.adam_final_learning_rate,
-            )
-        self.opt = optax.adam(lr)
-        self._vg = jax.jit(jax.value_and_grad(lambda u, a: 0.5 * jnp.sum((problem.residuals_u(u) * a) ** 2)))
-        self._upd = jax.jit(lambda g, s, u: self.opt.update(g, s, u))
+        self.settings = (o.adam_learning_rate, o.adam_final_learning_rate, o.max_iterations)
+        self.opt = _adam(*self.settings)
 
     def chunk(self, u0: np.ndarray, saved_state, steps: int):
-        a = jnp.asarray(self.problem.normaliser)
+        core, a = self.problem.core, jnp.asarray(self.problem.normaliser)
         u = jnp.asarray(u0)
         state = _restore(self.opt.init(u), saved_state)
         prev = None
@@ -207,9 +337,9 @@ class AdamRunner:
         done = 0
         for _ in range(steps):
             done += 1
-            val, g = self._vg(u, a)
+            val, g = _value_and_grad(core, u, a)
             self.evaluations += 1
-            upd, state = self._upd(g, state, u)
+            upd, state = _adam_update(self.settings, g, state, u)
             u = optax.apply_updates(u, upd)
             if prev is not None and abs(prev - float(val)) <= self.problem.options.lm_rtol * abs(float(val)):
                 converged = True

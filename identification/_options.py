@@ -60,6 +60,16 @@ class FitOptions:
             answer and the error bars, so they stop at a coarser test: on the bundled logs the
             increments stage sat within 0.01 % of its cost for 25 iterations (~230 s) before its budget
             ran out.
+        converged_se: a stage also ends when the Gauss-Newton step from the current point, the
+            distance to the minimum of the linearised model, is shorter than this many standard
+            errors (its Mahalanobis length under the covariance s^2 (J^T J)^-1, s^2 the residual
+            variance; every parameter is then within that many of its own standard errors of the
+            minimum).  Default 0.05 for the last stage: the statistical form of "converged", in the
+            spirit of Bates and Watts' relative-offset criterion; on the bundled logs the crawl along
+            the F_C-omega_s ridge changed the cost by 1e-4 % per chunk for 25 iterations that moved
+            no value by a tenth of its error bar.
+        homotopy_converged_se: the same for the stages before the last (default 1.0: they only
+            bring the start into the last stage's basin).
         devices: how many of jax's devices the logs are dealt over (``None``, default: all of them; 1:
             one).  Each device integrates its share concurrently: on a CPU started with several host
             devices (the ``sgcmg`` command line starts one per core; in Python ``jax.config.update(
@@ -89,6 +99,8 @@ class FitOptions:
     adam_final_learning_rate: float | None = None
     stagnation_rtol: float = 1e-6
     homotopy_stagnation_rtol: float = 1e-3
+    converged_se: float = 0.05
+    homotopy_converged_se: float = 1.0
     devices: int | None = None
     progress: bool = True
     coloured_residuals: bool = True
@@ -119,7 +131,7 @@ class FitOptions:
                 f"FitOptions.adam_final_learning_rate = {v!r}: must be a positive number no larger than "
                 f"adam_learning_rate ({self.adam_learning_rate!r}), or None for a constant step size"
             )
-        for name in ("stagnation_rtol", "homotopy_stagnation_rtol"):
+        for name in ("stagnation_rtol", "homotopy_stagnation_rtol", "converged_se", "homotopy_converged_se"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v >= 0):
                 raise FitSpecError(f"FitOptions.{name} = {v!r}: must be >= 0")

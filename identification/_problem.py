@@ -6,13 +6,23 @@ The fit works in the unconstrained space of ``_transform.ParameterTransform``.  
 offset profiled out where the plug-in asks (the gimbal's encoder offset: its least-squares value is
 the mean misfit) and per-log nuisances fitted (the gimbal's flywheel phase).  Logs whose inputs
 share a structure are batched with ``jax.vmap``.
+
+Compiled once per process, not once per fit: the programs (``_primal``, ``_value_and_jac``, the
+optimisers' steps) are module-level functions of a ``_Core``, whose arrays (the logs' data, the base
+parameters, the residual units, the residual kind) are traced arguments and whose static half
+(``_Spec``: the model plug-in, the free names and bounds, the solver settings, the logs' grouping)
+compares by value.  A second fit of logs of the same shapes, whatever their values, from any start,
+and either stage of the gimbal's homotopy, runs the programs the first one compiled: the residual
+kind is a traced flag, the increments padded with a leading zero to the levels' length.
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -50,6 +60,259 @@ def _group(datas: Sequence[LogData]) -> list[list[int]]:
     return list(groups.values())
 
 
+def _value_key(obj) -> tuple:
+    """A hashable value of a plain object's settings: its class and the reprs of its attributes
+    (floats repr exactly; an array by its bytes, since its repr may elide)."""
+    items = []
+    for k, v in sorted(vars(obj).items()):
+        if isinstance(v, (np.ndarray, jax.Array)):
+            a = np.asarray(v)
+            items.append((k, a.dtype.str, a.shape, a.tobytes()))
+        else:
+            items.append((k, repr(v)))
+    return (type(obj).__module__, type(obj).__qualname__, tuple(items))
+
+
+class _Spec:
+    """The static half of a problem: what shapes its programs, compared by value, so that a new
+    ``Problem`` of equal settings finds the programs an earlier one compiled (its objects are used
+    when tracing; an equal key guarantees equal programs)."""
+
+    def __init__(self, model, transform, options, channels, groups, shares, mesh, forward, n_phys, n_logs, n_nuis):
+        self.model, self.transform, self.options = model, transform, options
+        self.channels, self.groups, self.shares, self.mesh = channels, groups, shares, mesh
+        self.forward, self.n_phys, self.n_logs, self.n_nuis = forward, n_phys, n_logs, n_nuis
+        # which names are bounded or scaled, not the values: those ride in the core (a fit's
+        # default box is set by its start, which must not make a new program)
+        tkey = (
+            tuple(transform.names),
+            tuple(sorted(transform.bounds)),
+            tuple(sorted(transform.scales)),
+            tuple(sorted(transform.ratios.items())),
+        )
+        self._key = (
+            _value_key(model),
+            tkey,
+            options,
+            tuple(channels),
+            tuple(tuple(g) for g in groups),
+            None if shares is None else tuple(tuple((gi, tuple(m)) for gi, m in sh) for sh in shares),
+            mesh,
+            forward,
+        )
+
+    def __hash__(self):
+        return hash(self._key)
+
+    def __eq__(self, other):
+        return isinstance(other, _Spec) and self._key == other._key
+
+
+class _Core(eqx.Module):
+    """A problem as JAX sees it: the static ``spec`` and the traced data.
+
+    base: the parameters of everything not free (float leaves as arrays).  stacked: per group of
+    logs, (inputs, ts, targets, init) stacked along a leading axis.  scales: channel -> residual
+    unit.  increments: True for sample-to-sample increments (padded with a leading zero per
+    channel, so that the residual vector has the levels' length), False for the levels.
+    """
+
+    spec: _Spec = eqx.field(static=True)
+    base: Any
+    stacked: tuple
+    scales: dict
+    increments: jax.Array
+    bounds: dict  # the transform's {name: (lo, hi)}, traced
+    signed_scales: dict  # the transform's {name: typical magnitude} of signed names, traced
+
+    @property
+    def transform(self):
+        """The problem's ``ParameterTransform`` with its bounds and scales the traced ones."""
+        tr = copy.copy(self.spec.transform)
+        tr.bounds, tr.scales = self.bounds, self.signed_scales
+        return tr
+
+    # -- one log -----------------------------------------------------------------------------
+    def one(self, params, inputs, ts, targets, init, nuis):
+        s = self.spec
+        pred, ok = s.model.predict(params, inputs, ts, init, nuis, options=s.options, forward=s.forward)
+        return self.residuals_of(pred, targets, ok), ok
+
+    def residuals_of(self, pred, targets, ok):
+        """One log's residual vector from its predictions (both kinds computed, the traced flag
+        picks one: the cost is a subtraction, the saving a program)."""
+        rs = []
+        for c, profile in self.spec.channels:
+            level = pred[c] - targets[c]
+            if profile:
+                level = level - jnp.mean(level)  # e.g. the encoder offset, profiled out
+            inc = jnp.concatenate([jnp.zeros(1, level.dtype), jnp.diff(pred[c]) - jnp.diff(targets[c])])
+            r = jnp.where(self.increments, inc, level)
+            # a failed solve is a huge misfit, not a NaN
+            rs.append(jnp.where(ok, r / self.scales[c], self.spec.model.failed_residual))
+        return jnp.concatenate(rs)
+
+    # -- all logs ----------------------------------------------------------------------------
+    def nuis(self, flat):
+        return jnp.reshape(flat, (self.spec.n_logs, self.spec.n_nuis))
+
+    def per_group(self, fn, nuis):
+        if self.spec.mesh is not None:
+            return self.per_device(fn, nuis)
+        out: list[Any] = [None] * self.spec.n_logs
+        for g, (inp, ts, tg, init) in zip(self.spec.groups, self.stacked):
+            r = jax.vmap(fn)(inp, ts, tg, init, nuis[jnp.asarray(g)])
+            for k, idx in enumerate(g):
+                out[idx] = jax.tree_util.tree_map(lambda x, k=k: x[k], r)
+        return out
+
+    def per_device(self, fn, nuis):
+        """``per_group`` with each device running its share of the logs (``_plan``): under
+        ``shard_map`` a device's index selects its branch of a ``lax.switch``, the branches'
+        outputs flattened and padded to one length, then unpacked per log."""
+        from jax.sharding import PartitionSpec as P
+
+        shares, groups = self.spec.shares, self.spec.groups
+
+        def share_out(d):
+            outs = []
+            for gi, members in shares[d]:
+                sel = jnp.asarray(members)
+                inp, ts, tg, init = jax.tree_util.tree_map(lambda x, sel=sel: x[sel], self.stacked[gi])
+                idx = jnp.asarray([groups[gi][k] for k in members])
+                outs.append(jax.vmap(fn)(inp, ts, tg, init, nuis[idx]))
+            return outs
+
+        shapes = [jax.eval_shape(lambda d=d: share_out(d)) for d in range(len(shares))]
+        length = max(sum(x.size for x in jax.tree_util.tree_leaves(sh)) for sh in shapes)
+
+        def flat(d):
+            leaves = [jnp.ravel(x) for x in jax.tree_util.tree_leaves(share_out(d))]
+            v = jnp.concatenate(leaves) if leaves else jnp.zeros(0)
+            return jnp.pad(v, (0, length - v.size))
+
+        def by_index(i):
+            return jax.lax.switch(i, [lambda d=d: flat(d) for d in range(len(shares))])
+
+        # every traced value the branches close over (parameters, nuisances, the logs' data)
+        # enters shard_map as an explicit, replicated argument: a closed-over array that carries a
+        # sharding of this mesh from an earlier sharded result cannot be indexed inside the manual
+        # region
+        converted, consts = jax.closure_convert(by_index, jnp.int32(0))
+
+        def body(*c):
+            return converted(jax.lax.axis_index("logs"), *c)[None]
+
+        rows = jax.shard_map(
+            body, mesh=self.spec.mesh, in_specs=tuple(P() for _ in consts), out_specs=P("logs"), check_vma=False
+        )(*consts)
+        out: list[Any] = [None] * self.spec.n_logs
+        for d, sh in enumerate(shapes):
+            leaves, tdef = jax.tree_util.tree_flatten(sh)
+            offs = np.cumsum([0] + [x.size for x in leaves])
+            per = jax.tree_util.tree_unflatten(
+                tdef, [rows[d, offs[j] : offs[j + 1]].reshape(x.shape).astype(x.dtype) for j, x in enumerate(leaves)]
+            )
+            for (gi, members), r in zip(shares[d], per):
+                for k_local, k in enumerate(members):
+                    out[groups[gi][k]] = jax.tree_util.tree_map(lambda x, k_local=k_local: x[k_local], r)
+        return out
+
+    def params_u(self, u):
+        return self.transform.apply(u[: self.spec.n_phys], self.base)
+
+    def residuals_params(self, params, nuis_flat):
+        out = self.per_group(lambda i, t, y, w, n: self.one(params, i, t, y, w, n)[0], self.nuis(nuis_flat))
+        return jnp.concatenate(out)
+
+    def residuals_u(self, u):
+        return self.residuals_params(self.params_u(u), u[self.spec.n_phys :])
+
+    def primal(self, u):
+        """(residuals, per log (predictions, ok)): one solve of every log serves both."""
+        params = self.params_u(u)
+        s = self.spec
+
+        def one(i, t, y, w, n):
+            pred, ok = s.model.predict(params, i, t, w, n, options=s.options, forward=s.forward)
+            return self.residuals_of(pred, y, ok), (pred, ok)
+
+        res = self.per_group(one, self.nuis(u[s.n_phys :]))
+        return jnp.concatenate([r for r, _ in res]), [p for _, p in res]
+
+    def value_and_jac_u(self, u):
+        """Residuals and their Jacobian in u, exploiting its block structure: each log depends on
+        the shared parameters and on its own nuisances only, so each log needs p + k tangents, not
+        p + k (number of logs)."""
+        p, k = self.spec.n_phys, self.spec.n_nuis
+        u_phys, nuis = u[:p], self.nuis(u[p:])
+
+        tr = self.transform
+
+        def one(up, nu, i, t, y, w):
+            r, _ = self.one(tr.apply(up, self.base), i, t, y, w, nu)
+            return r, r
+
+        jac_one = jax.jacfwd(one, argnums=(0, 1), has_aux=True)
+        res = self.per_group(lambda i, t, y, w, n: jac_one(u_phys, n, i, t, y, w), nuis)
+        r = jnp.concatenate([x[1] for x in res])
+        shared = jnp.concatenate([x[0][0] for x in res], axis=0)
+        if k == 0:
+            return r, shared
+        block = jax.scipy.linalg.block_diag(*[x[0][1] for x in res])
+        return r, jnp.concatenate([shared, block], axis=1)
+
+    def residuals_x(self, x):
+        """Residuals as a function of the physical values (reverse-mode users; the covariance takes
+        ``Problem.value_and_jac_x``)."""
+        s = self.spec
+        params = s.model.set_params(self.base, {n: x[i] for i, n in enumerate(s.transform.names)})
+        return self.residuals_params(params, x[s.n_phys :])
+
+
+# The programs, one per process for every problem of equal settings and shapes.
+@eqx.filter_jit
+def _primal(core: _Core, u):
+    return core.primal(u)
+
+
+@eqx.filter_jit
+def _value_and_jac(core: _Core, u):
+    return core.value_and_jac_u(u)
+
+
+@eqx.filter_jit
+def _residuals_x(core: _Core, x):
+    return core.residuals_x(x)
+
+
+@eqx.filter_custom_jvp
+def _lm_residuals(u, core):
+    return core.residuals_u(u)
+
+
+@_lm_residuals.def_jvp
+def _lm_residuals_jvp(primals, tangents):
+    # Levenberg-Marquardt linearises the residuals (jax.linearize); through diffrax's while loop
+    # that would re-run the solve once per Jacobian column.  The whole Jacobian comes from one
+    # batched forward-mode pass instead (jacfwd), and the linear map is a matrix product.
+    (u, core), (du, _) = primals, tangents
+    r, jac = core.value_and_jac_u(u)
+    return r, jac @ du
+
+
+def lm_residuals(u, args):
+    """The function optimistix's Levenberg-Marquardt minimises: args = (core, normaliser); one
+    function object for every problem, so that its compiled step is reused across stages and fits."""
+    core, a = args
+    return _lm_residuals(u, core) * a, None
+
+
+def _as_arrays(tree):
+    # float leaves traced, so that a new base of equal structure reuses the programs
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x) if isinstance(x, (float, np.floating)) else x, tree)
+
+
 class Problem:
     """Logs + free parameters + base parameters + a model plug-in: the residual function of the fit.
 
@@ -59,7 +322,8 @@ class Problem:
         base: parameters for everything not free (the plug-in's parameter PyTree).
         bounds: {name: (lo, hi)} search bounds, SI units (default none).
         options: ``FitOptions`` (default ``FitOptions()``).
-        kind: "levels" (the samples; default) or "increments" (sample-to-sample differences).
+        kind: "levels" (the samples; default) or "increments" (sample-to-sample differences, with a
+            leading zero per channel and log: every kind's residual vector has the same length).
         forward: forward-mode sensitivities (Gauss-Newton Jacobians; default True); False: reverse mode
             (the gradient-based optax path).
         model: a ``identification.models.FitModel`` (default: the plug-in the logs call for).
@@ -117,168 +381,114 @@ class Problem:
                 f"--xla_force_host_platform_device_count={self.options.devices})"
             )
         n_dev = min(n_avail if self.options.devices is None else self.options.devices, len(self.datas))
-        self._mesh = None
+        mesh, shares = None, None
         if forward and n_dev > 1:
             from jax.sharding import Mesh
 
-            self._mesh = Mesh(np.asarray(jax.devices()[:n_dev]), ("logs",))
-            self._shares = _plan(self.datas, self.groups, n_dev)
+            mesh = Mesh(np.asarray(jax.devices()[:n_dev]), ("logs",))
+            shares = _plan(self.datas, self.groups, n_dev)
+        self._mesh, self._shares = mesh, shares
         self.n_phys = len(self.transform.names)
         self.n_logs = len(self.datas)
         self.n_nuis = self.model.n_nuisance
-        self.n_per_log = [len(self.channels) * (d.ts.size - (kind == "increments")) for d in self.datas]
+        # rows per log (an increments vector carries one padding zero per channel: n_pad)
+        self.n_per_log = [len(self.channels) * d.ts.size for d in self.datas]
+        self.n_pad = len(self.channels) * self.n_logs if kind == "increments" else 0
         self.n_residuals = sum(self.n_per_log)
         self.n_profiled = sum(1 for _, prof in self.channels if prof and kind == "levels")
-        self._stacked = []
+        stacked = []
         for g in self.groups:
             stack = lambda *xs: jnp.stack(xs)  # noqa: E731
             inp = jax.tree_util.tree_map(stack, *[self.datas[i].inputs for i in g])
             ts = jnp.asarray(np.stack([self.datas[i].ts for i in g]))
             tg = {c: jnp.asarray(np.stack([self.datas[i].targets[c] for i in g])) for c, _ in self.channels}
             init = jnp.asarray(np.stack([self.datas[i].init for i in g]))
-            self._stacked.append((inp, ts, tg, init))
+            stacked.append((inp, ts, tg, init))
+        spec = _Spec(
+            self.model,
+            self.transform,
+            self.options,
+            self.channels,
+            self.groups,
+            shares,
+            mesh,
+            forward,
+            self.n_phys,
+            self.n_logs,
+            self.n_nuis,
+        )
+        self.core = _Core(
+            spec,
+            _as_arrays(self.base),
+            tuple(stacked),
+            {c: jnp.asarray(v) for c, v in self.scales.items()},
+            jnp.asarray(kind == "increments"),
+            {n: (jnp.asarray(lo), jnp.asarray(hi)) for n, (lo, hi) in self.transform.bounds.items()},
+            {n: jnp.asarray(v) for n, v in self.transform.scales.items()},
+        )
         # Multiplies the residuals in the optimiser only: set so that the start cost is O(1), which
         # makes Levenberg-Marquardt's initial damping (lambda = 1) meaningful.
         self.normaliser = 1.0
-        self.residuals_u = jax.jit(self._residuals_u)
-        self.residuals_x = jax.jit(self._residuals_x)
-        self._predict_u = jax.jit(self._predictions_u)
+        self.lm_fn_aux = lm_residuals
+        self._jac_cache: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
 
-        # one function object for the optimiser, so that its compiled solve is reused across chunks
-        # Levenberg-Marquardt linearises the residuals (jax.linearize); through diffrax's while
-        # loop that would re-run the solve once per Jacobian column.  The custom JVP computes the
-        # whole Jacobian in one batched forward-mode pass instead (jacfwd), and the linear map is a
-        # matrix product.
-        @jax.custom_jvp
-        def residuals(u):
-            return self._residuals_u(u)
+    def lm_args(self):
+        """The argument of ``lm_fn_aux``: (the traced problem, the normaliser)."""
+        return (self.core, jnp.asarray(self.normaliser))
 
-        @residuals.defjvp
-        def _residuals_jvp(primals, tangents):
-            (u,), (du,) = primals, tangents
-            r, jac = self._value_and_jac_u(u)
-            return r, jac @ du
-
-        self.lm_fn_aux = lambda u, normaliser: (residuals(u) * normaliser, None)
-
-    # -- model evaluation ------------------------------------------------------------------
+    # -- model evaluation (traced: for use inside other programs) ---------------------------
     def _one(self, params, inputs, ts, targets, init, nuis):
-        pred, ok = self.model.predict(params, inputs, ts, init, nuis, options=self.options, forward=self.forward)
-        rs = []
-        for c, profile in self.channels:
-            if self.kind == "increments":
-                r = jnp.diff(pred[c]) - jnp.diff(targets[c])  # an offset cancels
-            else:
-                r = pred[c] - targets[c]
-                if profile:
-                    r = r - jnp.mean(r)  # e.g. the encoder offset, profiled out
-            # a failed solve is a huge misfit, not a NaN
-            rs.append(jnp.where(ok, r / self.scales[c], self.model.failed_residual))
-        return jnp.concatenate(rs), ok
-
-    def _nuis(self, flat):
-        return jnp.reshape(flat, (self.n_logs, self.n_nuis))
-
-    def _per_group(self, fn, nuis):
-        if self._mesh is not None:
-            return self._per_device(fn, nuis)
-        out: list[Any] = [None] * self.n_logs
-        for g, (inp, ts, tg, init) in zip(self.groups, self._stacked):
-            r = jax.vmap(fn)(inp, ts, tg, init, nuis[jnp.asarray(g)])
-            for k, idx in enumerate(g):
-                out[idx] = jax.tree_util.tree_map(lambda x, k=k: x[k], r)
-        return out
-
-    def _per_device(self, fn, nuis):
-        """``_per_group`` with each device running its share of the logs (``_plan``): under
-        ``shard_map`` a device's index selects its branch of a ``lax.switch``, the branches'
-        outputs flattened and padded to one length, then unpacked per log."""
-        from jax.sharding import PartitionSpec as P
-
-        def share_out(d):
-            outs = []
-            for gi, members in self._shares[d]:
-                sel = jnp.asarray(members)
-                inp, ts, tg, init = jax.tree_util.tree_map(lambda x, sel=sel: x[sel], self._stacked[gi])
-                idx = jnp.asarray([self.groups[gi][k] for k in members])
-                outs.append(jax.vmap(fn)(inp, ts, tg, init, nuis[idx]))
-            return outs
-
-        shapes = [jax.eval_shape(lambda d=d: share_out(d)) for d in range(len(self._shares))]
-        length = max(sum(x.size for x in jax.tree_util.tree_leaves(sh)) for sh in shapes)
-
-        def flat(d):
-            leaves = [jnp.ravel(x) for x in jax.tree_util.tree_leaves(share_out(d))]
-            v = jnp.concatenate(leaves) if leaves else jnp.zeros(0)
-            return jnp.pad(v, (0, length - v.size))
-
-        def by_index(i):
-            return jax.lax.switch(i, [lambda d=d: flat(d) for d in range(len(self._shares))])
-
-        # every traced value the branches close over (parameters, nuisances) enters shard_map as an
-        # explicit, replicated argument: a closed-over array that carries a sharding of this mesh
-        # from an earlier sharded result cannot be indexed inside the manual region
-        converted, consts = jax.closure_convert(by_index, jnp.int32(0))
-
-        def body(*c):
-            return converted(jax.lax.axis_index("logs"), *c)[None]
-
-        rows = jax.shard_map(
-            body, mesh=self._mesh, in_specs=tuple(P() for _ in consts), out_specs=P("logs"), check_vma=False
-        )(*consts)
-        out: list[Any] = [None] * self.n_logs
-        for d, sh in enumerate(shapes):
-            leaves, tdef = jax.tree_util.tree_flatten(sh)
-            offs = np.cumsum([0] + [x.size for x in leaves])
-            per = jax.tree_util.tree_unflatten(
-                tdef, [rows[d, offs[j] : offs[j + 1]].reshape(x.shape).astype(x.dtype) for j, x in enumerate(leaves)]
-            )
-            for (gi, members), r in zip(self._shares[d], per):
-                for k_local, k in enumerate(members):
-                    out[self.groups[gi][k]] = jax.tree_util.tree_map(lambda x, k_local=k_local: x[k_local], r)
-        return out
-
-    def _residuals_params(self, params, nuis_flat):
-        out = self._per_group(lambda i, t, y, w, n: self._one(params, i, t, y, w, n)[0], self._nuis(nuis_flat))
-        return jnp.concatenate(out)
+        return self.core.one(params, inputs, ts, targets, init, nuis)
 
     def _residuals_u(self, u):
-        params = self.transform.apply(u[: self.n_phys], self.base)
-        return self._residuals_params(params, u[self.n_phys :])
-
-    def _predictions_u(self, u):
-        params = self.transform.apply(u[: self.n_phys], self.base)
-        return self._per_group(
-            lambda i, t, y, w, n: self.model.predict(params, i, t, w, n, options=self.options, forward=self.forward),
-            self._nuis(u[self.n_phys :]),
-        )
+        return self.core.residuals_u(u)
 
     def _value_and_jac_u(self, u):
-        """Residuals and their Jacobian in u, exploiting its block structure: each log depends on
-        the shared parameters and on its own nuisances only, so each log needs p + k tangents, not
-        p + k (number of logs)."""
-        p, k = self.n_phys, self.n_nuis
-        u_phys, nuis = u[:p], self._nuis(u[p:])
+        return self.core.value_and_jac_u(u)
 
-        def one(up, nu, i, t, y, w):
-            params = self.transform.apply(up, self.base)
-            r, _ = self._one(params, i, t, y, w, nu)
-            return r, r
+    # -- compiled evaluations ---------------------------------------------------------------
+    def residuals_u(self, u):
+        """The residual vector at u (compiled; traced where called inside a program)."""
+        return _primal(self.core, u)[0]
 
-        jac_one = jax.jacfwd(one, argnums=(0, 1), has_aux=True)
-        res = self._per_group(lambda i, t, y, w, n: jac_one(u_phys, n, i, t, y, w), nuis)
-        r = jnp.concatenate([x[1] for x in res])
-        shared = jnp.concatenate([x[0][0] for x in res], axis=0)
-        if k == 0:
-            return r, shared
-        block = jax.scipy.linalg.block_diag(*[x[0][1] for x in res])
-        return r, jnp.concatenate([shared, block], axis=1)
+    def residuals_x(self, x):
+        """The residual vector at the physical values x (then nuisances)."""
+        return _residuals_x(self.core, x)
 
-    def _residuals_x(self, x):
-        """Residuals as a function of the physical values (for the covariance)."""
-        vals = {n: x[i] for i, n in enumerate(self.transform.names)}
-        params = self.model.set_params(self.base, vals)
-        return self._residuals_params(params, x[self.n_phys :])
+    def value_and_jac_u(self, u) -> tuple[np.ndarray, np.ndarray]:
+        """(residuals, d residuals / d u) at u, by the fitter's one-pass forward-mode Jacobian;
+        the last point asked for is remembered (the covariance and the bound ask for the same)."""
+        u = np.asarray(u, np.float64)
+        if self._jac_cache is not None and np.array_equal(self._jac_cache[0], u):
+            return self._jac_cache[1]
+        r, jac = _value_and_jac(self.core, jnp.asarray(u))
+        out = (np.asarray(r), np.asarray(jac))
+        self._jac_cache = (u.copy(), out)
+        return out
+
+    def remember_jacobian(self, u, r, jac) -> None:
+        """Store a Jacobian already computed at u (the optimiser's last one)."""
+        self._jac_cache = (np.asarray(u, np.float64).copy(), (np.asarray(r), np.asarray(jac)))
+
+    def x_of_u(self, u) -> np.ndarray:
+        """Physical values of the free parameters, then the nuisances, at u."""
+        x_phys = self.transform.to_physical(jnp.asarray(u[: self.n_phys]), self.base)
+        return np.concatenate([[float(x_phys[n]) for n in self.transform.names], np.asarray(u[self.n_phys :])])
+
+    def value_and_jac_x(self, u) -> tuple[np.ndarray, np.ndarray]:
+        """(residuals, d residuals / d x) at u, x the physical values then the nuisances: the
+        Jacobian in u chained through the transform (dx/du is a small matrix; no new solve)."""
+        r, jac_u = self.value_and_jac_u(u)
+        up = jnp.asarray(np.asarray(u, np.float64)[: self.n_phys])
+
+        def phys(v):
+            x = self.transform.to_physical(v, self.base)
+            return jnp.stack([x[n] for n in self.transform.names])
+
+        dx_du = np.asarray(jax.jacfwd(phys)(up))
+        jac_x = jac_u.copy()
+        jac_x[:, : self.n_phys] = np.linalg.solve(dx_du.T, jac_u[:, : self.n_phys].T).T
+        return r, jac_x
 
     def cost(self, u) -> float:
         r = self.residuals_u(jnp.asarray(u))
@@ -300,10 +510,21 @@ class Problem:
                 costs[i, j] = np.sum(r[offs[i] : offs[i + 1]] ** 2)
         return grid[np.argmin(costs, axis=1)]
 
+    def residual_blocks(self, r) -> list[np.ndarray]:
+        """Per log, the residuals as (channels, samples) in residual units, an increments vector's
+        padding zero dropped."""
+        r = np.asarray(r)
+        offs = np.cumsum([0] + self.n_per_log)
+        out = []
+        for i in range(self.n_logs):
+            ri = r[offs[i] : offs[i + 1]].reshape(len(self.channels), -1)
+            out.append(ri[:, 1:] if self.kind == "increments" else ri)
+        return out
+
     def channel_results(self, u) -> list[dict[str, dict[str, np.ndarray]]]:
         """Per log, per channel: measured, fitted (offset-corrected where the offset is profiled)
         and residual = fitted - measured, in the channel's physical unit."""
-        preds = self._predict_u(jnp.asarray(u))
+        _, preds = _primal(self.core, jnp.asarray(u))
         out = []
         for d, (pred, _ok) in zip(self.datas, preds):
             chans = {}

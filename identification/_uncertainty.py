@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import math
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ._problem import Problem
@@ -39,18 +37,15 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
     residuals' integrated autocorrelation time tau (n / tau effectively independent samples): real
     data carry model error, which is never white, and white-noise error bars would then be too
     narrow by sqrt(tau).  Both are reported (``se`` and ``se_white``)."""
-    x_phys = problem.transform.to_physical(jnp.asarray(u[: problem.n_phys]), problem.base)
-    x = np.concatenate([[float(x_phys[n]) for n in problem.transform.names], u[problem.n_phys :]])
-    jac = np.asarray(jax.jacfwd(problem.residuals_x)(jnp.asarray(x)))
-    r = np.asarray(problem.residuals_x(jnp.asarray(x)))
+    u = np.asarray(u, np.float64)
+    x = problem.x_of_u(u)
+    # the fitter's own forward-mode Jacobian (one program for the fit and its error bars)
+    r, jac = problem.value_and_jac_x(u)
     n, p = jac.shape
+    n -= problem.n_pad  # an increments vector's padding zeros are no data
     dof = max(n - p - problem.n_logs * problem.n_profiled, 1)  # a profiled offset uses one each
     s2 = float(r @ r) / dof
-    offs = np.cumsum([0] + problem.n_per_log)
-    segments = []
-    for i in range(problem.n_logs):
-        ri = r[offs[i] : offs[i + 1]].reshape(len(problem.channels), -1)
-        segments.extend(list(ri))
+    segments = [row for ri in problem.residual_blocks(r) for row in ri]
     tau = _integrated_autocorrelation_time(segments)
     inflate = max(tau, 1.0) if problem.options.coloured_residuals else 1.0
     # relative sensitivities dr/dln(x) = x dr/dx, for conditioning and identifiability
@@ -113,6 +108,7 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
                     }
                 )
     return dict(
+        u=u,
         x=x,
         se=se,
         se_white=se_white,

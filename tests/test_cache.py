@@ -119,4 +119,4 @@ def test_a_second_fit_process_loads_the_fit_programs_from_the_cache(tmp_path):
     assert r2.returncode == 0, r2.stderr[-3000:]
     assert sorted(p.name for p in cache.iterdir()) == first, "the second fit compiled programs the first did not store"
     hits = {ln.split("'")[1] for ln in r2.stderr.splitlines() if "Persistent compilation cache hit" in ln}
-    assert {"jit__residuals_u", "jit__residuals_x"} <= hits, hits
+    assert {"jit__primal", "jit__lm_step"} <= hits, hits

@@ -21,7 +21,9 @@ from scipy.optimize import brentq
 import identification as idn
 
 CHI2 = 3.841458820694124
-OPTS = idn.FitOptions(progress=False, coloured_residuals=False)
+# converged_se=0: these fits are compared with closed forms to 1e-7, so they run to LM's own test,
+# not to the default statistical stop (within 0.05 standard errors of the minimum)
+OPTS = idn.FitOptions(progress=False, coloured_residuals=False, converged_se=0)
 T_LIN = np.linspace(0.0, 3.0, 200)
 T_RISE = np.linspace(0.05, 1.0, 40)
 
