@@ -39,36 +39,16 @@ def _lm_terminate(solver, fn, y, st, args):
     return solver.terminate(fn, y, args, {}, st, frozenset())
 
 
-# The static half (jaxprs of linear operators, say) of the solver state that ``step`` returns, by
-# the inputs' static half and shapes.  ``init``'s state has other static objects than ``step``'s, so
-# the first chunk's step would be traced and compiled twice (~17 s more for the bundled job); a
-# state from ``init`` is given the step's static half instead (``_step_ready``).
-_STEP_STATIC: dict = {}
-
-
-def _step_ready(solver, fn, y, st, args, saved=None):
-    """``init``'s state ``st`` (its arrays replaced by ``saved``'s where given: a checkpointed state)
-    with the static half and the array types that ``step`` returns."""
-    dyn, static = eqx.partition((y, st, args), eqx.is_array)
-    leaves, tdef = jax.tree_util.tree_flatten(static)
-    key = (solver, fn, tdef, tuple(leaves), tuple((x.shape, x.dtype) for x in jax.tree_util.tree_leaves(dyn)))
-    if key not in _STEP_STATIC:
-        out = eqx.filter_eval_shape(_lm_step, solver, fn, y, st, args)
-        _STEP_STATIC[key] = eqx.partition(out[1], lambda x: isinstance(x, jax.ShapeDtypeStruct))
-    shapes, static = _STEP_STATIC[key]
+def _step_ready(st, saved=None):
+    """``init``'s state with strong types (its counters are weak-typed integers, the step returns
+    strong ones: the first chunk's step would be traced and compiled twice, ~17 s more for the
+    bundled job), its arrays replaced by ``saved``'s where given (a checkpointed state).  The
+    static half needs nothing: optimistix's step carries its input's over to its output."""
     arrays = eqx.filter(st, eqx.is_array)
     if saved is not None:
         arrays = _restore(arrays, saved)
-    return eqx.combine(jax.tree_util.tree_map(_typed, arrays, shapes), static)
-
-
-def _typed(x, s):
-    # an array of the type the step returns; its weak scalars are made from Python numbers (the
-    # only way to a weak type), since any other type would trace the step again
-    if s.weak_type and s.shape == ():
-        v = np.asarray(x).item()
-        return jnp.asarray(v)
-    return jnp.asarray(x, s.dtype)
+    arrays = jax.tree_util.tree_map(lambda x: jnp.asarray(x, x.dtype), arrays)
+    return eqx.combine(arrays, eqx.filter(st, eqx.is_array, inverse=True))
 
 
 @eqx.filter_jit
@@ -123,11 +103,11 @@ class LMRunner:
         st = _lm_init(solver, fn, y, args, self.problem.n_residuals)
         ref, stalled = None, 0
         if isinstance(saved, dict):
-            st = _step_ready(solver, fn, y, st, args, saved["state"])
+            st = _step_ready(st, saved["state"])
             ref, stalled = saved["stall"]
         else:
             st = eqx.tree_at(lambda s: s.search_state.step_size, st, jnp.asarray(saved, jnp.float64))
-            st = _step_ready(solver, fn, y, st, args)
+            st = _step_ready(st)
         # the stall test's costs are unnormalised (the normaliser: a number, or the profile's pair)
         a2 = float(np.ravel(np.asarray(self.problem.normaliser))[0]) ** 2
         done, converged = 0, False
