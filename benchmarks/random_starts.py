@@ -1,6 +1,6 @@
 """Random-start study: how often does the fit reach the global minimum from +-50 % starts?
 
-    python benchmarks/random_starts.py [--n 50] [--duration 2.0] [--seed 0] [--max-iterations 60]
+    python benchmarks/random_starts.py [--n 50] [--duration 2.0] [--seed 0] [--max-iterations 60] [--devices 1]
 
 The 3-log problem of the benchmark record (``tests/test_fit.py``'s scenarios: 4000 and 6000 rpm at
 45 kHz, a drive reversal at 5000 rpm and 41 kHz; noise-free synthetic logs of ``--duration`` s;
@@ -30,6 +30,9 @@ sys.path[:0] = [str(HERE), str(HERE.parent / "tests")]
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+# --devices N: the logs dealt over N CPU devices (the fit's FitOptions.devices), set before jax starts
+if "--devices" in sys.argv:
+    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
 
 import numpy as np  # noqa: E402
 import test_fit  # noqa: E402  (tests/: the fit tests' scenarios)
@@ -60,6 +63,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=2.0)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--max-iterations", type=int, default=60)
+    ap.add_argument("--devices", type=int, default=1, help="CPU devices the logs are dealt over (default 1)")
     a = ap.parse_args()
     settings = dict(n=a.n, duration=a.duration, seed=a.seed, max_iterations=a.max_iterations)
     # one record per log duration, so that a study at other settings never overwrites another's
