@@ -1,7 +1,7 @@
 """Monte Carlo of synthesize-then-fit: does the Cramer-Rao bound mean something, and does the
 designed experiment set beat the bundled one?
 
-    python benchmarks/experiment_design_mc.py [--seeds 20] [--designed DIR] [--max-iterations 40]
+    python benchmarks/experiment_design_mc.py [--seeds 20] [--designed DIR] [--max-iterations 40] [--devices 1]
 
 Two sets of equal total duration (7 s): the bundled set (``data/experiments`` less the mount log:
 seven 1 s logs mirroring the paper's Section V) and the designed set (``DIR/experiments/*.json``,
@@ -34,7 +34,12 @@ HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path[:0] = [str(REPO)]
 
+import jax  # noqa: E402
 import numpy as np  # noqa: E402
+
+# --devices N: each fit deals its logs over N CPU devices (FitOptions.devices), set before jax starts
+if "--devices" in sys.argv:
+    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
 
 import identification as idf  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
@@ -131,6 +136,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--designed", default=str(HERE / "results" / "experiment_design"))
     ap.add_argument("--max-iterations", type=int, default=40)
+    ap.add_argument("--devices", type=int, default=1, help="CPU devices each fit's logs are dealt over (default 1)")
     ap.add_argument(
         "--sets",
         nargs="+",

@@ -46,7 +46,7 @@ class FitState:
     u: the unconstrained variables (physical, then nuisances).  stage: index into the plug-in's
     stages; stage_iterations / iterations: done in this stage / in all.  history: the cost after
     each chunk (the first entry of each stage: its start).  normaliser: the residual scale of the
-    stage (start cost O(1)); solver_state: the runner's (LM: its trust-region step size).
+    stage (start cost O(1)); solver_state: the runner's (LM: its whole state's arrays and its stall test).
     evaluations: the runners' Jacobian or gradient evaluations so far.
     """
 

@@ -8,6 +8,7 @@ on the same path.  ``RUNNERS`` maps ``FitOptions.method`` to its runner.
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import equinox as eqx
@@ -58,17 +59,18 @@ def _gn_distance(st, dof):
     r = st.f_info.residual
     jac = st.f_info.jac.as_matrix()
     delta, *_ = jnp.linalg.lstsq(jac, r)
-    return jnp.linalg.norm(jac @ delta) / jnp.sqrt(jnp.sum(r**2) / dof)
+    return jnp.linalg.norm(jac @ delta) / jnp.sqrt(jnp.sum(r**2) / dof), jnp.max(jnp.abs(r))
 
 
 class LMRunner:
     """optimistix Levenberg-Marquardt driven step by step, so that a fit can checkpoint.
 
-    A chunk re-initialises the solver at the last accepted point with the saved trust-region step
-    size (its damping); an uninterrupted fit runs the same chunks, so a resumed fit follows the
-    same path to the same answer.  Within a chunk the stage also ends when ``stall_steps``
-    consecutive accepted steps each lowered the cost by less than ``stall_rtol`` of it (a flat
-    floor that optimistix's step-size test does not see), which the fit driver sets per stage.
+    A chunk continues the solver state the last one returned (its arrays, JSON-serialisable: the
+    checkpoint holds it), so chunking costs no step and a resumed fit follows the same path to the
+    same answer; a fresh stage starts from a trust-region step size.  Within a chunk the stage also
+    ends when ``stall_steps`` consecutive accepted steps each lowered the cost by less than
+    ``stall_rtol`` of it (a flat floor that optimistix's step-size test does not see), or when the
+    Gauss-Newton step is shorter than ``converged_se`` standard errors; the driver sets both.
 
     ``problem`` offers ``lm_fn_aux`` (optimistix's ``fn(y, args) -> (residuals, aux)``), ``n_residuals``,
     ``normaliser`` and, optionally, ``lm_args()`` (default: the normaliser).
@@ -122,8 +124,12 @@ class LMRunner:
                 stalled = stalled + 1 if ref is not None and ref - c <= self.stall_rtol * abs(c) else 0
                 ref = c
             if moved and self.converged_se and self.dof:
-                self.distance = float(_gn_distance(st, self.dof))
-                if self.distance < self.converged_se:
+                d, r_max = _gn_distance(st, self.dof)
+                self.distance = float(d)
+                # never at a point where a log's solve failed: its residuals are a constant huge
+                # misfit with no Jacobian, which makes any step look short against them
+                failed = float(r_max) >= 0.5 * self.problem.model.failed_residual * math.sqrt(a2)
+                if self.distance < self.converged_se and not failed:
                     converged = True
                     break
             stop, result = _lm_terminate(solver, fn, y, st, args)
