@@ -739,3 +739,25 @@ def test_log_modules_import_no_circle_and_no_private_names():
 
     for m in graph:
         visit(m, [])
+
+
+def test_atomic_writes_give_results_the_umask_mode_or_keep_the_replaced_files(tmp_path):
+    """A result written atomically is not left private (mkstemp's 0600): a new file gets what a
+    plain open() would give it, a replaced file keeps its mode."""
+    import os
+    import stat
+
+    import sgcmg_jax as sj
+
+    mask = os.umask(0o022)
+    try:
+        new = tmp_path / "new.json"
+        sj.atomic_write_json(new, {"a": 1})
+        assert stat.S_IMODE(new.stat().st_mode) == 0o644
+        old = tmp_path / "old.txt"
+        old.write_text("x")
+        old.chmod(0o640)
+        sj.atomic_write_text(old, "y")
+        assert stat.S_IMODE(old.stat().st_mode) == 0o640 and old.read_text() == "y"
+    finally:
+        os.umask(mask)
