@@ -212,16 +212,16 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
             state.normaliser = 1.0 / math.sqrt(2 * cost0) if cost0 > 0 else 1.0
             state.history.append(cost0)
         pr.normaliser = state.normaliser
-        last = k == len(stages) - 1
-        stagnation_rtol = options.stagnation_rtol if last else options.homotopy_stagnation_rtol
+        final = k == len(stages) - 1
+        stagnation_rtol = options.stagnation_rtol if final else options.homotopy_stagnation_rtol
         runner = runner_type(pr)
         # a run of accepted steps that each change the cost by less than the stage's test ends it
         # within a chunk (Levenberg-Marquardt; the others test per chunk)
         if hasattr(runner, "stall_rtol"):
             runner.stall_rtol = stagnation_rtol
         if hasattr(runner, "converged_se"):
-            runner.converged_se = options.converged_se if last else options.homotopy_converged_se
-            runner.dof = max(pr.n_residuals - pr.n_pad - len(u) - pr.n_logs * pr.n_profiled, 1)
+            runner.converged_se = options.converged_se if final else options.homotopy_converged_se
+            runner.dof = pr.dof
         solver_state = runner_type.initial_state if state.solver_state is None else state.solver_state
         converged = False
         while not converged and state.stage_iterations < budget:

@@ -89,7 +89,7 @@ class LMRunner:
         self.converged_se: float | None = None
         self.dof: int | None = None
         self.distance: float | None = None  # the last accepted point's, in standard errors
-        self._last = None  # (y, solver state, args) after the last chunk
+        self._last = None  # (y, solver state) after the last chunk
 
     def _args(self):
         lm_args = getattr(self.problem, "lm_args", None)
@@ -140,7 +140,7 @@ class LMRunner:
                 converged = True
                 break
         if done:
-            self._last = (y, st, args)
+            self._last = (y, st)
         return np.asarray(y), dict(state=_saved_arrays(st), stall=[ref, stalled]), done, converged
 
     def residuals_and_jacobian(self, u):
@@ -149,7 +149,7 @@ class LMRunner:
         the start, so after any step its state holds the accepted point's); else None."""
         if self._last is None or not np.array_equal(np.asarray(self._last[0]), np.asarray(u)):
             return None
-        _, st, _ = self._last
+        _, st = self._last
         a = float(self.problem.normaliser)
         return np.asarray(st.f_info.residual) / a, np.asarray(st.f_info.jac.as_matrix()) / a
 

@@ -134,9 +134,15 @@ class _Core(eqx.Module):
 
     # -- one log -----------------------------------------------------------------------------
     def one(self, params, inputs, ts, targets, init, nuis):
+        """One log's (residuals, solve ok)."""
+        r, (_, ok) = self.one_with_predictions(params, inputs, ts, targets, init, nuis)
+        return r, ok
+
+    def one_with_predictions(self, params, inputs, ts, targets, init, nuis):
+        """One log's (residuals, (predictions, solve ok))."""
         s = self.spec
         pred, ok = s.model.predict(params, inputs, ts, init, nuis, options=s.options, forward=s.forward)
-        return self.residuals_of(pred, targets, ok), ok
+        return self.residuals_of(pred, targets, ok), (pred, ok)
 
     def residuals_of(self, pred, targets, ok):
         """One log's residual vector from its predictions (both kinds computed, the traced flag
@@ -231,13 +237,9 @@ class _Core(eqx.Module):
     def primal(self, u):
         """(residuals, per log (predictions, ok)): one solve of every log serves both."""
         params = self.params_u(u)
-        s = self.spec
-
-        def one(i, t, y, w, n):
-            pred, ok = s.model.predict(params, i, t, w, n, options=s.options, forward=s.forward)
-            return self.residuals_of(pred, y, ok), (pred, ok)
-
-        res = self.per_group(one, self.nuis(u[s.n_phys :]))
+        res = self.per_group(
+            lambda i, t, y, w, n: self.one_with_predictions(params, i, t, y, w, n), self.nuis(u[self.spec.n_phys :])
+        )
         return jnp.concatenate([r for r, _ in res]), [p for _, p in res]
 
     def value_and_jac_u(self, u):
@@ -396,6 +398,10 @@ class Problem:
         self.n_pad = len(self.channels) * self.n_logs if kind == "increments" else 0
         self.n_residuals = sum(self.n_per_log)
         self.n_profiled = sum(1 for _, prof in self.channels if prof and kind == "levels")
+        # residual degrees of freedom: the data less the free parameters and nuisances, less one
+        # per profiled offset and log (an increments vector's padding zeros are no data)
+        n_free = self.n_phys + self.n_logs * self.n_nuis
+        self.dof = max(self.n_residuals - self.n_pad - n_free - self.n_logs * self.n_profiled, 1)
         stacked = []
         for g in self.groups:
             stack = lambda *xs: jnp.stack(xs)  # noqa: E731
@@ -445,6 +451,9 @@ class Problem:
 
     def _value_and_jac_u(self, u):
         return self.core.value_and_jac_u(u)
+
+    def _residuals_x(self, x):
+        return self.core.residuals_x(x)
 
     # -- compiled evaluations ---------------------------------------------------------------
     def residuals_u(self, u):

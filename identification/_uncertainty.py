@@ -41,9 +41,7 @@ def uncertainty(problem: Problem, u: np.ndarray) -> dict:
     x = problem.x_of_u(u)
     # the fitter's own forward-mode Jacobian (one program for the fit and its error bars)
     r, jac = problem.value_and_jac_x(u)
-    n, p = jac.shape
-    n -= problem.n_pad  # an increments vector's padding zeros are no data
-    dof = max(n - p - problem.n_logs * problem.n_profiled, 1)  # a profiled offset uses one each
+    dof = problem.dof
     s2 = float(r @ r) / dof
     segments = [row for ri in problem.residual_blocks(r) for row in ri]
     tau = _integrated_autocorrelation_time(segments)
