@@ -125,7 +125,7 @@ class Simulation:
         torque: ``sgcmg_jax.SGCMGModel``'s torque option (default ``"reaction"``).
         gradient: ``"forward"`` (default: one tangent per design variable through
             ``diffrax.ForwardMode``; cheaper to compile and, for up to about ten variables, to run) or
-            ``"reverse"`` (one backward pass, ``RecursiveCheckpointAdjoint``).
+            ``"reverse"`` (one backward pass, ``sj.reverse_adjoint``).
     """
 
     duration: float = 0.25
@@ -245,7 +245,7 @@ def _rates(x, plan: _Plan, params, drive, points):
             sj.Signal.constant(rpm), sj.Signal.constant(freq), sj.Signal.constant(volt), sj.Signal.constant(phase), loop
         )
         y0 = sj.steady_initial_state(p, inputs, gimbal_rate=ref * closed, model=model)
-        adjoint = diffrax.ForwardMode() if sim.gradient == "forward" else diffrax.RecursiveCheckpointAdjoint()
+        adjoint = diffrax.ForwardMode() if sim.gradient == "forward" else None  # None: sj.reverse_adjoint
         tr = sj.simulate(
             p,
             inputs,

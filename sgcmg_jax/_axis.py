@@ -307,7 +307,7 @@ def simulate_axis(
     Returns:
         ``AxisTrajectory``: the states at ``ts``, shape (n, 3), and the solver's status.
     """
-    from ._simulate import SimulationError
+    from ._simulate import SimulationError, reverse_adjoint
 
     check_axis_params(params, model.friction)
     ts = jnp.asarray(ts, jnp.float64)
@@ -315,7 +315,7 @@ def simulate_axis(
         raise ValueError(f"ts must be a 1-D array of at least 2 output times, got shape {ts.shape}")
     y0 = jnp.zeros(3) if y0 is None else jnp.asarray(y0, jnp.float64)
     solver = axis_default_solver(model) if solver is None else solver
-    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    adjoint = reverse_adjoint(max_steps) if adjoint is None else adjoint
     tr = _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, adjoint)
     if throw and not is_traced(tr.ys) and not bool(tr.ok):
         raise SimulationError(

@@ -26,6 +26,32 @@ DEFAULT_ATOL = 1e-8  # on the scaled state (see STATE_SCALE): 1e-14 rad on the r
 on the rocking angles, 1e-8 rad on the gimbal angle)."""
 DEFAULT_MAX_STEPS = 500_000
 """Default step budget of one ``simulate`` call; a solve that needs more fails (``SimulationError``)."""
+REVERSE_CHECKPOINTS = 16_384
+"""Checkpoints of the default reverse-mode adjoint (``reverse_adjoint``): every step of a solve
+of up to this many steps is kept for the backward pass."""
+
+
+def reverse_adjoint(max_steps: int | None = DEFAULT_MAX_STEPS) -> diffrax.RecursiveCheckpointAdjoint:
+    """The default reverse-mode adjoint: diffrax's ``RecursiveCheckpointAdjoint`` with
+    ``min(max_steps, REVERSE_CHECKPOINTS)`` checkpoints.
+
+    diffrax's own default (``checkpoints=None``) keeps O(log max_steps) of them and recomputes the
+    forward pass O(log n) times; a 0.3 s solve from rest at 4500 rpm (~14 000 steps) then took
+    0.66 s to differentiate against 0.49 s with every step checkpointed (2026-12-16, one run each,
+    shared 2-core machine).  A checkpoint is one step's loop state (a few hundred bytes here), so
+    16 384 of them cost a few MB, and solves longer than that recompute only between checkpoints.
+    Every step checkpointed, the backward pass also linearises around the trajectory computed: the
+    recomputed segments of diffrax's default round differently, and on adaptive steps their step
+    sizes drift (docs/model.md, "Reverse mode").
+
+    Args:
+        max_steps: the solve's step budget (``None``: unbounded).
+
+    Returns:
+        ``diffrax.RecursiveCheckpointAdjoint(checkpoints=min(max_steps, REVERSE_CHECKPOINTS))``.
+    """
+    n = REVERSE_CHECKPOINTS if max_steps is None else max(1, min(int(max_steps), REVERSE_CHECKPOINTS))
+    return diffrax.RecursiveCheckpointAdjoint(checkpoints=n)
 
 
 class SimulationError(RuntimeError):
@@ -284,7 +310,7 @@ def simulate(
         dt0: first step (s); default chosen by diffrax; with ``adaptive=False`` the constant step.
         dtmax: largest step (s); default none.
         max_steps: step budget (default 500000); a solve that needs more fails.
-        adjoint: ``diffrax.RecursiveCheckpointAdjoint()`` (default, reverse mode: ``jax.grad``) or
+        adjoint: ``reverse_adjoint(max_steps)`` (default, reverse mode: ``jax.grad``) or
             ``diffrax.ForwardMode()`` (for ``jax.jvp`` / ``jax.jacfwd``, the Gauss-Newton fits).
         throw: raise ``SimulationError`` when the solver fails or the state turns non-finite; with
             ``throw=False`` the status is in ``Trajectory.result`` / ``Trajectory.ok`` (batched use).
@@ -293,7 +319,7 @@ def simulate(
         engine: ``"diffrax"`` (default, the reference: ``diffrax.diffeqsolve``) or ``"lean"`` (the
             same solver, controller and dense output in a leaner loop, ``_stepper.py``: cheaper
             steps, equal to diffeqsolve up to rounding; adaptive steps, explicit FSAL solvers such
-            as Tsit5/Dopri5/Dopri8, no step inputs).
+            as Tsit5/Dopri5/Dopri8; step inputs are clipped at their jumps as diffeqsolve does).
 
     Returns:
         ``Trajectory``: ``ts`` (n,), ``ys`` (n, 9) in SI units, the solver's ``result``, ``ok`` and
@@ -325,7 +351,7 @@ def simulate(
     if not (is_traced(ts) or is_traced(t0)) and float(t0) > float(ts[0]):
         raise ValueError(f"t0 = {float(t0)} lies after the first output time {float(ts[0])}. Fix: t0 <= ts[0].")
     solver = default_solver() if solver is None else solver
-    adjoint = diffrax.RecursiveCheckpointAdjoint() if adjoint is None else adjoint
+    adjoint = reverse_adjoint(max_steps) if adjoint is None else adjoint
     if not adaptive and dt0 is None:
         raise ValueError("adaptive=False needs a step size dt0 (s), e.g. dt0=1e-5")
     if engine not in ("diffrax", "lean"):
@@ -333,8 +359,6 @@ def simulate(
     if engine == "lean":
         if not adaptive:
             raise ValueError("engine='lean' takes adaptive steps only; use engine='diffrax' for adaptive=False")
-        if inputs.jump_times() is not None:
-            raise ValueError("engine='lean' does not clip steps at input jumps (Signal.steps); use engine='diffrax'")
         if max_steps is None:
             raise ValueError("engine='lean' needs a finite max_steps")
     traj, ok_params = _solve(

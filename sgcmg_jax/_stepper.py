@@ -15,9 +15,10 @@ requested ``ts``), the step-size controller itself (``PIDController.init`` for t
 as in diffeqsolve.
 
 Supported: explicit FSAL Runge-Kutta solvers whose tableau diffrax exposes (``Tsit5``,
-``Dopri5``, ``Dopri8``), a ``PIDController`` (no jump times: ``ClipStepSizeController`` is not
-supported; ``simulate(engine="lean")`` refuses step inputs), outputs at ``ts`` with
-``ts[0] == t0 < ts[-1]``.
+``Dopri5``, ``Dopri8``), a ``PIDController``, or a ``ClipStepSizeController`` around one with
+``jump_ts`` (the input steps of ``Signal.steps``: a step ends just before each jump, the next
+starts just after it, and the FSAL stage is evaluated afresh there, as diffeqsolve does on
+``made_jump``), outputs at ``ts`` with ``ts[0] == t0 < ts[-1]``.
 
 Differentiation: ``reverse=True`` runs the loops as ``equinox.internal.while_loop(kind=
 "checkpointed")`` (what ``RecursiveCheckpointAdjoint`` does: ``jax.grad`` works, memory O(log n)
@@ -105,6 +106,7 @@ class _State(NamedTuple):
     tnext: Any
     y: Any
     f0: Any
+    jump: Any  # the step starts just after an input jump: f0 (FSAL) is stale and evaluated afresh
     cstate: Any
     idx: Any  # next output index
     ys: Any  # (n_ts + 1, n) output buffer, inf where not (yet) written; the last row is scratch
@@ -139,8 +141,14 @@ def lean_solve(
     Returns ``(ys, result, num_accepted_steps, num_rejected_steps)`` like diffeqsolve's ``sol.ys``,
     ``sol.result`` and ``sol.stats`` (with ``throw=False``: rows not reached are inf).
     """
-    if not isinstance(controller, diffrax.PIDController):
-        raise ValueError(f"engine='lean' needs a diffrax.PIDController, got {type(controller).__name__}")
+    inner = controller.controller if isinstance(controller, diffrax.ClipStepSizeController) else controller
+    if not isinstance(inner, diffrax.PIDController) or (
+        isinstance(controller, diffrax.ClipStepSizeController) and controller.step_ts is not None
+    ):
+        raise ValueError(
+            "engine='lean' needs a diffrax.PIDController, or a ClipStepSizeController(PIDController, "
+            f"jump_ts=...) without step_ts; got {controller!r}"
+        )
     if max_steps is None:
         raise ValueError("engine='lean' needs a finite max_steps")
     tab = _tableau(solver)
@@ -183,9 +191,16 @@ def lean_solve(
         return (s.tprev < t1) & (s.n_acc + s.n_rej < max_steps) & (s.result == diffrax.RESULTS.successful)
 
     def body(s: _State) -> _State:
-        y1, y_err, ks, f1 = _rk_step(field, tab, s.tprev, s.tnext, s.y, s.f0, args)
+        # after a jump the stored FSAL stage is f just before it: evaluate f afresh (diffrax's
+        # made_jump); unvmap_any keeps the cond a branch under vmap, as diffrax's own does
+        f0 = lax.cond(
+            eqxi.unvmap_any(s.jump),
+            lambda: jnp.where(s.jump, field(s.tprev, s.y, args), s.f0),
+            lambda: s.f0,
+        )
+        y1, y_err, ks, f1 = _rk_step(field, tab, s.tprev, s.tnext, s.y, f0, args)
         y_err = jnp.where(jnp.isnan(y_err), jnp.inf, y_err)
-        keep, tprev, tnext, _, cstate, cres = controller.adapt_step_size(
+        keep, tprev, tnext, made_jump, cstate, cres = controller.adapt_step_size(
             s.tprev, s.tnext, s.y, y1, args, y_err, error_order, s.cstate
         )
         tprev = jnp.minimum(tprev, t1)
@@ -215,7 +230,8 @@ def lean_solve(
             tprev=adv(tprev, s.tprev),
             tnext=adv(tnext, s.tnext),
             y=jnp.where(acc, y1, s.y),
-            f0=jnp.where(acc, f1, s.f0),
+            f0=jnp.where(acc, f1, f0),
+            jump=jnp.where(acc, made_jump, s.jump),
             cstate=jax.tree_util.tree_map(adv, cstate, s.cstate),
             idx=s.idx + jnp.where(write, 1, 0),
             ys=ys,
@@ -231,6 +247,7 @@ def lean_solve(
         tnext=tnext,
         y=y0,
         f0=f0,
+        jump=jnp.asarray(False),
         cstate=_concrete_cstate(cstate),
         idx=zero,
         ys=jnp.full((n_ts + 1, *jnp.shape(y0)), jnp.inf, dtype=dtype),

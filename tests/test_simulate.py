@@ -93,7 +93,7 @@ def test_forward_mode_jacobian_equals_reverse_gradient():
     x0 = jnp.asarray([float(sj.get_param(sj.paper_params(), n)) for n in GRAD_NAMES])
     g_rev = jax.grad(_loss)(x0, GRAD_NAMES)
     g_fwd = jax.jacfwd(lambda x: _loss(x, GRAD_NAMES, adjoint=diffrax.ForwardMode()))(x0)
-    assert_close(g_fwd, g_rev, rtol=1e-5, what="jacfwd vs grad")  # measured 1.2e-6
+    assert_close(g_fwd, g_rev, rtol=1e-5, what="jacfwd vs grad")  # measured 1.2e-6 (8e-7 now)
 
 
 def test_no_nan_at_gimbal_rate_zero_with_preload():
@@ -215,3 +215,32 @@ def test_speed_loop_tracks_a_reference_step():
     w = np.asarray(tr.omega)
     assert abs(np.mean(w[250:300]) - 0.1) < 0.01
     assert abs(np.mean(w[900:]) - 0.2) < 0.01
+
+
+def test_default_reverse_adjoint_differentiates_the_computed_solve():
+    """sj.reverse_adjoint keeps min(max_steps, REVERSE_CHECKPOINTS) checkpoints; diffrax's default
+    keeps O(log max_steps) and recomputes the forward pass between them.  On adaptive steps the
+    recomputed segments round differently from the first pass (another XLA program), their step
+    sizes drift within the tolerance, and the backward pass then linearises around a trajectory
+    that is not the one computed.  Where the forward-mode program takes the same steps (a running
+    gimbal, 0.03 s, rtol 1e-10), the reverse gradient then equals forward mode's to rounding
+    (measured 1e-11; diffrax's default: 1.3e-8).  (Started at rest, as in _loss above, the two
+    programs' step decisions flip at the stick-slip transition and they differ at the solver's
+    accuracy whatever the adjoint.)  On constant steps the schedule cannot matter."""
+    assert sj.reverse_adjoint(100).checkpoints == 100
+    assert sj.reverse_adjoint(None).checkpoints == sj.REVERSE_CHECKPOINTS
+    p0 = sj.paper_params()
+
+    def loss(f_c, adjoint=None):
+        p = sj.set_params(p0, {"F_C": f_c})
+        y0 = sj.initial_state(gimbal_rate=0.2)
+        tr = sj.simulate(p, sj.Inputs.constant(4500.0), TS, y0=y0, rtol=1e-10, atol=1e-10, adjoint=adjoint)
+        return jnp.mean(tr.omega**2) + 1e3 * jnp.mean(tr.theta**2)
+
+    f_c = sj.get_param(p0, "F_C")
+    fwd = jax.jvp(lambda x: loss(x, diffrax.ForwardMode()), (f_c,), (1.0,))[1]
+    assert_close(jax.grad(loss)(f_c), fwd, rtol=1e-9, what="reverse (default adjoint) vs forward mode")
+    x0 = jnp.asarray([float(sj.get_param(p0, n)) for n in GRAD_NAMES])
+    ours = jax.grad(_loss)(x0, GRAD_NAMES, dt=2e-5)
+    theirs = jax.grad(_loss)(x0, GRAD_NAMES, dt=2e-5, adjoint=diffrax.RecursiveCheckpointAdjoint())
+    assert_close(ours, theirs, rtol=1e-10, what="constant steps, default adjoint vs diffrax's")

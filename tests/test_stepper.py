@@ -137,3 +137,40 @@ def test_lean_refuses_what_it_does_not_do():
         sj.simulate(p, sj.Inputs.constant(RPM), TS, engine="fast")
     with pytest.raises(ValueError, match="adaptive"):
         sj.simulate(p, sj.Inputs.constant(RPM), TS, engine="lean", adaptive=False, dt0=1e-5)
+
+
+def _reversal(t_jump=0.004):
+    """A drive phase reversal at ``t_jump`` (a step input: both paths clip the steps at it)."""
+    c = sj.Inputs.constant(RPM)
+    phase = sj.Signal.steps([0.0, t_jump], [np.pi / 2, -np.pi / 2])
+    return sj.Inputs(c.flywheel_speed_rpm, c.drive_frequency_Hz, c.drive_voltage_V, phase, None)
+
+
+def test_lean_clips_at_input_jumps_as_diffeqsolve_does():
+    """A step input: a step ends just before the jump, the next starts after it with f afresh.
+    Without the fresh evaluation the first step after the reversal would use f of the old phase
+    (an O(1) error in the USM torque over one step); both paths take the same steps and agree to
+    rounding, and the jump changes the trajectory (so the check can fail)."""
+    p = sj.paper_params()
+    y0 = sj.steady_initial_state(p, sj.Inputs.constant(RPM), gimbal_rate=0.3)
+    ref = sj.simulate(p, _reversal(), TS, y0=y0)
+    lean = sj.simulate(p, _reversal(), TS, y0=y0, engine="lean")
+    assert int(lean.num_steps) == int(ref.num_steps)
+    assert int(lean.num_rejected_steps) == int(ref.num_rejected_steps)
+    assert_close(lean.ys, ref.ys, rtol=0, atol=1e-11 * _amp(ref.ys), what="lean vs diffeqsolve across a jump")
+    steady = sj.simulate(p, sj.Inputs.constant(RPM), TS, y0=y0)
+    assert float(np.abs(np.asarray(steady.omega - ref.omega)).max()) > 1e-3  # the reversal acts
+
+
+def test_lean_forward_mode_across_a_jump_equals_diffeqsolve():
+    p0 = sj.paper_params()
+    y0 = sj.steady_initial_state(p0, sj.Inputs.constant(RPM), gimbal_rate=0.3)
+
+    def out(f_s, engine):
+        p = sj.set_params(p0, {"F_S": f_s})
+        tr = sj.simulate(p, _reversal(), TS, y0=y0, engine=engine, adjoint=diffrax.ForwardMode())
+        return tr.theta[-1]
+
+    f_s = sj.get_param(p0, "F_S")
+    jv = {e: jax.jvp(lambda x, e=e: out(x, e), (f_s,), (1.0,))[1] for e in ("diffrax", "lean")}
+    assert_close(jv["lean"], jv["diffrax"], rtol=1e-8, what="d theta(t1) / d F_S across a jump")

@@ -197,7 +197,7 @@ class AxisFitModel(FitModel):
             rtol=s["rtol"],
             atol=s["atol"],
             max_steps=s["max_steps"],
-            adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
+            adjoint=diffrax.ForwardMode() if forward else None,  # None: simulate's reverse_adjoint
             throw=False,
         )
         return {"position": tr.q, "force": tr.force}, tr.ok

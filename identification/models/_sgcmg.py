@@ -240,7 +240,7 @@ class SGCMGFitModel(FitModel):
             y0=y0,
             model=self.model,
             max_steps=s["max_steps"],
-            adjoint=diffrax.ForwardMode() if forward else diffrax.RecursiveCheckpointAdjoint(),
+            adjoint=diffrax.ForwardMode() if forward else None,  # None: simulate's reverse_adjoint
             throw=False,
             **step,
         )
