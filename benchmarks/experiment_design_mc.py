@@ -2,6 +2,7 @@
 designed experiment set beat the bundled one?
 
     python benchmarks/experiment_design_mc.py [--seeds 20] [--designed DIR] [--max-iterations 40] [--devices 1]
+        [--sets bundled designed] [--ripple FRACTION]
 
 Two sets of equal total duration (7 s): the bundled set (``data/experiments`` less the mount log:
 seven 1 s logs mirroring the paper's Section V) and the designed set (``DIR/experiments/*.json``,
@@ -17,6 +18,10 @@ error, and the coverage of the 95 % intervals.
 
 Resumable: ``benchmarks/results/experiment_design_mc.json`` is rewritten atomically after every
 fit; fits already in it are skipped.  Sets alternate seed by seed so that both advance together.
+
+``--ripple FRACTION`` (a diagnostic) replaces every description's ``speed_ripple_fraction`` (0:
+the logged flywheel speed is the nominal constant, as the bound assumes) and records to
+``experiment_design_mc_ripple{FRACTION}.json``.
 """
 
 from __future__ import annotations
@@ -53,20 +58,28 @@ def atomic_json(path, obj) -> None:
     sj.atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
 
 
-def bundled() -> list[dict]:
+def _with_ripple(d: dict, ripple: float | None) -> dict:
+    if ripple is None:
+        return d
+    d = json.loads(json.dumps(d))
+    d["measurement"]["speed_ripple_fraction"] = ripple
+    return idf.parse_experiment(d)
+
+
+def bundled(ripple: float | None = None) -> list[dict]:
     out = []
     for f in sorted(glob.glob(str(REPO / "data" / "experiments" / "*.json"))):
         d = idf.load_experiment(f)
         if d["measurement"]["mount_resonance_Hz"] is None:
-            out.append(d)
+            out.append(_with_ripple(d, ripple))
     return out
 
 
-def designed(folder: str) -> list[dict]:
+def designed(folder: str, ripple: float | None = None) -> list[dict]:
     files = sorted(glob.glob(os.path.join(folder, "experiments", "*.json")))
     if not files:
         raise SystemExit(f"no designed experiments in {folder}/experiments: run sgcmg design-experiment first")
-    return [idf.load_experiment(f) for f in files]
+    return [_with_ripple(idf.load_experiment(f), ripple) for f in files]
 
 
 def one_fit(descs, truth, seed: int, max_iterations: int) -> dict:
@@ -144,16 +157,22 @@ def main() -> None:
         choices=["bundled", "designed"],
         help="which sets this process fits (two processes, one per set, may share the record)",
     )
+    ap.add_argument("--ripple", type=float, default=None, help="override speed_ripple_fraction (a diagnostic)")
     a = ap.parse_args()
+    global OUT
+    if a.ripple is not None:
+        OUT = HERE / "results" / f"experiment_design_mc_ripple{a.ripple:g}.json"
     truth = sj.load_params(REPO / "data" / "params_true.json")
     truth_vals = {n: float(sj.get_param(truth, n)) for n in FREE}
     sets = {}
     if "bundled" in a.sets:
-        sets["bundled"] = bundled()
+        sets["bundled"] = bundled(a.ripple)
     if "designed" in a.sets:
-        sets["designed"] = designed(a.designed)
+        sets["designed"] = designed(a.designed, a.ripple)
     record = json.loads(OUT.read_text()) if OUT.exists() else {}
     settings = dict(free=FREE, max_iterations=a.max_iterations, designed=os.path.relpath(a.designed, REPO))
+    if a.ripple is not None:
+        settings["speed_ripple_fraction"] = a.ripple
     if record.get("settings") != settings:
         record = dict(settings=settings, sets={})
     record["seeds_requested"] = a.seeds

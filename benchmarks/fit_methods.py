@@ -12,6 +12,7 @@ Usage::
 
     python benchmarks/fit_methods.py            # the size: 0.3 s logs; ~1 h on 2 cores
     python benchmarks/fit_methods.py --quick    # a smoke run: 0.2 s logs, a few iterations
+    python benchmarks/fit_methods.py --devices 2   # the logs dealt over 2 CPU devices (both cores)
 
 Writes ``benchmarks/results/fit_methods.json`` (``fit_methods_quick.json`` with ``--quick``)
 atomically after each method; a rerun with the same settings keeps the rows already there
@@ -37,6 +38,11 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import jax  # noqa: E402
+
+# --devices N: each fit deals its logs over N CPU devices (FitOptions.devices), set before jax starts
+if "--devices" in sys.argv:
+    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
+
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 from test_fit import TRUTH, _make_logs, _start  # noqa: E402  (the test's scenario, not a copy)
@@ -174,6 +180,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="a smoke run (0.2 s logs, a few iterations)")
     ap.add_argument("--methods", default="lm,lbfgs,adam", help="comma-separated, in this order")
     ap.add_argument("--fresh", action="store_true", help="discard rows already recorded")
+    ap.add_argument("--devices", type=int, default=1, help="CPU devices each fit's logs are dealt over (default 1)")
     ap.add_argument(
         "--deadline", help="UTC time HH:MM: a fit still running then stops and is recorded from its checkpoint"
     )
@@ -189,7 +196,8 @@ def main(argv=None):
             prev = json.loads(out.read_text(encoding="utf-8"))
             doc["previous_record"] = prev.get("previous_record") if "settings" in prev else prev
     doc.update(
-        command="python benchmarks/fit_methods.py" + (" --quick" if a.quick else ""),
+        command="python benchmarks/fit_methods.py" + (" --quick" if a.quick else "") + f" --devices {a.devices}",
+        devices=len(jax.devices()),
         machine=platform.platform(),
         cpus=os.cpu_count(),
         jax=jax.__version__,
