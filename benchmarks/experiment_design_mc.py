@@ -107,29 +107,44 @@ def one_fit(descs, truth, seed: int, max_iterations: int) -> dict:
     )
 
 
+EXPLAINED = "converged, model explains the data"
+
+
 def summary(record: dict, truth_vals: dict) -> dict:
+    """Per set and parameter: RMS error against the CRLB, median standard error, coverage; over all
+    fits, and (``explained``) over those the fitter itself trusts (status ``EXPLAINED``: not stopped
+    by the budget, no model-mismatch warning), as a user who reads the status would."""
     out = {}
     for name, s in record["sets"].items():
-        fits = s["fits"]
-        if not fits:
+        if not s["fits"]:
             continue
-        rows = {}
-        for i, n in enumerate(FREE):
-            x = np.array([f["values"][n] for f in fits.values()])
-            rel = x / truth_vals[n] - 1.0
-            cover = [f["ci95_reported"][n][0] <= truth_vals[n] <= f["ci95_reported"][n][1] for f in fits.values()]
-            crlb = s["crlb_relative_at_truth"][i]
-            rms = float(np.sqrt(np.mean(rel**2)))
-            rows[n] = dict(
-                rms_relative_error=rms,
-                crlb_relative=crlb,
-                rms_over_crlb=rms / crlb if crlb > 0 else None,
-                median_stderr_relative=float(np.median([f["stderr"][n] / truth_vals[n] for f in fits.values()])),
-                coverage_95=float(np.mean(cover)),
-                mean_relative_error=float(np.mean(rel)),
-            )
-        out[name] = dict(n_seeds=len(fits), parameters=rows)
+        out[name] = _summary_of(s, s["fits"], truth_vals)
+        ok = {k: f for k, f in s["fits"].items() if f["status"] == EXPLAINED}
+        out[name]["explained"] = _summary_of(s, ok, truth_vals) if ok else None
+        out[name]["statuses"] = {
+            st: sum(f["status"] == st for f in s["fits"].values())
+            for st in sorted({f["status"] for f in s["fits"].values()})
+        }
     return out
+
+
+def _summary_of(s: dict, fits: dict, truth_vals: dict) -> dict:
+    rows = {}
+    for i, n in enumerate(FREE):
+        x = np.array([f["values"][n] for f in fits.values()])
+        rel = x / truth_vals[n] - 1.0
+        cover = [f["ci95_reported"][n][0] <= truth_vals[n] <= f["ci95_reported"][n][1] for f in fits.values()]
+        crlb = s["crlb_relative_at_truth"][i]
+        rms = float(np.sqrt(np.mean(rel**2)))
+        rows[n] = dict(
+            rms_relative_error=rms,
+            crlb_relative=crlb,
+            rms_over_crlb=rms / crlb if crlb > 0 else None,
+            median_stderr_relative=float(np.median([f["stderr"][n] / truth_vals[n] for f in fits.values()])),
+            coverage_95=float(np.mean(cover)),
+            mean_relative_error=float(np.mean(rel)),
+        )
+    return dict(n_seeds=len(fits), parameters=rows)
 
 
 def merged(record: dict, settings: dict) -> dict:
@@ -201,6 +216,10 @@ def main() -> None:
             record["load_average"] = [round(x, 2) for x in os.getloadavg()]
             atomic_json(OUT, record)
             print(f"{name} seed {seed}: {time.perf_counter() - t0:.0f} s", flush=True)
+    # the summary again over everything on disk (a rerun with every fit done only refreshes it)
+    record = merged(record, settings)
+    record["summary"] = summary(record, truth_vals)
+    atomic_json(OUT, record)
     print(json.dumps(record.get("summary"), indent=1))
 
 

@@ -230,19 +230,31 @@ def test_small_monte_carlo_fitted_errors_agree_with_the_bound(tmp_path):
     2.2 rad/s): the RMS relative error agrees with the CRLB at the truth within the Monte Carlo's
     sampling error (the relative SD of an RMS over n = 6 draws is ~1/sqrt(2 n) = 0.29: a 3-sigma
     band), and every fit's own standard error is within 20 % of the bound."""
-    free = ["friction.F_S", "friction.omega_s"]
+    _monte_carlo(tmp_path, ["friction.F_S", "friction.omega_s"], 6)
+
+
+def test_tiny_monte_carlo_fitted_errors_agree_with_the_bound(tmp_path):
+    """The CI-sized Monte Carlo (the 20-seed study is benchmarks/experiment_design_mc.py): four
+    seeds, F_S alone free, same checks (3-sigma band of an RMS over 4 draws: +-1.06, so this catches
+    a bound off by more than ~2x; each fit's own standard error within 20 % of the bound)."""
+    _monte_carlo(tmp_path, ["friction.F_S"], 4)
+
+
+def _monte_carlo(tmp_path, free, n):
     truth = sj.set_params(sj.paper_params(), {"friction.F_S": 15.0, "friction.omega_s": 2.2})
     desc = _reversal(duration=0.2, t_rev=0.1)
     info = idf.information_matrix(desc, free, truth)
+    # the free parameters start at the paper's values, the fixed ones are the truth's
+    paper = sj.paper_params()
+    base = sj.set_params(truth, {k: float(sj.get_param(paper, k)) for k in free})
     errs, ses = [], []
-    n = 6
     for seed in range(n):
         stem = tmp_path / f"mc{seed}"
         idf.synthesize(truth, desc, stem, seed=seed)
-        res = idf.fit([idf.load_log(f"{stem}.csv")], free, base=sj.paper_params())
+        res = idf.fit([idf.load_log(f"{stem}.csv")], free, base=base)
         errs.append(res.values / info.values - 1.0)
         ses.append(res.stderr / info.values)
     rms = np.sqrt(np.mean(np.square(errs), axis=0))
     band = 3 / math.sqrt(2 * n)
     assert np.all(np.abs(rms / info.crlb_relative - 1) < band), (rms, info.crlb_relative)
-    np.testing.assert_allclose(np.asarray(ses), np.broadcast_to(info.crlb_relative, (n, 2)), rtol=0.2)
+    np.testing.assert_allclose(np.asarray(ses), np.broadcast_to(info.crlb_relative, (n, len(free))), rtol=0.2)
