@@ -191,10 +191,13 @@ def main(argv=None):
     problem = dict(duration=size["duration"], free=list(TRUTH), start="test_fit._start")
     doc = None if a.fresh else _recorded(out, problem, size)
     if doc is None:
-        doc = dict(settings=dict(problem, size=name), rows=[])
+        doc = dict(rows=[])
         if out.exists() and not a.quick:  # the record from before L-BFGS: LM and Adam, 2026-12-12
             prev = json.loads(out.read_text(encoding="utf-8"))
             doc["previous_record"] = prev.get("previous_record") if "settings" in prev else prev
+    # the settings the rows were run at (a record kept from an older run may carry older budgets)
+    doc["settings"] = dict(problem, size=name, **{k: v for k, v in size.items() if k != "duration"})
+    doc["settings"]["adam_learning_rate"] = list(ADAM_LR)
     doc.update(
         command="python benchmarks/fit_methods.py" + (" --quick" if a.quick else "") + f" --devices {a.devices}",
         devices=len(jax.devices()),

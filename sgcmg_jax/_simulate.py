@@ -36,13 +36,14 @@ def reverse_adjoint(max_steps: int | None = DEFAULT_MAX_STEPS) -> diffrax.Recurs
     ``min(max_steps, REVERSE_CHECKPOINTS)`` checkpoints.
 
     diffrax's own default (``checkpoints=None``) keeps O(log max_steps) of them and recomputes the
-    forward pass O(log n) times; a 0.3 s solve from rest at 4500 rpm (~14 000 steps) then took
-    0.66 s to differentiate against 0.49 s with every step checkpointed (2026-12-16, one run each,
-    shared 2-core machine).  A checkpoint is one step's loop state (a few hundred bytes here), so
-    16 384 of them cost a few MB, and solves longer than that recompute only between checkpoints.
-    Every step checkpointed, the backward pass also linearises around the trajectory computed: the
-    recomputed segments of diffrax's default round differently, and on adaptive steps their step
-    sizes drift (docs/model.md, "Reverse mode").
+    forward pass segment by segment.  The recomputed segments round differently from the first pass
+    (another XLA program), and on adaptive steps their step sizes drift within the tolerance, so
+    the backward pass linearised around a trajectory that was not the one computed; with every
+    step checkpointed it linearises around the computed one (docs/model.md, "Reverse mode").  Speed
+    is not the reason: the backward sweep through each step costs more than the recomputation (on
+    three 2 s logs reverse mode costs 6.5x a forward solve either way).  A checkpoint is one
+    step's loop state (a few hundred bytes here), so 16 384 of them cost a few MB; longer solves
+    recompute only between checkpoints.
 
     Args:
         max_steps: the solve's step budget (``None``: unbounded).
