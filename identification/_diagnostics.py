@@ -514,6 +514,14 @@ def fit_status(converged: bool, diag: dict | None) -> tuple[str, str]:
     return "converged, model explains the data", ""
 
 
+STOPPED_SHORT = (
+    "WARNING: or the optimiser stopped short of the minimum (a local minimum or a plateau of the cost: "
+    "5 of 50 LM fits from random starts on noise-free logs, and L-BFGS on the gimbal benchmark, end so, "
+    "benchmarks/results/) -> refit from other starts (--multistart N, --start FILE) or with --method lm; "
+    "a misfit that stays is the model's"
+)
+
+
 def diagnostic_lines(diag: dict | None) -> list[str]:
     """The printed report's lines: the verdict, each finding with its fix, and the intervals' trust.
 
@@ -528,6 +536,8 @@ def diagnostic_lines(diag: dict | None) -> list[str]:
     if diag["verdict"] != "model mismatch":
         return [f"diagnostics: {diag['verdict']} ({diag['intervals']})"] + _minor_lines(diag)
     lines = ["WARNING: converged or not, the model does not explain the data. Intervals: " + diag["intervals"]]
+    # a misfit is the model's or the optimiser's: a stop short of the minimum looks the same here
+    lines.append(STOPPED_SHORT)
     for f in diag["findings"]:
         where = f" [{f['where']}]" if "where" in f else ""
         lines.append(f"WARNING: {f['message']}{where} -> {f['fix']}")

@@ -136,6 +136,9 @@ def test_status_and_lines_name_the_finding_and_the_fix():
     assert status.startswith("not converged") and detail.startswith("model mismatch") and "66.2 Hz" in detail
     lines = diagnostic_lines(loud)
     assert lines[0].startswith("WARNING") and any("66.2 Hz" in ln and "--mount 66.2" in ln for ln in lines)
+    # a misfit may be the optimiser's (a stop short of the minimum): the report says so, with its fix
+    assert any("stopped short of the minimum" in ln and "--method lm" in ln for ln in lines)
+    assert not any("stopped short" in ln for ln in diagnostic_lines(quiet))
 
 
 # -- the bundled logs at their true parameters ---------------------------------------------------
