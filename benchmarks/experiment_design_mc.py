@@ -27,6 +27,7 @@ the logged flywheel speed is the nominal constant, as the bound assumes) and rec
 from __future__ import annotations
 
 import argparse
+import copy
 import glob
 import json
 import os
@@ -39,12 +40,10 @@ HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path[:0] = [str(REPO)]
 
-import jax  # noqa: E402
 import numpy as np  # noqa: E402
+from _devices import cpu_devices_from_argv  # noqa: E402
 
-# --devices N: each fit deals its logs over N CPU devices (FitOptions.devices), set before jax starts
-if "--devices" in sys.argv:
-    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
+cpu_devices_from_argv()  # before jax's first use
 
 import identification as idf  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
@@ -61,7 +60,7 @@ def atomic_json(path, obj) -> None:
 def _with_ripple(d: dict, ripple: float | None) -> dict:
     if ripple is None:
         return d
-    d = json.loads(json.dumps(d))
+    d = copy.deepcopy(d)
     d["measurement"]["speed_ripple_fraction"] = ripple
     return idf.parse_experiment(d)
 
@@ -147,10 +146,10 @@ def _summary_of(s: dict, fits: dict, truth_vals: dict) -> dict:
     return dict(n_seeds=len(fits), parameters=rows)
 
 
-def merged(record: dict, settings: dict) -> dict:
-    """The record on disk (another process may have added fits of another set) with this
-    process's sets and fits added: the union, so that whichever process writes keeps them all."""
-    disk = json.loads(OUT.read_text()) if OUT.exists() else {}
+def merged(record: dict, settings: dict, out: pathlib.Path) -> dict:
+    """The record on disk at ``out`` (another process may have added fits of another set) with
+    this process's sets and fits added: the union, so that whichever process writes keeps them all."""
+    disk = json.loads(out.read_text()) if out.exists() else {}
     if disk.get("settings") != settings:
         return record
     for name, s in record["sets"].items():
@@ -174,9 +173,7 @@ def main() -> None:
     )
     ap.add_argument("--ripple", type=float, default=None, help="override speed_ripple_fraction (a diagnostic)")
     a = ap.parse_args()
-    global OUT
-    if a.ripple is not None:
-        OUT = HERE / "results" / f"experiment_design_mc_ripple{a.ripple:g}.json"
+    out = OUT if a.ripple is None else HERE / "results" / f"experiment_design_mc_ripple{a.ripple:g}.json"
     truth = sj.load_params(REPO / "data" / "params_true.json")
     truth_vals = {n: float(sj.get_param(truth, n)) for n in FREE}
     sets = {}
@@ -184,7 +181,7 @@ def main() -> None:
         sets["bundled"] = bundled(a.ripple)
     if "designed" in a.sets:
         sets["designed"] = designed(a.designed, a.ripple)
-    record = json.loads(OUT.read_text()) if OUT.exists() else {}
+    record = json.loads(out.read_text()) if out.exists() else {}
     settings = dict(free=FREE, max_iterations=a.max_iterations, designed=os.path.relpath(a.designed, REPO))
     if a.ripple is not None:
         settings["speed_ripple_fraction"] = a.ripple
@@ -201,8 +198,8 @@ def main() -> None:
                 correlation_at_truth=info.correlation.tolist(),
                 fits={},
             )
-            record = merged(record, settings)
-            atomic_json(OUT, record)
+            record = merged(record, settings, out)
+            atomic_json(out, record)
     for seed in range(a.seeds):
         for name, descs in sets.items():
             fits = record["sets"][name]["fits"]
@@ -210,16 +207,16 @@ def main() -> None:
                 continue
             t0 = time.perf_counter()
             fits[str(seed)] = one_fit(descs, truth, seed, a.max_iterations)
-            record = merged(record, settings)
+            record = merged(record, settings, out)
             record["summary"] = summary(record, truth_vals)
             record["updated"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
             record["load_average"] = [round(x, 2) for x in os.getloadavg()]
-            atomic_json(OUT, record)
+            atomic_json(out, record)
             print(f"{name} seed {seed}: {time.perf_counter() - t0:.0f} s", flush=True)
     # the summary again over everything on disk (a rerun with every fit done only refreshes it)
-    record = merged(record, settings)
+    record = merged(record, settings, out)
     record["summary"] = summary(record, truth_vals)
-    atomic_json(OUT, record)
+    atomic_json(out, record)
     print(json.dumps(record.get("summary"), indent=1))
 
 

@@ -38,10 +38,9 @@ HERE = pathlib.Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 import jax  # noqa: E402
+from _devices import cpu_devices_from_argv  # noqa: E402
 
-# --devices N: each fit deals its logs over N CPU devices (FitOptions.devices), set before jax starts
-if "--devices" in sys.argv:
-    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
+cpu_devices_from_argv()  # before jax's first use
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402

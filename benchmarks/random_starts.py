@@ -30,9 +30,9 @@ sys.path[:0] = [str(HERE), str(HERE.parent / "tests")]
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
-# --devices N: the logs dealt over N CPU devices (the fit's FitOptions.devices), set before jax starts
-if "--devices" in sys.argv:
-    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
+from _devices import cpu_devices_from_argv  # noqa: E402
+
+cpu_devices_from_argv()  # before jax's first use
 
 import numpy as np  # noqa: E402
 import test_fit  # noqa: E402  (tests/: the fit tests' scenarios)

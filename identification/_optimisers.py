@@ -8,7 +8,6 @@ on the same path.  ``RUNNERS`` maps ``FitOptions.method`` to its runner.
 from __future__ import annotations
 
 import functools
-import math
 from typing import Any
 
 import equinox as eqx
@@ -111,7 +110,7 @@ class LMRunner:
             st = eqx.tree_at(lambda s: s.search_state.step_size, st, jnp.asarray(saved, jnp.float64))
             st = _step_ready(st)
         # the stall test's costs are unnormalised (the normaliser: a number, or the profile's pair)
-        a2 = float(np.ravel(np.asarray(self.problem.normaliser))[0]) ** 2
+        a = abs(float(np.ravel(np.asarray(self.problem.normaliser))[0]))
         done, converged = 0, False
         for _ in range(steps):
             y_new, st, _ = _lm_step(solver, fn, y, st, args)
@@ -120,7 +119,7 @@ class LMRunner:
             moved = not bool(jnp.array_equal(y_new, y))
             y = y_new
             if moved and self.stall_rtol > 0:
-                c = 0.5 * float(jnp.sum(st.f_info.residual**2)) / a2
+                c = 0.5 * float(jnp.sum(st.f_info.residual**2)) / a**2
                 stalled = stalled + 1 if ref is not None and ref - c <= self.stall_rtol * abs(c) else 0
                 ref = c
             if moved and self.converged_se and self.dof:
@@ -128,7 +127,7 @@ class LMRunner:
                 self.distance = float(d)
                 # never at a point where a log's solve failed: its residuals are a constant huge
                 # misfit with no Jacobian, which makes any step look short against them
-                failed = float(r_max) >= 0.5 * self.problem.model.failed_residual * math.sqrt(a2)
+                failed = float(r_max) >= 0.5 * self.problem.model.failed_residual * a
                 if self.distance < self.converged_se and not failed:
                     converged = True
                     break

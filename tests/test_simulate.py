@@ -223,8 +223,8 @@ def test_default_reverse_adjoint_differentiates_the_computed_solve():
     recomputed segments round differently from the first pass (another XLA program), their step
     sizes drift within the tolerance, and the backward pass then linearises around a trajectory
     that is not the one computed.  Where the forward-mode program takes the same steps (a running
-    gimbal, 0.03 s, rtol 1e-10), the reverse gradient then equals forward mode's to rounding
-    (measured 1e-11; diffrax's default: 1.3e-8).  (Started at rest, as in _loss above, the two
+    gimbal, 0.03 s, rtol 1e-10), the reverse gradient then agrees with forward mode's
+    (measured 2.8e-10; diffrax's default: 7.9e-6).  (Started at rest, as in _loss above, the two
     programs' step decisions flip at the stick-slip transition and they differ at the solver's
     accuracy whatever the adjoint.)  On constant steps the schedule cannot matter."""
     assert sj.reverse_adjoint(100).checkpoints == 100
