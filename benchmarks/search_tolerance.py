@@ -63,7 +63,9 @@ def _jacobian_errors(logs, model, base, names, values, phases, kind) -> dict[flo
 
 def main() -> None:
     logs = idn.load_logs(REPO / "data" / "logs")
-    model = idn.SGCMGFitModel()
+    # the simulation default scale, as recorded (the plug-in's own default since is
+    # GIMBAL_TOLERANCE_SCALE: benchmarks/tolerance_scale.py)
+    model = idn.SGCMGFitModel(tolerance_scale=sj.STATE_SCALE)
     opts = idn.FitOptions()
     base = sj.paper_params()
     rows = []

@@ -73,6 +73,7 @@ from ._friction import (  # noqa: E402
 from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs  # noqa: E402
 from ._io import atomic_write_bytes, atomic_write_json, atomic_write_text  # noqa: E402
 from ._model import (  # noqa: E402
+    GIMBAL_TOLERANCE_SCALE,
     STATE_NAMES,
     STATE_SCALE,
     STATE_UNITS,
@@ -212,6 +213,7 @@ __all__ = [
     "normal_model",
     "STATE_NAMES",
     "STATE_SCALE",
+    "GIMBAL_TOLERANCE_SCALE",
     "STATE_UNITS",
     "make_args",
     "vector_field",

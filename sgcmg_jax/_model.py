@@ -40,6 +40,22 @@ N_STATE = len(STATE_NAMES)
 STATE_SCALE = (1e-6, 1e-6, 1e-3, 1e-3, 1.0, 1e-2, 1e-5, 1.0, 1.0)
 """Typical magnitude of each state component (units of ``STATE_UNITS``): the solver's error norm
 divides the state by it, so that one ``atol`` fits the ~1e-6 rad rocking and the ~1 rad gimbal angle."""
+# The rocking (components 0-3) 100x coarser: what the gimbal sees of it is the torque T_z, and a
+# rocking error of 1e-6 of its amplitude moves the gimbal angle by less than the solver's own error.
+GIMBAL_TOLERANCE_SCALE = (1e-4, 1e-4, 1e-1, 1e-1, 1.0, 1e-2, 1e-5, 1.0, 1.0)
+"""``STATE_SCALE`` with the rocking angles and rates 100x coarser, for solves whose outputs are the
+gimbal's angle and rate (``simulate(..., tolerance_scale=GIMBAL_TOLERANCE_SCALE)``; the fits use it).
+
+Measured on the seven bundled logs at rtol = atol = 1e-8 (``benchmarks/tolerance_scale.py``):
+about half the accepted steps (mean 13 951 against 27 660), the largest gimbal-angle error against
+a converged solve 5.8e-9 rad (1.3e-8 with ``STATE_SCALE``: both the solver's own noise; one encoder
+count is 1.2e-5 rad) and the fit's forward-mode Jacobian as accurate (largest relative column error
+1.1e-2 against 1.2e-2).  The gimbal rate carries the rocking's ripple and is held less tightly:
+1.4e-7 rad/s against 3.6e-8 (a reversal at 0.7 rad/s, ``tests/test_simulate.py``).  Coarser still
+is not worth it: 1000x saves 18 % more steps for an angle error of 2.0e-8 rad, 10 000x 20 % for
+3.4e-8 rad and a 3x larger Jacobian error.  The
+rocking states themselves are then accurate to ~1e-6 of their amplitude, not 1e-8: keep
+``STATE_SCALE`` for studies of the rocking (Campbell maps, transients, the sweep's figures)."""
 
 
 class SGCMGModel(eqx.Module):

@@ -186,10 +186,10 @@ def default_solver() -> diffrax.AbstractSolver:
 
 @eqx.filter_jit
 def _solve(
-    params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine="diffrax"
+    params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine, scale
 ):
     args = make_args(model, params, inputs)
-    scale = jnp.asarray(STATE_SCALE)
+    scale = jnp.asarray(scale)  # a static tuple: folded into the program
 
     def scaled_field(t, z, a):
         return vector_field(t, z * scale, a) / scale
@@ -272,6 +272,21 @@ def _rms(x):
     return jnp.sqrt(sq / n)
 
 
+def _tolerance_scale(tolerance_scale) -> tuple[float, ...]:
+    """The scale as a tuple of floats: static in the compiled solve, so that it is folded into the
+    program as the default STATE_SCALE always was (a traced scale rounds differently)."""
+    if tolerance_scale is None:
+        return tuple(float(v) for v in STATE_SCALE)
+    if is_traced(tolerance_scale):
+        raise ValueError("tolerance_scale must be concrete (numbers, not traced values): it selects the program")
+    a = np.asarray(tolerance_scale, dtype=np.float64)
+    if a.shape != (N_STATE,):
+        raise ValueError(f"tolerance_scale must have shape ({N_STATE},) (order {STATE_NAMES}), got {a.shape}")
+    if not bool(np.all(np.isfinite(a) & (a > 0))):
+        raise ValueError(f"tolerance_scale must be finite and positive, got {a.tolist()}")
+    return tuple(float(v) for v in a)
+
+
 def simulate(
     params: SGCMGParams,
     inputs: Inputs,
@@ -290,6 +305,7 @@ def simulate(
     throw: bool = True,
     adaptive: bool = True,
     engine: str = "diffrax",
+    tolerance_scale: Float[ArrayLike, " 9"] | None = None,
 ) -> Trajectory:
     """Integrate the coupled SGCMG model and return the state at the times ``ts`` (s).
 
@@ -307,7 +323,7 @@ def simulate(
         model: structural choices (coupled or constant stiffness, torque variant, friction form).
         solver: a diffrax solver; default ``default_solver()`` (Tsit5).
         rtol: relative tolerance of the PID step controller on the scaled state (default 1e-8).
-        atol: absolute tolerance on the state divided by ``STATE_SCALE`` (default 1e-8).
+        atol: absolute tolerance on the state divided by ``tolerance_scale`` (default 1e-8).
         dt0: first step (s); default chosen by diffrax; with ``adaptive=False`` the constant step.
         dtmax: largest step (s); default none.
         max_steps: step budget (default 500000); a solve that needs more fails.
@@ -321,6 +337,12 @@ def simulate(
             same solver, controller and dense output in a leaner loop, ``_stepper.py``: cheaper
             steps, equal to diffeqsolve up to rounding; adaptive steps, explicit FSAL solvers such
             as Tsit5/Dopri5/Dopri8; step inputs are clipped at their jumps as diffeqsolve does).
+        tolerance_scale: per state component, the magnitude the tolerances are relative to, shape
+            (9,): the solver integrates the state divided by it, so ``atol`` is absolute on that
+            scaled state.  Default ``STATE_SCALE`` (the typical magnitudes: the rocking angles held
+            to ~1e-14 rad).  ``GIMBAL_TOLERANCE_SCALE`` holds the rocking 100x looser, for solves
+            whose outputs are the gimbal's angle and rate (the fits): about half the steps, the
+            gimbal angle as accurate as with the default (docs/model.md, "Solver and convergence").
 
     Returns:
         ``Trajectory``: ``ts`` (n,), ``ys`` (n, 9) in SI units, the solver's ``result``, ``ok`` and
@@ -362,8 +384,9 @@ def simulate(
             raise ValueError("engine='lean' takes adaptive steps only; use engine='diffrax' for adaptive=False")
         if max_steps is None:
             raise ValueError("engine='lean' needs a finite max_steps")
+    scale = _tolerance_scale(tolerance_scale)
     traj, ok_params = _solve(
-        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine
+        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine, scale
     )
     if not throw:
         return traj

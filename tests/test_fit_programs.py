@@ -70,3 +70,34 @@ def test_increments_are_the_sample_differences_padded_with_a_leading_zero(tmp_pa
     assert_close(r_inc[1:], np.diff(r_lev), rtol=0, atol=1e-9 * float(np.max(np.abs(r_lev))))
     (blk,) = inc.residual_blocks(r_inc)
     assert blk.shape == (1, r_lev.size - 1)
+
+
+def test_the_gimbal_plug_in_holds_the_rocking_looser_and_the_residuals_do_not_move(tmp_path):
+    """The plug-in solves at sgcmg_jax.GIMBAL_TOLERANCE_SCALE (half the steps: tests/test_simulate.py,
+    benchmarks/tolerance_scale.py); its residuals equal those at the simulation default STATE_SCALE to
+    far below one encoder count (the residual unit).  A scale that is not 9 positive numbers is refused."""
+    import pytest
+
+    import sgcmg_jax as sj
+
+    assert idn.SGCMGFitModel().tolerance_scale == sj.GIMBAL_TOLERANCE_SCALE
+    for bad in ([1.0] * 8, [1.0] * 8 + [-1.0], [1.0] * 8 + [float("nan")]):
+        with pytest.raises(ValueError, match="tolerance_scale"):
+            idn.SGCMGFitModel(tolerance_scale=bad)
+    logs = _make_logs(tmp_path, 0.2, scenarios=SCENARIO)
+    u = None
+    res = {}
+    cases = (
+        ("gimbal", sj.GIMBAL_TOLERANCE_SCALE, None),
+        ("default", sj.STATE_SCALE, None),
+        ("converged", sj.STATE_SCALE, idn.FitOptions(rtol=1e-10, atol=1e-10)),
+    )
+    for name, sc, opts in cases:
+        pr = Problem(logs, FREE, sj.paper_params(), options=opts, model=idn.SGCMGFitModel(tolerance_scale=sc))
+        if u is None:
+            start = {n: 1.2 * TRUTH[k] for k, n in zip(FREE, pr.transform.names)}
+            u = np.concatenate([pr.transform.to_unconstrained(start, pr.base), [0.7]])
+        res[name] = np.asarray(pr.residuals_u(jnp.asarray(u)))
+    err = {k: float(np.max(np.abs(res[k] - res["converged"]))) for k in ("gimbal", "default")}
+    # in encoder counts (the residual unit)
+    assert err["gimbal"] < max(3 * err["default"], 3e-3), err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
@@ -55,9 +56,14 @@ class SGCMGFitModel(FitModel):
             minima of a frequency fit).
         mount_oversample: the mount's simulation grid is this many times finer than the samples
             (default 10).
+        tolerance_scale: the solver's per-component tolerance scale (``sgcmg_jax.simulate``'s
+            ``tolerance_scale``; default ``sgcmg_jax.GIMBAL_TOLERANCE_SCALE``: the rocking held 100x
+            looser than ``STATE_SCALE``, half the steps of every solve, the simulated angle and the
+            Jacobian as accurate; ``sgcmg_jax.STATE_SCALE`` restores the simulation default).
 
     Raises:
-        ValueError: ``phase_grid`` or ``mount_oversample`` not a whole number >= 1.
+        ValueError: ``phase_grid`` or ``mount_oversample`` not a whole number >= 1, or a
+            ``tolerance_scale`` that is not 9 positive numbers.
         FitSpecError: unknown ``mount_start`` fields, or a ``mount_start`` out of range.
     """
 
@@ -95,11 +101,19 @@ class SGCMGFitModel(FitModel):
         mount: bool = False,
         mount_start: MountParams | dict | None = None,
         mount_oversample: int = MOUNT_OVERSAMPLE,
+        tolerance_scale: Sequence[float] = sj.GIMBAL_TOLERANCE_SCALE,
     ):
         if not isinstance(phase_grid, int) or phase_grid < 1:
             raise ValueError(f"phase_grid = {phase_grid!r}: must be a whole number >= 1")
         if not isinstance(mount_oversample, int) or mount_oversample < 1:
             raise ValueError(f"mount_oversample = {mount_oversample!r}: must be a whole number >= 1")
+        scale = tuple(float(v) for v in np.ravel(np.asarray(tolerance_scale, dtype=np.float64)))
+        if len(scale) != len(sj.STATE_NAMES) or not all(math.isfinite(v) and v > 0 for v in scale):
+            raise ValueError(
+                f"tolerance_scale = {tolerance_scale!r}: must be {len(sj.STATE_NAMES)} positive numbers, one per "
+                f"state component {sj.STATE_NAMES} (e.g. sgcmg_jax.GIMBAL_TOLERANCE_SCALE)"
+            )
+        self.tolerance_scale = scale
         self.model = sj.SGCMGModel() if model is None else model
         self.phase_grid = phase_grid
         self.mount = bool(mount)
@@ -231,7 +245,9 @@ class SGCMGFitModel(FitModel):
         )
         s = self.solver_settings(options)
         step: dict[str, Any] = (
-            dict(rtol=s["rtol"], atol=s["atol"]) if s["dt"] is None else dict(adaptive=False, dt0=s["dt"])
+            dict(rtol=s["rtol"], atol=s["atol"], tolerance_scale=self.tolerance_scale)
+            if s["dt"] is None
+            else dict(adaptive=False, dt0=s["dt"])
         )
         tr = sj.simulate(
             params,
