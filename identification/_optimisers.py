@@ -112,8 +112,10 @@ class LMRunner:
         # the stall test's costs are unnormalised (the normaliser: a number, or the profile's pair)
         a = abs(float(np.ravel(np.asarray(self.problem.normaliser))[0]))
         done, converged = 0, False
+        st = _uncommitted(st)
         for _ in range(steps):
             y_new, st, _ = _lm_step(solver, fn, y, st, args)
+            y_new, st = _uncommitted(y_new), _uncommitted(st)
             done += 1
             self.evaluations += 1
             moved = not bool(jnp.array_equal(y_new, y))
@@ -151,6 +153,16 @@ class LMRunner:
         _, st = self._last
         a = float(self.problem.normaliser)
         return np.asarray(st.f_info.residual) / a, np.asarray(st.f_info.jac.as_matrix()) / a
+
+
+def _uncommitted(tree):
+    """``tree`` with its arrays as fresh host-made ones.  On several devices a step's outputs carry the
+    logs' mesh as their sharding, its inputs from ``init`` do not, and jit compiles a program per
+    input sharding: without this the step was traced and compiled twice (~22 s more on the bundled
+    job).  The copy is the solver state, a Jacobian's size: nothing against a step's solves."""
+    arrays, rest = eqx.partition(tree, eqx.is_array)
+    arrays = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)), arrays)
+    return eqx.combine(arrays, rest)
 
 
 def _restore(template, saved):
