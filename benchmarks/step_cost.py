@@ -14,6 +14,13 @@ Sweep: ``sj.sweep`` over flywheel speeds 1000..6000 rpm from the steady orbit, 0
 / total attempted steps of the batch.  A vmapped loop runs every lane until the slowest finishes:
 ``lockstep_efficiency`` = steps done / (lanes x steps of the slowest lane).
 
+Batched vector field (``--lanes``): the vector field alone, ``vmap``-ped over B lanes (speeds
+1000..6000 rpm, gimbal at 0.1 rad/s) in a ``lax.fori_loop``, per lane-evaluation: does a batch make
+the physics cheaper per point (it would, were XLA's CPU code vectorised across the lanes)?  Beside
+it, one solve of B = 64 points as a single ODE on the (64, 9) state with one shared step size (the
+error norm the largest lane RMS: every lane held to its own tolerance), against ``vmap`` of
+``simulate`` over the same points (each lane its own steps): the lockstep form the issue proposed.
+
 Writes ``benchmarks/results/step_cost.json`` (atomically) and prints the table.
 """
 
@@ -104,6 +111,101 @@ def _fori(n_iter):
         return jax.lax.fori_loop(0, n_iter, body, y0 / scale), jnp.asarray(n_iter)
 
     return run
+
+
+def _best_of(f, *args, repeats=3):
+    jax.block_until_ready(f(*args))
+    wall, cpu = [], []
+    for _ in range(repeats):
+        t, c = time.perf_counter(), time.process_time()
+        jax.block_until_ready(f(*args))
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def lanes_case(lanes, repeats: int) -> dict:
+    """Per lane-evaluation cost of the vmapped vector field, and a shared-step batch against vmap."""
+    p = sj.paper_params()
+    rows = []
+    for b in lanes:
+        inputs = jax.vmap(sj.Inputs.constant)(jnp.linspace(1000.0, 6000.0, b))
+        args = jax.vmap(lambda inp: make_args(SGCMGModel(), p, inp))(inputs)
+        y0 = jax.vmap(lambda inp: sj.steady_initial_state(p, inp, gimbal_rate=0.1))(inputs)
+        n = max(2000, 200_000 // b)
+
+        @jax.jit
+        def loop(y, args=args, n=n):
+            def body(i, y):
+                return y + 1e-9 * jax.vmap(lambda yy, aa: vector_field(i * 1e-6, yy, aa))(y, args)
+
+            return jax.lax.fori_loop(0, n, body, y)
+
+        w, c = _best_of(loop, y0, repeats=repeats)
+        rows.append(
+            dict(lanes=b, evaluations=n, ns_per_lane_eval_wall=w / n / b * 1e9, ns_per_lane_eval_cpu=c / n / b * 1e9)
+        )
+        print(
+            f"  vector field, {b:4d} lanes: {rows[-1]['ns_per_lane_eval_wall']:.1f} ns per lane-evaluation", flush=True
+        )
+
+    b, duration = 64, 0.5
+    ts = jnp.linspace(0.0, duration, 501)
+    inputs = jax.vmap(sj.Inputs.constant)(jnp.linspace(1000.0, 6000.0, b))
+    y0 = jax.vmap(lambda inp: sj.steady_initial_state(p, inp))(inputs)
+    scale = jnp.asarray(STATE_SCALE)
+
+    @jax.jit
+    def vmapped(inputs, y0):
+        tr = jax.vmap(lambda inp, y: sj.simulate(p, inp, ts, y0=y, throw=False))(inputs, y0)
+        return tr.ys, tr.num_steps
+
+    def norm(e):  # (lanes, 9): every lane held to its own tolerance
+        r = jnp.sqrt(jnp.mean(e * e, axis=-1))
+        return jax.lax.stop_gradient(jnp.max(jnp.where(jnp.isfinite(r), r, 0.0)))
+
+    @jax.jit
+    def lockstep(inputs, y0):
+        args = jax.vmap(lambda inp: make_args(SGCMGModel(), p, inp))(inputs)
+
+        def field(t, z, a):
+            return jax.vmap(lambda zz, aa: vector_field(t, zz * scale, aa) / scale)(z, a)
+
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            diffrax.Tsit5(),
+            0.0,
+            ts[-1],
+            None,
+            y0 / scale,
+            args=args,
+            saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=diffrax.PIDController(rtol=sj.DEFAULT_RTOL, atol=sj.DEFAULT_ATOL, norm=norm),
+            max_steps=sj.DEFAULT_MAX_STEPS,
+            throw=False,
+        )
+        return jnp.moveaxis(sol.ys, 0, 1) * scale, sol.stats["num_accepted_steps"]
+
+    batch = {}
+    for name, f in (("vmap", vmapped), ("lockstep", lockstep)):
+        w, c = _best_of(f, inputs, y0, repeats=repeats)
+        ys, steps = f(inputs, y0)
+        steps = np.asarray(steps)
+        lane_steps = float(steps.sum()) if steps.ndim else float(steps) * b
+        batch[name] = dict(
+            wall_s=w,
+            cpu_s=c,
+            steps_max=int(steps.max()),
+            lane_steps=lane_steps,
+            us_per_lane_step_wall=w / lane_steps * 1e6,
+            us_per_point_wall=w / b * 1e6,
+            ys=np.asarray(ys),
+        )
+        print(f"  {name:8s} 64 x {duration} s: {w:.2f} s, {int(steps.max())} steps (largest lane)", flush=True)
+    diff = float(np.max(np.abs(batch["lockstep"]["ys"][..., 5] - batch["vmap"]["ys"][..., 5])))
+    for v in batch.values():
+        v.pop("ys")
+    return dict(vector_field=rows, batch_64=dict(points=b, duration_s=duration, max_rate_diff_rad_s=diff, **batch))
 
 
 def _time_round(fns: dict, args_of, rec: dict):
@@ -227,15 +329,31 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=None)
     ap.add_argument("--batches", type=str, default="1,8,64,256")
+    ap.add_argument("--lanes", type=str, default="1,8,64,512", help="lane counts of the batched vector field")
+    ap.add_argument("--only-lanes", action="store_true", help="run the batched-vector-field case only, into its record")
     a = ap.parse_args(argv)
     reps = a.repeats or (3 if a.quick else 5)
     import _common as C
 
+    name = "step_cost_quick.json" if a.quick else "step_cost.json"
+    if a.only_lanes:
+        path = C.RESULTS / name
+        record = json.loads(path.read_text()) if path.exists() else {}
+        print("[step_cost] lanes", flush=True)
+        record["lanes"] = dict(
+            machine=C.machine_info(), load_before=C.load(), **lanes_case([int(x) for x in a.lanes.split(",")], reps)
+        )
+        record["lanes"]["load_after"] = C.load()
+        sj.atomic_write_text(path, json.dumps(record, indent=1))
+        print(f"wrote {path}")
+        return
     record = dict(machine=C.machine_info(), load_before=C.load())
     print("[step_cost] forward", flush=True)
     record["forward"] = forward_case(0.2 if a.quick else 1.0, reps)
     print("[step_cost] sweep", flush=True)
     record["sweep"] = sweep_case(0.1 if a.quick else 0.5, [int(x) for x in a.batches.split(",")], 1 if a.quick else 3)
+    print("[step_cost] lanes", flush=True)
+    record["lanes"] = lanes_case([int(x) for x in a.lanes.split(",")], reps)
     record["load_after"] = C.load()
 
     print(f"\nus per step (median of {reps}, interleaved); forward {record['forward']['duration_s']:g} s")
@@ -250,7 +368,6 @@ def main(argv=None):
             f"{r['batch']:5d} {r['engine']:8s} {r['us_per_point_step_cpu']:15.3f} {r['us_per_point_step_wall']:8.3f}"
             f" {r['lockstep_efficiency']:13.2f}"
         )
-    name = "step_cost_quick.json" if a.quick else "step_cost.json"
     sj.atomic_write_text(C.RESULTS / name, json.dumps(record, indent=1))
     print(f"\nwrote {C.RESULTS / name}")
 

@@ -10,9 +10,12 @@ k_phi, and the transient length of the rocking angle phi.  The analysis function
 How it runs
 -----------
 The per-point solve (build parameters and inputs, steady initial state, ``simulate`` with
-``throw=False``) is ``vmap``-ped, the figures are then taken one point at a time (``lax.map``: a
-batched least-squares call can hang jaxlib 0.10.2 on several CPU devices, see ``_run_chunk``), and
-the whole is jitted once; the points go through it in chunks of
+``throw=False``; by default with ``engine="lean"``, the same Tsit5 steps and dense output as
+``diffeqsolve`` in a leaner loop, about twice as fast per point here: 128 points x 0.5 s in 2.3 s
+against 5.1 s, every figure as close to a converged solve as diffeqsolve's; pass
+``engine="diffrax"`` for the reference loop) is ``vmap``-ped, the figures are then taken one
+point at a time (``lax.map``: a batched least-squares call can hang jaxlib 0.10.2 on several CPU
+devices, see ``_run_chunk``), and the whole is jitted once; the points go through it in chunks of
 ``chunk_size`` (the last chunk is padded by repeating its last point and the padding is dropped),
 so memory stays bounded for thousands of points: only the figures of a chunk leave the device, and
 a chunk's trajectories live only inside the compiled function.  A second sweep with the same
@@ -34,7 +37,9 @@ the per-point function run under ``jax.shard_map`` so that each device integrate
 with its own adaptive loop (no cross-device synchronisation per step).  The figures equal those
 of the unsharded sweep up to how XLA rounds the vectorised solve, which depends on the batch it
 sees: with small batches the tables agree to rounding (2 points per device vs unsharded chunks of
-3 or 4: equal step counts, ~1e-16 relative); a single-device batch of 32 rounds differently from
+3 or 4: equal step counts, ~1e-16 relative with ``engine="diffrax"``; the lean loop's vectorised
+steps round differently in a batch of 2 than of 4: figures within ~1e-8 relative, the sensitive 2x
+harmonic's); a single-device batch of 32 rounds differently from
 one of 4 or from a device's 32 (14 of 64 points moved by up to 8 steps; the figures by up to
 1.7e-5 of the 2x harmonic's scale and 5.5e-7 of the others': the solver's tolerance), as tables
 of different chunk sizes do.
@@ -501,8 +506,9 @@ def sweep(
             (default): shard when ``len(jax.devices()) > 1``; True/False: always/never.  The chunk
             is rounded up to a multiple of the device count when sharded (``info["chunk_size"]``,
             ``info["devices"]``).
-        **simulate_kw: passed to ``simulate`` (rtol, atol, max_steps, solver, dt0, ...; not
-            ``throw``).
+        **simulate_kw: passed to ``simulate`` (rtol, atol, max_steps, solver, dt0, engine,
+            tolerance_scale, ...; not ``throw``).  ``engine`` defaults to ``"lean"`` where the solve
+            is adaptive with the default solver, else to ``simulate``'s ``"diffrax"``.
 
     Returns:
         ``SweepResult``: one row per point in the order of the values (``table``, ``to_csv``,
@@ -521,6 +527,8 @@ def sweep(
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     names, theta = _grid(values, name)
     n = theta.shape[0]
+    if "engine" not in simulate_kw and simulate_kw.get("adaptive", True) and simulate_kw.get("solver") is None:
+        simulate_kw = dict(simulate_kw, engine="lean")  # the module docstring: same steps, leaner loop
 
     ts = np.asarray(ts, dtype=np.float64)
     if ts.ndim != 1 or ts.size < 3 or not np.all(np.isfinite(ts)) or not np.all(np.diff(ts) > 0):
@@ -627,6 +635,7 @@ def sweep(
         model=repr(model),
         chunk_size=chunk,
         devices=n_dev,
+        engine=simulate_kw.get("engine", "diffrax"),
     )
     return SweepResult(table, names, value_columns, info)
 

@@ -13,6 +13,9 @@ dropped in every process).  The reference is the plain unsharded sweep with the 
 (two of the figures' sums round differently in a batch of 2 than of 4).  Small batches keep the
 comparison at rounding level: a single-device batch of one point or of 32 is vectorised
 differently and moves the figures by up to the solver's tolerance (``_sweep`` docstring).
+Both sides run ``engine="diffrax"``: the machinery is the engine's business of neither, and the
+sweep's default lean loop rounds its vectorised steps differently in a batch of 2 than of 4 (the
+figures then agree within ~1e-8 relative, the 2x harmonic's), which would blur a rounding-level check.
 """
 
 from __future__ import annotations
@@ -54,7 +57,7 @@ WORKER = textwrap.dedent("""
     assert (jax.process_count(), jax.device_count(), jax.local_device_count()) == (2, 2, 1), jax.devices()
     res = sj.sweep(
         sj.paper_params(), None, np.array(%(rpms)r), ts=np.linspace(0.0, %(duration)r, %(n_times)d),
-        t_stable=%(t_stable)r, chunk_size=%(chunk)d, progress=False,
+        t_stable=%(t_stable)r, chunk_size=%(chunk)d, progress=False, engine="diffrax",
     )
     assert res.info["devices"] == 2 and res.info["chunk_size"] == %(chunk)d, res.info
     res.to_csv(out)
@@ -95,6 +98,7 @@ def test_two_process_sweep_equals_the_single_process_one(tmp_path):
             chunk_size=CHUNK,
             shard=False,
             progress=False,
+            engine="diffrax",
         )
         # A worker that fails leaves its peer waiting in a collective: stop at the first failure.
         while time.monotonic() < deadline:
