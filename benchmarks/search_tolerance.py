@@ -61,19 +61,28 @@ def _jacobian_errors(logs, model, base, names, values, phases, kind) -> dict[flo
     return out
 
 
-def main() -> None:
-    logs = idn.load_logs(REPO / "data" / "logs")
-    # the simulation default scale, as recorded (the plug-in's own default since is
-    # GIMBAL_TOLERANCE_SCALE: benchmarks/tolerance_scale.py)
-    model = idn.SGCMGFitModel(tolerance_scale=sj.STATE_SCALE)
-    opts = idn.FitOptions()
-    base = sj.paper_params()
-    rows = []
-    for lg in logs:
-        d = model.prepare(lg, opts)
+def bundled_starts(model, base):
+    """Per bundled log: its prepared data and the state the gimbal fit model starts it from (the
+    log's initial gimbal rate and contact state, flywheel phase 0.3 rad)."""
+    out = []
+    for lg in idn.load_logs(REPO / "data" / "logs"):
+        d = model.prepare(lg, idn.FitOptions())
         y0 = sj.steady_initial_state(
             base, d.inputs, t0=d.ts[0], gimbal_rate=d.init[0], xi=d.init[1], theta=0.0, spin_angle=0.3
         )
+        out.append((lg, d, y0))
+    return out
+
+
+def main() -> None:
+    # the simulation default scale, as recorded (since then the plug-in's own default is
+    # GIMBAL_TOLERANCE_SCALE: benchmarks/tolerance_scale.py)
+    model = idn.SGCMGFitModel(tolerance_scale=sj.STATE_SCALE)
+    base = sj.paper_params()
+    rows = []
+    starts = bundled_starts(model, base)
+    logs = [lg for lg, _, _ in starts]
+    for _, d, y0 in starts:
         out = {}
         for rtol in RTOLS:
             tr = sj.simulate(base, d.inputs, jnp.asarray(d.ts), y0=y0, rtol=rtol, atol=rtol, max_steps=2_000_000)

@@ -40,7 +40,8 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import test_fit  # noqa: E402  (tests/: the fit tests' scenarios)
-from _common import REPO, RESULTS, machine_info  # noqa: E402
+from _common import RESULTS, machine_info  # noqa: E402
+from search_tolerance import bundled_starts  # noqa: E402  (the fit model's start of each bundled log)
 
 import identification as idn  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
@@ -67,16 +68,12 @@ def _column_error(jac, ref) -> float:
 
 
 def main() -> None:
-    logs = idn.load_logs(REPO / "data" / "logs")
     model = idn.SGCMGFitModel()
-    opts = idn.FitOptions()
     base = sj.paper_params()
     rows = []
-    for lg in logs:
-        d = model.prepare(lg, opts)
-        y0 = sj.steady_initial_state(
-            base, d.inputs, t0=d.ts[0], gimbal_rate=d.init[0], xi=d.init[1], theta=0.0, spin_angle=0.3
-        )
+    starts = bundled_starts(model, base)
+    logs = [lg for lg, _, _ in starts]
+    for _, d, y0 in starts:
 
         def run(rtol, factor, d=d, y0=y0):
             tr = sj.simulate(
