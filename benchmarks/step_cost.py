@@ -113,19 +113,15 @@ def _fori(n_iter):
     return run
 
 
-def _best_of(f, *args, repeats=3):
-    jax.block_until_ready(f(*args))
-    wall, cpu = [], []
-    for _ in range(repeats):
-        t, c = time.perf_counter(), time.process_time()
-        jax.block_until_ready(f(*args))
-        wall.append(time.perf_counter() - t)
-        cpu.append(time.process_time() - c)
-    return statistics.median(wall), statistics.median(cpu)
-
-
 def lanes_case(lanes, repeats: int) -> dict:
     """Per lane-evaluation cost of the vmapped vector field, and a shared-step batch against vmap."""
+    import _common as C
+
+    def median_run(f, *args):
+        # (last result, median wall s, median CPU s) of ``repeats`` runs after a compiling one
+        out, rec = C.timed(lambda: jax.block_until_ready(f(*args)), repeats)
+        return out, rec["run_s"]["median"], rec["cpu_s"]["median"]
+
     p = sj.paper_params()
     rows = []
     for b in lanes:
@@ -141,7 +137,7 @@ def lanes_case(lanes, repeats: int) -> dict:
 
             return jax.lax.fori_loop(0, n, body, y)
 
-        w, c = _best_of(loop, y0, repeats=repeats)
+        _, w, c = median_run(loop, y0)
         rows.append(
             dict(lanes=b, evaluations=n, ns_per_lane_eval_wall=w / n / b * 1e9, ns_per_lane_eval_cpu=c / n / b * 1e9)
         )
@@ -188,8 +184,7 @@ def lanes_case(lanes, repeats: int) -> dict:
 
     batch = {}
     for name, f in (("vmap", vmapped), ("lockstep", lockstep)):
-        w, c = _best_of(f, inputs, y0, repeats=repeats)
-        ys, steps = f(inputs, y0)
+        (ys, steps), w, c = median_run(f, inputs, y0)
         steps = np.asarray(steps)
         lane_steps = float(steps.sum()) if steps.ndim else float(steps) * b
         batch[name] = dict(

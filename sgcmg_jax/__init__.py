@@ -112,6 +112,7 @@ from ._simulate import (  # noqa: E402
     REVERSE_CHECKPOINTS,
     SimulationError,
     Trajectory,
+    check_tolerance_scale,
     default_solver,
     describe_failure,
     frozen_rms_norm,
@@ -220,6 +221,7 @@ __all__ = [
     "derived_outputs",
     # simulate
     "simulate",
+    "check_tolerance_scale",
     "Trajectory",
     "SimulationError",
     "initial_state",

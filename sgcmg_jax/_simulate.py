@@ -272,9 +272,22 @@ def _rms(x):
     return jnp.sqrt(sq / n)
 
 
-def _tolerance_scale(tolerance_scale) -> tuple[float, ...]:
-    """The scale as a tuple of floats: static in the compiled solve, so that it is folded into the
-    program as the default STATE_SCALE always was (a traced scale rounds differently)."""
+def check_tolerance_scale(tolerance_scale) -> tuple[float, ...]:
+    """A ``tolerance_scale`` of ``simulate`` checked, as a tuple of 9 floats.
+
+    A tuple because it is static in the compiled solve: folded into the program as the default
+    ``STATE_SCALE`` always was (a traced scale rounds differently).
+
+    Args:
+        tolerance_scale: 9 positive numbers in the order of ``STATE_NAMES``, or None for
+            ``STATE_SCALE``.
+
+    Returns:
+        The scale as a tuple of floats.
+
+    Raises:
+        ValueError: not 9 numbers, not all finite and positive, or traced.
+    """
     if tolerance_scale is None:
         return tuple(float(v) for v in STATE_SCALE)
     if is_traced(tolerance_scale):
@@ -384,7 +397,7 @@ def simulate(
             raise ValueError("engine='lean' takes adaptive steps only; use engine='diffrax' for adaptive=False")
         if max_steps is None:
             raise ValueError("engine='lean' needs a finite max_steps")
-    scale = _tolerance_scale(tolerance_scale)
+    scale = check_tolerance_scale(tolerance_scale)
     traj, ok_params = _solve(
         params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine, scale
     )

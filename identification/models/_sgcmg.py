@@ -107,13 +107,7 @@ class SGCMGFitModel(FitModel):
             raise ValueError(f"phase_grid = {phase_grid!r}: must be a whole number >= 1")
         if not isinstance(mount_oversample, int) or mount_oversample < 1:
             raise ValueError(f"mount_oversample = {mount_oversample!r}: must be a whole number >= 1")
-        scale = tuple(float(v) for v in np.ravel(np.asarray(tolerance_scale, dtype=np.float64)))
-        if len(scale) != len(sj.STATE_NAMES) or not all(math.isfinite(v) and v > 0 for v in scale):
-            raise ValueError(
-                f"tolerance_scale = {tolerance_scale!r}: must be {len(sj.STATE_NAMES)} positive numbers, one per "
-                f"state component {sj.STATE_NAMES} (e.g. sgcmg_jax.GIMBAL_TOLERANCE_SCALE)"
-            )
-        self.tolerance_scale = scale
+        self.tolerance_scale = sj.check_tolerance_scale(tolerance_scale)
         self.model = sj.SGCMGModel() if model is None else model
         self.phase_grid = phase_grid
         self.mount = bool(mount)
