@@ -20,6 +20,7 @@ kind is a traced flag, the increments padded with a leading zero to the levels' 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -27,6 +28,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+import sgcmg_jax as sj
 
 from ._errors import FitSpecError
 from ._options import FitOptions
@@ -377,6 +380,10 @@ class Problem:
         self.datas = [lg if isinstance(lg, LogData) else self.model.prepare(lg, self.options) for lg in logs]
         for d in self.datas:
             self.model.check_data(d, base)
+        # drive signals padded to common knot counts (each the same function of time), so that logs
+        # differing only in their number of steps share one program: fewer loops to compile
+        padded = sj.stackable_inputs([d.inputs for d in self.datas])
+        self.datas = [dataclasses.replace(d, inputs=x) for d, x in zip(self.datas, padded)]
         self.channels = self.model.channels(kind)
         # one residual unit per channel across logs (the finest), so that one variance serves all
         self.scales = {c: float(min(d.scales[c] for d in self.datas)) for c, _ in self.channels}

@@ -76,7 +76,7 @@ from ._friction import (  # noqa: E402
     stribeck_curve,
     taylor_force,
 )
-from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs  # noqa: E402
+from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs, stackable_inputs  # noqa: E402
 from ._io import atomic_write_bytes, atomic_write_json, atomic_write_text  # noqa: E402
 from ._model import (  # noqa: E402
     GIMBAL_TOLERANCE_SCALE,
@@ -216,6 +216,7 @@ __all__ = [
     "SpeedLoop",
     "InputError",
     "check_inputs",
+    "stackable_inputs",
     # model: the coupled vector field (for one's own integrator: make_args, vector_field)
     "SGCMGModel",
     "normal_model",

@@ -9,18 +9,23 @@ kind is static.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Literal
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, PyTree
 
 from ._fields import f64, is_concrete
 from ._params import ParameterError, SGCMGParams
 
 Interpolation = Literal["linear", "hold"]
+
+PAD_SPACING_S = 1e9
+"""Spacing (s) of the knots :meth:`Signal.padded` appends after a signal's last: beyond the end of any
+solve (about 32 years), so that they change neither the signal's values nor a solve's steps."""
 
 
 class InputError(ValueError):
@@ -59,6 +64,29 @@ class Signal(eqx.Module):
             return jnp.interp(t, self.ts, self.values)
         i = jnp.clip(jnp.searchsorted(self.ts, t, side="right") - 1, 0, self.ts.shape[-1] - 1)
         return self.values[i]
+
+    def padded(self, n: int) -> Signal:
+        """The same function of time on ``n`` knots, so that signals of different lengths stack.
+
+        The last value is repeated at knots ``PAD_SPACING_S`` apart after the last one: the values at
+        every time up to then are unchanged (bit for bit), the knots stay strictly increasing, and
+        the added jump times lie beyond any solve's end.
+
+        Raises:
+            ValueError: ``n`` is smaller than the signal's knot count.
+        """
+        k = self.ts.shape[-1]
+        if n < k:
+            raise ValueError(f"Signal.padded({n}): the signal already has {k} knots; pad to n >= {k}")
+        if n == k:
+            return self
+        extra = self.ts[..., -1:] + PAD_SPACING_S * jnp.arange(1, n - k + 1, dtype=self.ts.dtype)
+        last = jnp.broadcast_to(self.values[..., -1:], extra.shape)
+        return Signal(
+            jnp.concatenate([self.ts, extra], axis=-1),
+            jnp.concatenate([self.values, last], axis=-1),
+            self.interpolation,
+        )
 
     @property
     def jump_times(self):
@@ -137,6 +165,35 @@ class Inputs(eqx.Module):
         return jnp.sort(jnp.concatenate(jumps))
 
 
+def stackable_inputs(inputs: Sequence[PyTree]) -> list[PyTree]:
+    """The same inputs with every ``Signal`` padded (:meth:`Signal.padded`) to the largest knot count
+    at its place among the inputs of the same structure, so that they stack into one batch.
+
+    Experiments that differ only in how many steps a drive signal has (a constant drive, one
+    reversal, one voltage step) then share one program under ``jax.vmap`` or ``lax.map``, instead of
+    one program per knot count.  Each input stays the same function of time.  Inputs of different
+    structure (a speed loop present or not, other interpolation kinds) are left in their own
+    families.  Any PyTree whose leaves include ``Signal`` nodes is accepted (the gimbal's
+    ``Inputs``, the axis model's inputs).
+    """
+
+    def is_signal(x) -> bool:
+        return isinstance(x, Signal)
+
+    flat = [jax.tree_util.tree_flatten(x, is_leaf=is_signal) for x in inputs]
+    longest: dict[tuple, int] = {}
+    for leaves, tdef in flat:
+        for j, leaf in enumerate(leaves):
+            if is_signal(leaf):
+                key = (tdef, j)
+                longest[key] = max(longest.get(key, 0), leaf.ts.shape[-1])
+    out = []
+    for leaves, tdef in flat:
+        new = [leaf.padded(longest[(tdef, j)]) if is_signal(leaf) else leaf for j, leaf in enumerate(leaves)]
+        out.append(jax.tree_util.tree_unflatten(tdef, new))
+    return out
+
+
 def check_inputs(inputs: Inputs, params: SGCMGParams | None = None) -> Inputs:
     """Raise ``InputError`` for a malformed or implausible input series; return ``inputs``.
 
@@ -212,4 +269,4 @@ def check_inputs(inputs: Inputs, params: SGCMGParams | None = None) -> Inputs:
     return inputs
 
 
-__all__ = ["Signal", "SpeedLoop", "Inputs", "InputError", "check_inputs", "ParameterError"]
+__all__ = ["Signal", "SpeedLoop", "Inputs", "InputError", "check_inputs", "stackable_inputs", "ParameterError"]
