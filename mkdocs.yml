@@ -31,6 +31,8 @@ theme:
   palette:
     scheme: default
     primary: indigo
+  # the system's fonts: material's default (Roboto) comes from the Google Fonts CDN
+  font: false
 
 hooks:
   - docs/_hooks/sgcmg_docs.py
@@ -85,10 +87,12 @@ markdown_extensions:
       base_path: ["."]
       check_paths: true
 
+# nothing from outside the site, so that it reads the same offline (the hook refuses an http(s) entry
+# here; tests/test_docs.py and .ci/run check the built pages): MathJax 3 is copied into the site by
+# the hook from the docs extra's pinned django-static-mathjax (PyPI)
 extra_javascript:
   - javascripts/mathjax.js
-  # MathJax 3 (SGCMG_MATHJAX_URL: a local copy, e.g. for an offline screenshot)
-  - !ENV [SGCMG_MATHJAX_URL, "https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js"]
+  - assets/mathjax/tex-mml-chtml.js
 
 nav:
   - Home: index.md

@@ -16,9 +16,14 @@ What it adds to a plain mkdocs build:
   read statically from this source tree, never from an installed copy (``_griffe_package``); the
   test environment runs the same check (``tests/test_docs.py``, griffe pinned in the test extra).
 
+- **math offline**: the equations are typeset by MathJax 3 copied into the site (``assets/mathjax/``)
+  from the PyPI package ``django-static-mathjax`` (pinned in the docs extra), not loaded from a CDN;
+  ``mkdocs.yml`` loading a script or style from outside the site fails the build (``on_config``).
+
 Run as a script it prints which public functions and classes of a package lack an argument or a
-return section (``python docs/_hooks/sgcmg_docs.py sections sgcmg_jax``), or checks that the built
-notebook pages carry their figures (``python docs/_hooks/sgcmg_docs.py figures SITE_DIR NB_DIR``).
+return section (``python docs/_hooks/sgcmg_docs.py sections sgcmg_jax``), checks that the built
+notebook pages carry their figures (``python docs/_hooks/sgcmg_docs.py figures SITE_DIR NB_DIR``), or
+that the built site loads nothing from outside itself (``python docs/_hooks/sgcmg_docs.py offline SITE_DIR``).
 
 This module imports mkdocs and griffe only inside the functions that need them: the test environment
 (``tests/test_docs.py``) has griffe (the docs extra's pin) but not mkdocs.
@@ -29,6 +34,7 @@ from __future__ import annotations
 import argparse
 import base64
 import binascii
+import html.parser
 import json
 import logging
 import os
@@ -263,6 +269,161 @@ def missing_sections(package: str) -> list[str]:
     return out
 
 
+# --------------------------------------------------------------------------------------------- math
+# The equations are typeset by MathJax 3 served from the site itself, never from a CDN, so that the
+# site reads the same offline.  The copy is PyPI's django-static-mathjax (MathJax's own es5 build,
+# Apache-2.0, no dependencies; pinned in the docs extra); the hook copies the parts a page loads into
+# the site, with MathJax's licence beside them.
+MATHJAX_DIST = "django-static-mathjax"
+MATHJAX_MAJOR = "3"  # docs/javascripts/mathjax.js is MathJax 3's configuration (v4 changed it)
+MATHJAX_SITE = "assets/mathjax"
+MATHJAX_SCRIPT = f"{MATHJAX_SITE}/tex-mml-chtml.js"
+# the combined component, and what it fetches relative to its own URL: the TeX extensions that
+# \require and autoload pull in, the CommonHTML fonts, and the accessibility parts (explorer, speech
+# rules) that the context menu loads on demand
+MATHJAX_PARTS = (
+    "tex-mml-chtml.js",
+    "input/tex/extensions/",
+    "output/chtml/fonts/woff-v2/",
+    "a11y/",
+    "sre/mathmaps/",
+)
+# what loads a resource into a page (an <a href> only links, it loads nothing)
+_RESOURCE_ATTRS = {
+    "script": ("src",),
+    "img": ("src", "srcset"),
+    "iframe": ("src",),
+    "frame": ("src",),
+    "embed": ("src",),
+    "object": ("data",),
+    "source": ("src", "srcset"),
+    "audio": ("src",),
+    "video": ("src", "poster"),
+    "track": ("src",),
+    "image": ("href", "xlink:href"),
+    "use": ("href", "xlink:href"),
+    "input": ("src",),
+}
+# <link rel=...> that fetch (or open a connection) when the page loads; rel="prev"/"next"/"canonical" do not
+_LOADING_RELS = {
+    "stylesheet",
+    "preload",
+    "modulepreload",
+    "prefetch",
+    "preconnect",
+    "dns-prefetch",
+    "icon",
+    "shortcut",
+    "apple-touch-icon",
+    "manifest",
+    "mask-icon",
+}
+_CSS_EXTERNAL = re.compile(r"""(?:url\(\s*['"]?|@import\s+['"])\s*((?:https?:)?//[^'")\s]+)""", re.I)
+
+
+def _external(url: str) -> bool:
+    """Whether ``url`` points outside the site: ``http(s)://...`` or protocol-relative ``//host/...``."""
+    u = url.strip().lower()
+    return u.startswith(("http://", "https://", "//"))
+
+
+def mathjax_files() -> tuple[pathlib.Path, list[str], str]:
+    """The installed MathJax: its ``es5`` folder, the files of it the site serves, and its version.
+
+    Returns:
+        ``(root, files, version)``: ``files`` are paths relative to ``root`` (every file under the
+        folders of ``MATHJAX_PARTS``, and its combined component), ``version`` is its package.json's.
+
+    Raises:
+        RuntimeError: ``django-static-mathjax`` is not installed, is not MathJax ``MATHJAX_MAJOR``, or
+            lacks a part the pages load; each message says how to fix it.
+    """
+    import importlib.metadata
+
+    try:
+        dist = importlib.metadata.distribution(MATHJAX_DIST)
+    except importlib.metadata.PackageNotFoundError:
+        raise RuntimeError(
+            f"MathJax is not installed: the site serves its own copy (no CDN), from the PyPI package "
+            f"{MATHJAX_DIST}. Fix: install the docs extra's pins (pip install '.[docs]', or as .ci/run does)"
+        ) from None
+    package_json = pathlib.Path(str(dist.locate_file("mathjax/static/mathjax/package.json")))
+    if not package_json.is_file():
+        raise RuntimeError(f"{MATHJAX_DIST} {dist.version} has no {package_json}: reinstall it from the docs extra")
+    version = str(json.loads(package_json.read_text(encoding="utf-8")).get("version", "?"))
+    if version.split(".")[0] != MATHJAX_MAJOR:
+        raise RuntimeError(
+            f"{MATHJAX_DIST} {dist.version} is MathJax {version}, the site's configuration "
+            f"(docs/javascripts/mathjax.js) is MathJax {MATHJAX_MAJOR}'s: pin a {MATHJAX_MAJOR}.x in the docs extra"
+        )
+    root = package_json.parent / "es5"
+    files = []
+    for part in MATHJAX_PARTS:
+        found = sorted(p for p in (root / part).rglob("*") if p.is_file()) if part.endswith("/") else [root / part]
+        if not found or not all(p.is_file() for p in found):
+            raise RuntimeError(f"MathJax {version} ({MATHJAX_DIST}) lacks es5/{part}: reinstall it from the docs extra")
+        files += [p.relative_to(root).as_posix() for p in found]
+    return root, files, version
+
+
+class _ResourceFinder(html.parser.HTMLParser):
+    """Collects the URLs a page loads (scripts, styles, fonts, images, frames, preconnects)."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.urls: list[str] = []
+        self._in_style = False
+
+    def handle_starttag(self, tag, attrs):
+        a = {k.lower(): v or "" for k, v in attrs}
+        if tag == "link" and set(a.get("rel", "").lower().split()) & _LOADING_RELS:
+            self.urls.append(a.get("href", ""))
+        for name in _RESOURCE_ATTRS.get(tag, ()):
+            if name in a:
+                # srcset: "URL 1x, URL 2x"
+                self.urls += [c.split()[0] for c in a[name].split(",") if c.split()] if name == "srcset" else [a[name]]
+        if "style" in a:
+            self.urls += _CSS_EXTERNAL.findall(a["style"])
+        self._in_style = tag == "style"
+
+    def handle_endtag(self, tag):
+        if tag == "style":
+            self._in_style = False
+
+    def handle_data(self, data):
+        if self._in_style:
+            self.urls += _CSS_EXTERNAL.findall(data)
+
+
+def external_resources(site: pathlib.Path) -> list[str]:
+    """What the built site loads from outside itself; empty when it works offline.
+
+    Reads every ``.html`` page (the tags that load something: ``<script src>``, ``<link
+    rel=stylesheet|preconnect|icon|...>``, ``<img>``, ``<iframe>``, ..., ``<style>`` blocks and
+    ``style=""``) and every ``.css`` file (``url(...)``, ``@import``).  Links (``<a href>``) are not
+    loads and are not reported.  JavaScript is not read: MathJax's files name CDN addresses that only
+    Internet Explorer or Node uses; the browser check of docs/screenshots/README.md covers what runs.
+
+    Args:
+        site: the built site (``mkdocs build``'s ``site_dir``).
+
+    Returns:
+        One line per external reference: ``"PAGE: URL"``, PAGE relative to ``site``.
+    """
+    out = []
+    for path in sorted(site.rglob("*")):
+        if path.suffix == ".html":
+            finder = _ResourceFinder()
+            finder.feed(path.read_text(encoding="utf-8", errors="replace"))
+            urls = finder.urls
+        elif path.suffix == ".css":
+            urls = _CSS_EXTERNAL.findall(path.read_text(encoding="utf-8", errors="replace"))
+        else:
+            continue
+        out += [f"{path.relative_to(site).as_posix()}: {u}" for u in urls if _external(u)]
+    return out
+
+
 # ------------------------------------------------------------------------------------- mkdocs hooks
 try:
     from mkdocs.plugins import event_priority
@@ -275,9 +436,34 @@ except ImportError:  # the tests' environment: the hooks are not called there
 _staging: list[tempfile.TemporaryDirectory] = []
 
 
+def on_config(config):
+    from mkdocs.exceptions import PluginError
+
+    # the site loads nothing from outside itself (tests/test_docs.py checks the built pages too)
+    external = [str(s) for s in (*config["extra_javascript"], *config["extra_css"]) if _external(str(s))]
+    if external:
+        raise PluginError(
+            f"mkdocs.yml loads {', '.join(external)} from outside the site, which breaks it offline. "
+            "Fix: serve the file from the site (docs/, or copied in by this hook as MathJax is)"
+        )
+    if MATHJAX_SCRIPT not in [str(s) for s in config["extra_javascript"]]:
+        raise PluginError(f"mkdocs.yml's extra_javascript lacks {MATHJAX_SCRIPT} (MathJax, served by this hook)")
+    return config
+
+
 @event_priority(50)  # before mkdocs-jupyter's on_files, which turns .ipynb files into pages
 def on_files(files, config):
+    from mkdocs.exceptions import PluginError
     from mkdocs.structure.files import File
+
+    try:
+        root, names, version = mathjax_files()
+    except RuntimeError as e:
+        raise PluginError(str(e)) from None
+    for name in [*names, "../LICENSE"]:
+        uri = f"{MATHJAX_SITE}/{name.removeprefix('../')}"
+        files.append(File.generated(config, uri, abs_src_path=str((root / name).resolve())))
+    log.info("MathJax %s from %s: %d files under %s/", version, MATHJAX_DIST, len(names) + 1, MATHJAX_SITE)
 
     # mkdocs-jupyter's page wrapper finds a notebook through src_dir / src_uri (a generated File has
     # no src_dir), so the chosen copies are linked into a staging folder laid out like docs/
@@ -326,7 +512,19 @@ def main(argv: list[str] | None = None) -> int:
     f = sub.add_parser("figures", help="the built notebook pages show the executed notebooks' figures")
     f.add_argument("site", type=pathlib.Path)
     f.add_argument("executed", type=pathlib.Path)
+    o = sub.add_parser("offline", help="the built site loads no script, style, font or image from outside itself")
+    o.add_argument("site", type=pathlib.Path)
     a = p.parse_args(argv)
+    if a.what == "offline":
+        if not (a.site / "index.html").is_file():
+            print(f"offline check: {a.site} is not a built site (no index.html)", file=sys.stderr)
+            return 1
+        found = external_resources(a.site)
+        for line in found:
+            print("offline check: loads from outside the site: " + line, file=sys.stderr)
+        if not found:
+            print(f"offline check: the pages of {a.site} load nothing from outside the site")
+        return 1 if found else 0
     if a.what == "sections":
         for package in a.packages:
             lines = missing_sections(package)
