@@ -12,6 +12,7 @@ strict: true
 exclude_docs: |
   /_hooks/
   /screenshots/README.md
+  /screenshots/*.sh
 not_in_nav: |
   /screenshots/
 validation:
