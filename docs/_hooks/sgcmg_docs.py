@@ -15,7 +15,6 @@ What it adds to a plain mkdocs build:
   (an error, so that ``-q``, which hides warnings from ``--strict``, cannot hide it).  The packages are
   read statically from this source tree, never from an installed copy (``_griffe_package``); the
   test environment runs the same check (``tests/test_docs.py``, griffe pinned in the test extra).
-
 - **math offline**: the equations are typeset by MathJax 3 copied into the site (``assets/mathjax/``)
   from the PyPI package ``django-static-mathjax`` (pinned in the docs extra), not loaded from a CDN;
   ``mkdocs.yml`` loading a script or style from outside the site fails the build (``on_config``).
