@@ -134,24 +134,6 @@ from ._usm import stator_wave_speed  # noqa: E402
 
 __version__ = "0.1.0"
 
-# Importable, not in __all__: thin aliases kept so that no caller breaks (the units tables are
-# parameter_units(...); the axis_* functions are the generic ones on an AxisParams), simulate_axis's
-# internals, vector_field's argument type and state size, the bearing's elliptic integrals.
-from ._axis import (  # noqa: E402, F401
-    AXIS_PARAMETER_UNITS,
-    axis_friction,
-    axis_input_force,
-    axis_params_from_dict,
-    axis_params_ok,
-    axis_params_to_dict,
-    axis_vector_field,
-    check_axis_params,
-    set_axis_params,
-)
-from ._elliptic import ellipe, ellipk  # noqa: E402, F401
-from ._model import N_STATE, ModelArgs  # noqa: E402, F401
-from ._params import PARAMETER_UNITS  # noqa: E402, F401
-
 __all__ = [
     # parameters: PyTrees (SI units, Tables 1-2) and the generic functions on any parameter PyTree
     "SGCMGParams",

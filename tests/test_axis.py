@@ -90,7 +90,7 @@ def _loss(values, model):
     # a wider sgn than the default: the reversals are then resolved smoothly, and AD and finite
     # differences see the same smooth function.  Tight tolerances: finite differences across
     # adaptive grids are noisy (at rtol 1e-10 they still differ from the converged AD value by 6e-4)
-    p = sj.set_axis_params(sj.AxisParams(**{**P, "eps_v": 1e-2}), values)
+    p = sj.set_params(sj.AxisParams(**{**P, "eps_v": 1e-2}), values)
     tr = sj.simulate_axis(p, inp, ts, model=model, rtol=1e-12, atol=1e-14)
     return jnp.sum(tr.q**2) + jnp.sum(tr.v**2)
 
@@ -115,9 +115,7 @@ def test_vmap_over_inertia_equals_a_loop():
     masses = jnp.array([1.0, 2.0, 3.0])
 
     def run(m):
-        return sj.simulate_axis(
-            sj.set_axis_params(sj.AxisParams(**P), {"inertia": m}), inp, ts, rtol=1e-10, atol=1e-12
-        ).q
+        return sj.simulate_axis(sj.set_params(sj.AxisParams(**P), {"inertia": m}), inp, ts, rtol=1e-10, atol=1e-12).q
 
     batched = jax.vmap(run)(masses)
     # batched and single solves round differently (XLA fuses them differently) and a marginal step
@@ -130,10 +128,10 @@ def test_vmap_over_inertia_equals_a_loop():
 
 def test_bad_axis_parameters_and_options_raise_clear_errors():
     with pytest.raises(sj.ParameterError, match="inertia"):
-        sj.check_axis_params(sj.AxisParams(**{**P, "inertia": -1.0}))
+        sj.check_params(sj.AxisParams(**{**P, "inertia": -1.0}), "lugre")
     with pytest.raises(sj.ParameterError, match="F_S"):
-        sj.check_axis_params(sj.AxisParams(**{**P, "F_S": 1.0}))
+        sj.check_params(sj.AxisParams(**{**P, "F_S": 1.0}), "lugre")
     with pytest.raises(ValueError, match="friction"):
         sj.AxisModel("dahl")
     with pytest.raises(KeyError, match="known"):
-        sj.set_axis_params(sj.AxisParams(), {"mass": 1.0})
+        sj.set_params(sj.AxisParams(), {"mass": 1.0})

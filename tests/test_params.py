@@ -40,8 +40,6 @@ def test_every_field_declares_its_unit_and_the_tables_are_the_metadata(cls):
     # PyTree order: the names follow the leaves
     assert len(jax.tree_util.tree_leaves(cls())) == len(units)
     assert set(sj.parameter_bounds(cls)) == set(units)
-    table = sj.PARAMETER_UNITS if cls is sj.SGCMGParams else sj.AXIS_PARAMETER_UNITS
-    assert table == units
     # the docstrings (help()) show every unit
     for name, unit in units.items():
         leaf = name.rsplit(".", 1)[-1]
@@ -50,7 +48,7 @@ def test_every_field_declares_its_unit_and_the_tables_are_the_metadata(cls):
 
 
 def test_parameter_units_default_to_the_gimbal_and_bounds_describe_themselves():
-    assert sj.parameter_units() == sj.PARAMETER_UNITS
+    assert sj.parameter_units() == sj.parameter_units(sj.SGCMGParams)
     b = sj.parameter_bounds()
     assert b["friction.sigma0"] == sj.Bounds(0.0, None, True, False)
     assert b["bearing.alpha0"] == sj.Bounds(0.0, math.pi / 2, False, True)
@@ -120,7 +118,7 @@ def test_params_ok_agrees_with_check_params_on_every_axis_bound(change):
     p = sj.set_params(sj.AxisParams(), change)
     assert _both_checks(p) == (False, False, False)
     with pytest.raises(sj.ParameterError, match=next(iter(change))):
-        sj.check_axis_params(p)
+        sj.check_params(p, "lugre")
 
 
 def test_valid_sets_pass_both_checks_and_the_axis_f_s_rule_depends_on_the_friction_law():
@@ -177,27 +175,26 @@ def test_generic_get_set_and_dict_round_trip_on_the_gimbal():
 def test_generic_get_set_and_dict_round_trip_on_the_axis():
     p = sj.AxisParams()
     d = sj.params_to_dict(p)
-    assert d == sj.axis_params_to_dict(p) and list(d) == sj.parameter_names(sj.AxisParams)
+    assert list(d) == sj.parameter_names(sj.AxisParams)
     moved = {n: v + 0.5 for n, v in d.items()}
     for q in (
         sj.params_from_dict(moved, sj.AxisParams),
         sj.params_from_dict(moved, p),
-        sj.axis_params_from_dict(moved),
     ):
         assert isinstance(q, sj.AxisParams) and sj.params_to_dict(q) == moved
     q = sj.set_params(p, {"inertia": 3.0})
     assert float(sj.get_param(q, "inertia")) == 3.0
-    assert sj.params_to_dict(sj.set_axis_params(p, {"inertia": 3.0})) == sj.params_to_dict(q)
+    assert sj.params_to_dict(sj.set_params(p, {"inertia": 3.0})) == sj.params_to_dict(q)
     assert sj.resolve_name("F_C", p) == "F_C" == sj.resolve_name("F_C", sj.AxisParams)
     with pytest.raises(KeyError, match="nearest known: F_C"):
         sj.resolve_name("friction.F_C", sj.AxisParams)
     with pytest.raises(KeyError, match="known"):
-        sj.axis_params_from_dict({"mass": 1.0})
+        sj.params_from_dict({"mass": 1.0}, sj.AxisParams())
 
 
-def test_axis_params_from_dict_validates():
+def test_params_from_dict_validates_axis_params():
     with pytest.raises(sj.ParameterError, match="inertia"):
-        sj.axis_params_from_dict({"inertia": -1.0})
+        sj.params_from_dict({"inertia": -1.0}, sj.AxisParams())
     with pytest.raises(sj.ParameterError, match="F_S"):
-        sj.axis_params_from_dict({"F_C": 2.0, "F_S": 1.0})
-    assert float(sj.axis_params_from_dict({"F_C": 2.0, "F_S": 1.0}, friction="coulomb").F_C) == 2.0
+        sj.params_from_dict({"F_C": 2.0, "F_S": 1.0}, sj.AxisParams())
+    assert float(sj.params_from_dict({"F_C": 2.0, "F_S": 1.0}, sj.AxisParams(), friction="coulomb").F_C) == 2.0
