@@ -43,19 +43,17 @@ divides the state by it, so that one ``atol`` fits the ~1e-6 rad rocking and the
 # The rocking (components 0-3) 100x coarser: what the gimbal sees of it is the torque T_z, and a
 # rocking error of 1e-6 of its amplitude moves the gimbal angle by less than the solver's own error.
 GIMBAL_TOLERANCE_SCALE = (1e-4, 1e-4, 1e-1, 1e-1, 1.0, 1e-2, 1e-5, 1.0, 1.0)
-"""``STATE_SCALE`` with the rocking angles and rates 100x coarser, for solves whose outputs are the
-gimbal's angle and rate (``simulate(..., tolerance_scale=GIMBAL_TOLERANCE_SCALE)``; the fits use it).
+"""``STATE_SCALE`` with the rocking angles and rates (components 0-3) 100x coarser, for solves whose
+outputs are the gimbal's angle and rate (``simulate(..., tolerance_scale=GIMBAL_TOLERANCE_SCALE)``;
+the gimbal fits use it).
 
-Measured on the seven bundled logs at rtol = atol = 1e-8 (``benchmarks/tolerance_scale.py``):
-about half the accepted steps (mean 13 951 against 27 660), the largest gimbal-angle error against
-a converged solve 5.8e-9 rad (1.3e-8 with ``STATE_SCALE``: both the solver's own noise; one encoder
-count is 1.2e-5 rad) and the fit's forward-mode Jacobian as accurate (largest relative column error
-1.1e-2 against 1.2e-2).  The gimbal rate carries the rocking's ripple and is held less tightly:
-1.4e-7 rad/s against 3.6e-8 (a reversal at 0.7 rad/s, ``tests/test_simulate.py``).  Coarser still
-is not worth it: 1000x saves 18 % more steps for an angle error of 2.0e-8 rad, 10 000x 20 % for
-3.4e-8 rad and a 3x larger Jacobian error.  The
-rocking states themselves are then accurate to ~1e-6 of their amplitude, not 1e-8: keep
-``STATE_SCALE`` for studies of the rocking (Campbell maps, transients, the sweep's figures)."""
+Components 4-8 (the gimbal angle and rate, the LuGre state, the spin angle, the PI integral) keep
+``STATE_SCALE``'s magnitudes, so the error norm measures them as the default does; the rocking is
+controlled only to ~1e-6 of its amplitude (not 1e-8), so a solve takes fewer steps.  What the
+gimbal sees of the rocking is the torque T_z, so its angle stays within the solver's own error;
+its rate carries the rocking's ripple and is held less tightly.  Keep ``STATE_SCALE`` for studies
+of the rocking (Campbell maps, transients, the sweep's figures).  Step counts and errors at both
+scales: docs/model.md ("Solver and convergence") and docs/performance.md."""
 
 
 class SGCMGModel(eqx.Module):

@@ -40,11 +40,10 @@ def reverse_adjoint(max_steps: int | None = DEFAULT_MAX_STEPS) -> diffrax.Recurs
     forward pass segment by segment.  The recomputed segments round differently from the first pass
     (another XLA program), and on adaptive steps their step sizes drift within the tolerance, so
     the backward pass linearised around a trajectory that was not the one computed; with every
-    step checkpointed it linearises around the computed one (docs/model.md, "Reverse mode").  Speed
-    is not the reason: the backward sweep through each step costs more than the recomputation (on
-    three 2 s logs reverse mode costs 6.5x a forward solve either way).  A checkpoint is one
-    step's loop state (a few hundred bytes here), so 16 384 of them cost a few MB; longer solves
-    recompute only between checkpoints.
+    step checkpointed it linearises around the computed one (docs/model.md, "Reverse mode").  This
+    is for correctness, not speed (the costs: docs/performance.md).  A checkpoint is one step's loop state (a few
+    hundred bytes here), so 16 384 of them cost a few MB; longer solves recompute only between
+    checkpoints.
 
     Args:
         max_steps: the solve's step budget (``None``: unbounded).
@@ -287,8 +286,8 @@ def frozen_rms_norm(x):
     The step sizes then depend on the parameters only through values, not derivatives: AD gives
     the derivative of the solution on the chosen grid, which converges to the true sensitivity at
     the method's order.  Letting AD see the controller adds the derivative of the step choices,
-    which for weakly sensitive parameters (the rocking damping) was off by a factor 2 at rtol 1e-12
-    (diffrax issue #499).
+    which can be far off for weakly sensitive parameters such as the rocking damping (diffrax
+    issue #499; docs/model.md, Sec. 7).
 
     Args:
         x: the error estimate (a PyTree of arrays, on the scaled state).
@@ -390,8 +389,8 @@ def simulate(
             (9,): the solver integrates the state divided by it, so ``atol`` is absolute on that
             scaled state.  Default ``STATE_SCALE`` (the typical magnitudes: the rocking angles held
             to ~1e-14 rad).  ``GIMBAL_TOLERANCE_SCALE`` holds the rocking 100x looser, for solves
-            whose outputs are the gimbal's angle and rate (the fits): about half the steps, the
-            gimbal angle as accurate as with the default (docs/model.md, "Solver and convergence").
+            whose outputs are the gimbal's angle and rate (the fits): fewer steps, the gimbal angle
+            within the solver's error of the default's (docs/model.md, "Solver and convergence").
 
     Returns:
         ``Trajectory``: ``ts`` (n,), ``ys`` (n, 9) in SI units, the solver's ``result``, ``ok`` and
@@ -402,6 +401,10 @@ def simulate(
             account of why).
         ParameterError: a concrete parameter out of its physical range.
         InputError: a concrete input out of range.
+        ValueError: ``ts`` not 1-D, not finite or not strictly increasing; ``y0`` not of shape
+            (9,); ``t0`` after ``ts[0]``; ``adaptive=False`` without ``dt0`` or with
+            ``ErrorControlledForward``; an unknown ``engine``, or ``engine="lean"`` with constant
+            steps or ``max_steps=None``; a bad ``tolerance_scale`` (``check_tolerance_scale``).
     """
     check_params(params)
     check_inputs(inputs, params)
