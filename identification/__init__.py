@@ -1,19 +1,28 @@
 """Identification of friction and stiffness parameters from encoder logs.
 
-Builds on ``sgcmg_jax``'s public API only.  Gimbal logs use the "sgcmg-log/1" format
-(docs/log_format.md): ``load_log`` validates one and returns a ``GimbalLog``; ``write_log`` writes one
-exactly.  Logs of a one-degree-of-freedom friction axis use "axis-log/1" (``load_axis_log``,
-``write_axis_log``); ``emps_to_log`` and ``hsm150_to_log`` convert two public measured data sets
-into it.  ``synthesize`` makes realistic synthetic gimbal logs from an experiment description;
-``fit`` fits free parameters of a model plug-in (``identification.models``) with
-Levenberg-Marquardt (optimistix) or optax, with Gauss-Newton error bars.
+Builds on ``sgcmg_jax``'s public API only.  ``load_log`` / ``load_axis_log`` validate a gimbal
+("sgcmg-log/1") or friction-axis ("axis-log/1") log (docs/log_format.md), ``synthesize`` makes
+realistic synthetic gimbal logs from an experiment description, and ``fit`` fits the free
+parameters of a model plug-in with Levenberg-Marquardt (optimistix) or optax, with Gauss-Newton
+error bars; ``information_matrix`` and ``crlb`` bound what a planned experiment can determine.
 
-Private modules, one concept each: ``_logio`` (the log I/O core), ``_logs`` and ``_axislog`` (the
-two formats), ``_experiment``, ``_synthesize``, ``_readers``; ``_options`` (FitOptions),
-``_transform`` (the one constraint layer), ``_problem`` (residuals), ``_optimisers`` (LM, Adam),
-``_uncertainty`` (covariance, identifiability), ``_intervals`` (Wald in the transformed
-space, which interval is reported), ``_profile`` (profile likelihood), ``_result`` (FitResult, fit.json), ``_fit`` (the
-driver: stages, checkpoints, resume).
+The private modules, by concept:
+
+- logs: ``_logio`` (the I/O core both formats share: errors, files, cells, sidecars),
+  ``_gimbal_rules`` and ``_gimballog`` (the gimbal format's rules, its loader and writer),
+  ``_axislog`` (the axis format), ``_load`` (``load_logs``: either format, by the sidecar),
+  ``_logs`` (the gimbal format's names, re-exported in one place), ``_readers`` (the EMPS and
+  HSM150 data sets to axis logs);
+- experiments: ``_experiment`` (descriptions to ``sgcmg_jax.Inputs``), ``_synthesize``
+  (simulate and measure like the bench), ``_mount`` (the test stand's flexible mount as a
+  measurement model), ``_information`` (Fisher information and Cramer-Rao bounds);
+- the fitter: ``_options`` (``FitOptions``), ``_transform`` (the one constraint layer),
+  ``_problem`` (residuals), ``_optimisers`` (LM, L-BFGS, Adam, chunk by chunk), ``_fit``
+  (stages, checkpoints, resume), ``_uncertainty`` (covariance, identifiability), ``_intervals``
+  (Wald intervals, which one is reported), ``_profile`` (profile likelihood), ``_diagnostics``
+  (residual diagnostics), ``_result`` (``FitResult``, fit.json), ``_errors`` (``FitSpecError``);
+- ``models/``: the plug-ins (``_base``: the interface; ``_sgcmg``: the gimbal; ``_axis``: a
+  friction axis) and ``_idim`` (the EMPS benchmark's IDIM-LS estimator).
 """
 
 from . import models
