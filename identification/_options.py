@@ -43,23 +43,18 @@ class FitOptions:
             0.05).
         adam_final_learning_rate: ``None`` (default) keeps the step size constant; a number decays it
             exponentially from ``adam_learning_rate`` to this value over ``max_iterations`` steps of a
-            stage, then holds it.  Adam is a first-order method with a diagonal scaling, and no
-            schedule makes it converge on a deterministic fit of the gimbal in a budget worth
-            running: at the benchmark's minimum (``benchmarks/results/fit_methods.json``) the
-            Gauss-Newton Hessian J^T J in u has a condition number of 4.2e6, still 1.0e5 with its
-            diagonal scaled out (the best a diagonal scaling can do).  Even an optimally tuned
-            momentum method needs ~sqrt(1e5) ~ 300 steps per factor e of error, ~3000 steps from
-            +-50 % to 1e-4, at one reverse-mode gradient (~4 s for the benchmark's three 0.3 s logs)
-            each; measured, 300 constant-rate steps ended with a 96 % parameter error.  Adam is kept
+            stage, then holds it.  Adam is a first-order method with a diagonal scaling: where the
+            Gauss-Newton Hessian stays ill-conditioned after diagonal scaling, as on a deterministic
+            fit of the gimbal, it needs thousands of steps whatever the schedule (the conditioning
+            and the runs: docs/identification.md, "Optimiser"; docs/performance.md).  Adam is kept
             for stochastic or mini-batched objectives, where a line search does not apply.
         stagnation_rtol: the last stage also ends when a whole chunk lowers the cost by less than
             this fraction (default 1e-6; with noisy data that is far below one unit of the noise
             variance in the sum of squares).
         homotopy_stagnation_rtol: the same for the stages before the last (the gimbal's increments;
             default 1e-3).  They only bring the start into the basin of the last stage, which makes the
-            answer and the error bars, so they stop at a coarser test: on the bundled logs the
-            increments stage sat within 0.01 % of its cost for 25 iterations (~230 s) before its budget
-            ran out.
+            answer and the error bars, so they stop at a coarser test (docs/identification.md,
+            "Optimiser").
         converged_se: a stage also ends when the Gauss-Newton step from the current point, the
             distance to the minimum of the linearised model, is shorter than this many standard
             errors (its Mahalanobis length under the covariance s^2 (J^T J)^-1, s^2 the residual

@@ -26,21 +26,12 @@ An objective is built in two steps:
      points, differentiable everywhere, tending to the (kinked) maximum as ``T -> 0``: points whose
      figures cross within ~``T`` of each other are blended, not switched.
 
-Smoothness, what a gradient method sees (``benchmarks/design_smoothness.py``, record
-``benchmarks/results/design_smoothness.json``: ``bearing.preload`` over [2, 30] N at 1 N, 4000 rpm,
-8 deg/s, 0.25 s runs, window from 0.1 s).  ``"amplitude"``: the slope changed sign on 15 of the 27
-pairs of neighbouring intervals (the derivative on 16 of 28 intervals), wiggles of 0.1 % of J
-(median; 0.65 % at most) and derivatives up to 0.025 deg/s/N against a trend of 1e-4 deg/s/N; the
-derivative is right between the kinks, but L-BFGS follows the wiggles: from 5 N it stopped at
-4.71 N ("line search found no decrease"), 3 of its 12 steps against the trend.  ``"smooth_amplitude"``
-at ``T_a`` = 0.1 deg/s: one sign change (at its minimum near 3 N), 7 of 28 for the derivative
-(``"std"``: 3 of 28; a ripple of the model itself at 0.8 N, ~1e-4 of J), L-BFGS to 3.14 N, no step of
-25 against the trend.  The temperature: at 4000 rpm the rate still rises 0.05 deg/s over the window,
-so its minimum sits at the window's start and its maximum at the end; at ``T_a`` = 0.02 the soft
-minimum still follows the trough cut by the window's edge (13 of 27 sign changes), from 0.05 the
-secant changes only at the minimum, from 0.1 the derivative's sign too on most intervals (0.2: 3 of
-28, as the std).  Over several points the worst case is decided by the largest figure (several
-deg/s at 6000 rpm), where ``T_a`` = 0.1 reads within 1 % of the hard amplitude.
+Smoothness: ``"amplitude"`` has a kink wherever another sample becomes the extreme, and a
+gradient method follows its wiggles (L-BFGS stalls at a kink); ``"smooth_amplitude"``, ``"std"``
+and ``"harmonic"`` are smooth.  ``T_a`` should be a few times the differences between competing
+extremes, and of the order of the signal's drift where an extreme sits at the window's edge; the
+default 0.1 deg/s reads close to the hard amplitude where the worst case lives (several deg/s).
+The scans behind these choices (``benchmarks/design_smoothness.py``): docs/design.md.
 
 ``transient_length`` and ``settling_time`` are sample times: piecewise constant in the design, so
 their gradient is zero almost everywhere and a gradient-based optimiser cannot use them; they are

@@ -6,10 +6,8 @@ relative change of the objective per relative change of the variable (e_i = -0.5
 is checked against central finite differences in ln x, ``(J(x_i e^h) - J(x_i e^-h)) / (2 h J)``:
 error O(h^2) plus the solver's noise over ``h``.  Default h = 1e-5: the worst-case fluctuation at
 6000 rpm curves so strongly in the groove curvatures and the bearing spacing that h = 1e-3 lies
-outside the linear range (measured at the paper's design, 0.25 s runs, rtol 1e-8: d ln J / d ln f_i
-= -40.2 by forward mode, central differences +19.0 at h = 1e-3, -39.4 at 1e-4, -40.15 at 1e-5,
--40.14 at 1e-6; for l 18.50 against -3.87, 18.40, 18.50, 18.59), while the solver's noise
-(~rtol relative) over h = 1e-5 stays ~1e-3.  A variable at which the objective has a kink (a change
+outside the linear range, while the solver's noise (~rtol relative) over h = 1e-5 stays ~1e-3
+(the step scan: docs/design.md, "Sensitivities").  A variable at which the objective has a kink (a change
 of the sample that carries the peak of ``fluctuation_amplitude``) shows a disagreement: that is
 reported, not hidden.
 """

@@ -3,8 +3,8 @@
 Differentiating through an adaptive solve (``diffrax.ForwardMode``) carries the tangents on the
 primal's steps: the step sizes are chosen for the state alone, and a sensitivity that varies
 faster than the state (or grows through a near-resonance) is integrated with no error control at
-all.  At a loose tolerance its error is then unbounded (issue 28: columns of the fit's Jacobian
-off by 1e13 at rtol 1e-6).
+all.  At a loose tolerance its error is then unbounded (the measured column errors:
+docs/performance.md, "Error-controlled forward sensitivities").
 
 Here the state y and its sensitivities S = dy/dp (one column per tangent direction) are one
 system, integrated together with one step size (CVODES's simultaneous corrector with ``errconS``;

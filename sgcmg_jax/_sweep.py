@@ -11,24 +11,23 @@ How it runs
 -----------
 The per-point solve (build parameters and inputs, steady initial state, ``simulate`` with
 ``throw=False``; by default with ``engine="lean"``, the same Tsit5 steps and dense output as
-``diffeqsolve`` in a leaner loop, about twice as fast per point here: 128 points x 0.5 s in 2.3 s
-against 5.1 s, every figure as close to a converged solve as diffeqsolve's; pass
-``engine="diffrax"`` for the reference loop) runs point after point on a CPU (``lax.map``, each
-solve one fused loop with its own adaptive steps, ``_runtime.py``) and is ``vmap``-ped elsewhere
-(a GPU's lanes run in lockstep, the batch its hardware vectorises); ``vectorise=`` chooses.  On a
-CPU the vmapped lanes gain nothing from the batch (XLA's CPU code does not vectorise across them)
-and every lane waits for the slowest: 64 points x 0.5 s took 0.69 s point after point against
-0.85 s vmapped (``benchmarks/sweep_batching.py``).  The figures are taken one point at a time
-(``lax.map``: a batched least-squares call can hang jaxlib 0.10.2 on several CPU devices, see
-``_run_chunk``), and the whole is jitted once; the points go through it in chunks of
-``chunk_size`` (the last chunk is padded by repeating its last point and the padding is dropped),
-so memory stays bounded for thousands of points: only the figures of a chunk leave the device, and
-a chunk's trajectories live only inside the compiled function.  A second sweep with the same
-structure (names, number of output times, model, solver settings, chunk size) reuses the compiled
-function.  Failed solves (max_steps, step-size collapse, non-finite state) are kept: ``ok`` is
-False, ``result`` is diffrax's status code (``SweepResult.message(i)`` says it in words) and the
-figures are NaN.  Parameter values out of their physical range are rejected before any solve
-(``ParameterError`` naming the point), as are implausible inputs (``InputError``).
+``diffeqsolve`` in a leaner loop, cheaper per point, every figure as close to a converged solve as
+diffeqsolve's (docs/sweeps.md); pass ``engine="diffrax"`` for the reference loop) runs point after
+point on a CPU (``lax.map``, each solve one fused loop with its own adaptive steps, ``_runtime.py``)
+and is ``vmap``-ped elsewhere (a GPU's lanes run in lockstep, the batch its hardware vectorises);
+``vectorise=`` chooses. On a CPU the vmapped lanes gain nothing from the batch (XLA's CPU code does
+not vectorise across them) and every lane waits for the slowest (``benchmarks/sweep_batching.py``;
+docs/performance.md). The figures are taken one point at a time (``lax.map``: a batched
+least-squares call can hang jaxlib 0.10.2 on several CPU devices, see ``_run_chunk``), and the whole
+is jitted once; the points go through it in chunks of ``chunk_size`` (the last chunk is padded by
+repeating its last point and the padding is dropped), so memory stays bounded for thousands of
+points: only the figures of a chunk leave the device, and a chunk's trajectories live only inside
+the compiled function. A second sweep with the same structure (names, number of output times, model,
+solver settings, chunk size) reuses the compiled function. Failed solves (max_steps, step-size
+collapse, non-finite state) are kept: ``ok`` is False, ``result`` is diffrax's status code
+(``SweepResult.message(i)`` says it in words) and the figures are NaN. Parameter values out of their
+physical range are rejected before any solve (``ParameterError`` naming the point), as are
+implausible inputs (``InputError``).
 
 Several devices, several hosts
 ------------------------------
@@ -63,8 +62,8 @@ global device count, so that no device idles on padding.  On CPU
 the processes' collectives (the gather) go over gloo, jax's default
 ``jax_cpu_collectives_implementation``.  Tested: ``tests/test_multihost.py`` runs two processes on
 one machine (coordinator on localhost, one CPU device each) and compares the table with a
-single-process unsharded sweep (measured: within 1.4e-16 relative); ``tests/test_sweep.py`` checks two virtual CPU
-devices in one process.
+single-process unsharded sweep; ``tests/test_sweep.py`` checks two virtual CPU devices in one
+process.
 """
 
 from __future__ import annotations
