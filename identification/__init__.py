@@ -4,7 +4,9 @@ Builds on ``sgcmg_jax``'s public API only.  Gimbal logs use the "sgcmg-log/1" fo
 (docs/log_format.md): ``load_log`` validates one and returns a ``GimbalLog``; ``write_log`` writes one
 exactly.  Logs of a one-degree-of-freedom friction axis use "axis-log/1" (``load_axis_log``,
 ``write_axis_log``); ``emps_to_log`` and ``hsm150_to_log`` convert two public measured data sets
-into it.  ``synthesize`` makes realistic synthetic gimbal logs from an experiment description;
+into it; ``csv_to_log`` imports a DAQ's CSV export (through a ``CsvMapping`` of columns and
+units) as a gimbal log, with a report of what it assumed.  ``synthesize`` makes realistic
+synthetic gimbal logs from an experiment description;
 ``fit`` fits free parameters of a model plug-in (``identification.models``) with
 Levenberg-Marquardt (optimistix) or optax, with Gauss-Newton error bars.
 
@@ -18,6 +20,7 @@ driver: stages, checkpoints, resume).
 
 from . import models
 from ._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
+from ._csvimport import CsvImport, CsvMapping, csv_to_log, load_csv_mapping
 from ._diagnostics import diagnostic_lines, residual_diagnostics
 from ._errors import FitSpecError
 from ._experiment import (
@@ -69,6 +72,10 @@ __all__ = [
     "cut_axis_log",
     "emps_to_log",
     "hsm150_to_log",
+    "csv_to_log",
+    "CsvMapping",
+    "CsvImport",
+    "load_csv_mapping",
     "file_sha256",
     # experiments and synthetic data
     "load_experiment",
