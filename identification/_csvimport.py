@@ -241,6 +241,8 @@ class _Where:
     def error(self, key: str, problem: str, fix: str) -> LogError:
         if key in self.options:
             return LogError("command line", f"{self.options[key]}: {problem}", fix)
+        if self.source == "command line":
+            return LogError(self.source, f"{_spec_option(key)}: {problem}", fix)
         return LogError(self.source, f"key {key!r}: {problem}", fix)
 
 
@@ -563,7 +565,9 @@ def _find_header(path: Path, lines: list[str], m: CsvMapping) -> tuple[int, str,
                 best = (hits, i, d, cells)
     hits, i, d, cells = best
     missing = [n for n in wanted if n not in cells]
-    near = [f"{n!r} (nearest in the line: {nearest(n, cells)!r})" for n in missing if nearest(n, cells)]
+    shown = [
+        f"{n!r}" + (f" (nearest in the line: {nearest(n, cells)!r})" if nearest(n, cells) else "") for n in missing
+    ]
     where = (
         f"line {m.skip_rows + 1} (after --skip-rows {m.skip_rows})"
         if m.skip_rows is not None
@@ -574,8 +578,7 @@ def _find_header(path: Path, lines: list[str], m: CsvMapping) -> tuple[int, str,
     raise LogError(
         path,
         f"no header row holding every mapped column was found in {where}; missing: "
-        + ", ".join(repr(n) for n in missing)
-        + (f"; {'; '.join(near)}" if near else "")
+        + ", ".join(shown)
         + (f"; the best candidate, line {i + 1}, holds {', '.join(repr(c) for c in cells[:12])}" if cells else ""),
         "map the columns by their exact header names (case-sensitive, e.g. --time 'Time [ms]:ms'), "
         "give --delimiter if it is unusual, or --skip-rows N when the header is line N+1",
@@ -651,7 +654,7 @@ def _read_rows(path: Path, lines: list[str], h: int, delim: str, header: list[st
     dec = m.decimal
     skipped: dict[str, list[int]] = {"units-row": [], "comment": [], "blank": [], "repeated-header": [], "footer": []}
     rows: list[tuple[int, list[str]]] = []
-    pending_text: list[tuple[int, list[str]]] = []  # all-text rows not yet classified (units row / footer)
+    pending_text: list[tuple[int, str]] = []  # text rows not yet classified (units row, footer)
     for j in range(h + 1, len(lines)):
         line_no = j + 1
         raw = lines[j]
@@ -666,26 +669,31 @@ def _read_rows(path: Path, lines: list[str], h: int, delim: str, header: list[st
         if cells == header:
             skipped["repeated-header"].append(line_no)
             continue
-        if len(cells) < need or (len(cells) > len(header) and any(cells[len(header) :])):
-            if rows or len(cells) >= need:
-                raise LogError(
-                    path,
-                    f"the row has {len(cells)} cells but the header (line {h + 1}) has {len(header)}",
-                    f"give every row one value per header column, separated by {delim!r}",
-                    line=line_no,
-                )
-            pending_text.append((line_no, cells))  # a short junk line before the data
+        mapped = [cells[k] for k in idx.values() if k < len(cells)]
+        text_row = not any(_is_number(c, dec) for c in cells) and any(c and c.lower() not in _NAN_TEXT for c in cells)
+        if text_row:  # a units row, a footer, or (refused below) text between data rows
+            pending_text.append((line_no, raw))
             continue
-        mapped = [cells[k] for k in idx.values()]
+        if len(cells) < need or (len(cells) > len(header) and any(cells[len(header) :])):
+            raise LogError(
+                path,
+                f"the row has {len(cells)} cells but the header (line {h + 1}) has {len(header)}",
+                f"give every row one value per header column, separated by {delim!r}",
+                line=line_no,
+            )
         missing = [c.lower() in _NAN_TEXT or not c for c in mapped]
-        if not any(_is_number(c, dec) for c in mapped) and not all(missing):  # a text row (units, footer)
-            pending_text.append((line_no, cells))
+        if not any(_is_number(c, dec) for c in mapped) and not all(missing):  # text in the mapped columns
+            pending_text.append((line_no, raw))
             continue
         if pending_text:
             if rows:  # text rows between data rows: refuse on the first of them
-                ln, cs = pending_text[0]
-                sig, k = next(iter(idx.items()))
-                raise _cell_error(path, ln, m.columns[sig][0], cs[k] if k < len(cs) else "", dec)
+                ln, text = pending_text[0]
+                raise LogError(
+                    path,
+                    f"a line of text between data rows: {text.strip()[:80]!r}",
+                    "delete the line, or mark it as a comment by starting it with '#' (it is then skipped)",
+                    line=ln,
+                )
             skipped["units-row"].extend(ln for ln, _ in pending_text)
             pending_text = []
         rows.append((line_no, cells))
@@ -760,9 +768,11 @@ def _segments(
         alt = [u for u, (p, mu, dv) in _TIME.items() if lo <= med_src * mu / dv <= hi]
         raise LogError(
             path,
-            f"the median time step is {fmt(med_src)} {col.unit} = {fmt(med)} s, outside "
+            f"the median time step is {fmt(med_src)} {col.unit}"
+            + (f" = {fmt(med)} s" if col.unit != "s" else "")
+            + f", outside "
             f"{lo:g}..{hi:g} s: is the time really in {col.unit}?",
-            (f"map the time in its unit, e.g. --time {name!r}:{alt[0]}" if alt else "check the time column")
+            (f"map the time in its unit, e.g. --time '{name}:{alt[0]}'" if alt else "check the time column")
             + " (or pass --trust-units if the sampling really was that)",
             column=name,
         )
@@ -916,8 +926,12 @@ def _refuse_wrap(path: Path, x: np.ndarray, lines, col: _Column, m: CsvMapping, 
                     path,
                     f"the count jumps from {x[i]:.0f} to {x[i + 1]:.0f} (by {d[i]:.0f}, about 2**{bits}) in one step: "
                     f"a {bits}-bit counter wrapping?",
-                    f"pass --counter-bits {bits} to unwrap it (or --wrap-turn if the encoder is single-turn with "
-                    f"{m.counts_per_rev} counts)",
+                    f"pass --counter-bits {bits} to unwrap it"
+                    + (
+                        " (or --wrap-turn: a single-turn encoder of as many counts)"
+                        if m.counts_per_rev == 1 << bits
+                        else ""
+                    ),
                     line=int(lines[i + 1]),
                     column=col.column,
                 )
