@@ -175,7 +175,7 @@ PAPER_RPM = (3000.0, 6000.0)
 SAMPLE_PERIOD_RANGE_S = (1e-6, 0.1)  # 1 MHz .. 10 Hz: outside, the time unit is wrong
 HEADER_SEARCH_LINES = 200  # how far the header is looked for
 COUNTER_BITS = (8, 10, 12, 14, 16, 20, 24, 31, 32)  # counter widths a wrap is recognised for
-_DELIMITERS = {",": ",", ";": ";", "tab": "\t", "\\t": "\t", "\t": "\t", "|": "|", "space": " ", " ": " "}
+_DELIMITERS = {",": ",", ";": ";", "tab": "\t", "\\t": "\t", "\t": "\t", "|": "|", "pipe": "|", "space": " ", " ": " "}
 _COMMENT = ("#", "%", "//", "!")
 
 

@@ -88,7 +88,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--gimbal-rate", metavar="COL:UNIT", help="a logged gimbal rate column; rad/s, deg/s, rpm (optional)"
     )
     g.add_argument("--reference-rate", metavar="COL:UNIT", help="the speed loop's reference rate column (optional)")
-    g.add_argument("--delimiter", help="',', ';', 'tab', '|' or 'space' (default: detected)")
+    g.add_argument("--delimiter", help="',', ';', 'tab', '|' (or 'pipe') or 'space' (default: detected)")
     g.add_argument("--decimal", choices=[".", ","], help="decimal mark (default '.')")
     g.add_argument(
         "--skip-rows", type=int, metavar="N", help="lines before the header (default: found by the column names)"
@@ -154,7 +154,8 @@ def cmd_import(a: argparse.Namespace) -> int:
     used = [opt for dest, (_, opt) in _CSV_OPTIONS.items() if getattr(a, dest) is not None]
     used += [f"--{k.replace('_', '-')}" for k in ("map", "drive_const", *_SIDECAR_OPTIONS) if getattr(a, k) is not None]
     if used:
-        raise UsageError(f"{', '.join(used)} apply to 'sgcmg import csv' only, not to {a.dataset}")
+        verb = "applies" if len(used) == 1 else "apply"
+        raise UsageError(f"{', '.join(used)} {verb} to 'sgcmg import csv' only, not to {a.dataset}")
     from identification import emps_to_log, hsm150_to_log
 
     convert = {"emps": emps_to_log, "hsm150": hsm150_to_log}[a.dataset]

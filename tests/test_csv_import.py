@@ -313,7 +313,7 @@ def test_a_bad_export_is_refused_with_the_problem_and_the_fix(tmp_path, capsys, 
 
 def test_csv_options_with_a_mat_dataset_are_refused(tmp_path, capsys):
     assert main(["import", "emps", "x.mat", "--out", str(tmp_path), "--time", "t:s"]) == 2
-    assert "--time apply to 'sgcmg import csv' only" in capsys.readouterr().err
+    assert "--time applies to 'sgcmg import csv' only" in capsys.readouterr().err
 
 
 def test_a_mapping_error_names_the_option_or_the_file_key(tmp_path):
