@@ -329,3 +329,23 @@ def test_a_mapping_error_names_the_option_or_the_file_key(tmp_path):
             {"time": "t:s", "angle": "a:rad", "speed": "1rpm", "frequency": "1kHz", "voltage": "1V", "phase": "0rad"}
             | {"sidecar": {"sample_period_s": 1}}
         )
+
+
+@pytest.mark.parametrize("encoding", ["latin-1", "utf-16"])
+def test_a_european_export_latin1_or_utf16_with_decimal_commas_is_read(tmp_path, encoding):
+    """';' with decimal commas, 'µs' in the header (Latin-1 byte 0xB5, or UTF-16 with its BOM)."""
+    n = 250
+    lines = ["Zeit [µs];Winkel [°];Drehzahl"] + [
+        f"{i * 500};{i * 0.01:.2f}".replace(".", ",") + ";75,0" for i in range(n)
+    ]
+    src = tmp_path / "eu.csv"
+    src.write_bytes(("\r\n".join(lines) + "\r\n").encode(encoding))
+    m = {"time": "Zeit [µs]:us", "angle": "Winkel [°]:°", "speed": "Drehzahl:Hz", "decimal": ","}
+    m |= {"frequency": "45kHz", "voltage": "400V", "phase": "90deg"}
+    done = idn.csv_to_log(src, tmp_path / "o" / "eu", m)
+    (lg,) = done.logs
+    np.testing.assert_allclose(lg.t, np.arange(n) * 5e-4, rtol=1e-15, atol=1e-18)
+    np.testing.assert_allclose(lg.theta, np.deg2rad(np.arange(n) * 0.01), rtol=1e-14, atol=1e-18)
+    np.testing.assert_array_equal(lg.flywheel_speed_rpm, np.full(n, 4500.0))
+    assert done.report["encoding"] == ("Latin-1 (not UTF-8)" if encoding == "latin-1" else "UTF-16")
+    assert done.report["delimiter"] == ";" and lg.sample_period_s == 5e-4
