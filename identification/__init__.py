@@ -5,6 +5,8 @@ Builds on ``sgcmg_jax``'s public API only.  ``load_log`` / ``load_axis_log`` val
 realistic synthetic gimbal logs from an experiment description, and ``fit`` fits the free
 parameters of a model plug-in with Levenberg-Marquardt (optimistix) or optax, with Gauss-Newton
 error bars; ``information_matrix`` and ``crlb`` bound what a planned experiment can determine.
+``csv_to_log`` imports a DAQ's CSV export (through a ``CsvMapping`` of columns and units) as a
+gimbal log, with a report of what it assumed.
 
 The private modules, by concept:
 
@@ -12,7 +14,7 @@ The private modules, by concept:
   ``_gimbal_rules`` and ``_gimballog`` (the gimbal format's rules, its loader and writer),
   ``_axislog`` (the axis format), ``_load`` (``load_logs``: either format, by the sidecar),
   ``_logs`` (the gimbal format's names, re-exported in one place), ``_readers`` (the EMPS and
-  HSM150 data sets to axis logs);
+  HSM150 data sets to axis logs), ``_csvimport`` (a DAQ's CSV export to a gimbal log);
 - experiments: ``_experiment`` (descriptions to ``sgcmg_jax.Inputs``), ``_synthesize``
   (simulate and measure like the bench), ``_mount`` (the test stand's flexible mount as a
   measurement model), ``_information`` (Fisher information and Cramer-Rao bounds);
@@ -27,6 +29,7 @@ The private modules, by concept:
 
 from . import models
 from ._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
+from ._csvimport import CsvImport, CsvMapping, csv_to_log, load_csv_mapping
 from ._diagnostics import diagnostic_lines, residual_diagnostics
 from ._errors import FitSpecError
 from ._experiment import (
@@ -78,6 +81,10 @@ __all__ = [
     "cut_axis_log",
     "emps_to_log",
     "hsm150_to_log",
+    "csv_to_log",
+    "CsvMapping",
+    "CsvImport",
+    "load_csv_mapping",
     "file_sha256",
     # experiments and synthetic data
     "load_experiment",
