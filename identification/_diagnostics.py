@@ -7,14 +7,16 @@ For every log and channel of the residuals the fit minimised (its last stage), i
   log's stated white noise; a gimbal log states it in ``x_experiment.measurement.angle_noise_rad``).
   Where no noise is stated, sigma_f is estimated from the residual's high-frequency band
   (0.3 fs .. 0.5 fs), where a smooth model error has little power: the median of the Welch
-  spectrum there, corrected for the median's bias, sigma^2 = PSD fs / 2.  For residuals of
+  spectrum there (``scipy.signal.welch``), corrected for the median's bias (the median of
+  chi-square(nu) / nu, ``scipy.stats.chi2``), sigma^2 = PSD fs / 2.  For residuals of
   increments (theta_k+1 - theta_k) the floor is sqrt(2) sigma_f and the spectrum is divided by
   the differencing filter's |1 - exp(-i 2 pi f / fs)|^2 first.
 * **Whiteness**: the integrated autocorrelation time tau = 1 + 2 sum rho_k (the initial positive
-  sequence, as ``_uncertainty`` computes it for the error bars) and the Ljung-Box portmanteau
+  sequence; ``_uncertainty`` scales the covariance by it) and the Ljung-Box portmanteau
   statistic Q = n (n + 2) sum_{k=1}^{h} rho_k^2 / (n - k), chi-square with h degrees of freedom for
-  white residuals (h = min(20, n / 5)); for increments of white noise rho_1 = -1/2 by construction,
-  so lags 2..h are used with Bartlett's variance (1 + 2 rho_1^2) / n.
+  white residuals (h = min(20, n / 5); the tail from ``scipy.stats.chi2``); for increments of
+  white noise rho_1 = -1/2 by construction, so lags 2..h are used with Bartlett's variance
+  (1 + 2 rho_1^2) / n.
 * **Spectral peaks**: bins of the Welch spectrum (Hann, segments of 2^k <= n / 1.5 samples, at
   most 4096, half overlapping) at least ``PEAK_RATIO`` times the local background (a running
   median over +-12 bins, bias-corrected) and significant (chi-square tail below 1e-3 over all
@@ -40,8 +42,8 @@ import math
 from collections.abc import Sequence
 
 import jax.numpy as jnp
-import jax.scipy.special as jsp
 import numpy as np
+from scipy import signal, stats
 
 __all__ = [
     "BUMP_RATIO",
@@ -82,42 +84,38 @@ def _segment_length(n: int) -> int:
 
 
 def welch(x, fs: float, nperseg: int | None = None) -> tuple[np.ndarray, np.ndarray, float]:
-    """One-sided Welch power spectral density of x (unit^2 / Hz): Hann window, half-overlapping
-    segments of ``nperseg`` samples (default ``_segment_length(n)``), each detrended by its mean.
+    """One-sided Welch power spectral density of x (unit^2 / Hz), ``scipy.signal.welch``: Hann window
+    without its zero end points, half-overlapping segments of ``nperseg`` samples (default
+    ``_segment_length(n)``), each detrended by its mean, the segments' periodograms averaged.
     Returns (frequencies (Hz), PSD, nu): nu is the approximate chi-square degrees of freedom of each
     bin (2 K / (1 + 2 c^2), K segments, c = 0.167 the Hann window's overlap correlation).  White noise
-    of variance sigma^2 has PSD 2 sigma^2 / fs."""
+    of variance sigma^2 has PSD 2 sigma^2 / fs, in every bin (the DC and Nyquist bins included)."""
     x = np.asarray(x, np.float64)
     n = x.size
     seg = min(n, nperseg or _segment_length(n))
     step = max(seg // 2, 1)
-    win = np.hanning(seg + 2)[1:-1]  # strictly positive ends: no sample is thrown away
-    starts = range(0, n - seg + 1, step)
-    acc = np.zeros(seg // 2 + 1)
-    k = 0
-    for s0 in starts:
-        y = x[s0 : s0 + seg]
-        acc += np.abs(np.fft.rfft((y - y.mean()) * win)) ** 2
-        k += 1
-    psd = 2.0 * acc / (k * fs * np.sum(win**2))
+    win = np.hanning(seg + 2)[1:-1]  # strictly positive ends (scipy's "hann" has zeros): no sample lost
+    # (scipy's annotation types the window as its default's str; an array is documented and works)
+    f, psd = signal.welch(x, fs, window=win, nperseg=seg, noverlap=seg - step, detrend="constant")  # pyright: ignore[reportArgumentType]
+    # scipy halves the DC and Nyquist bins (a density over half-width bins); the running median and
+    # the noise floor read every bin as a level of the spectrum, so they are put on their neighbours'
+    psd[0] *= 2.0
+    if seg % 2 == 0:
+        psd[-1] *= 2.0
+    k = (n - seg) // step + 1
     nu = 2.0 * k / (1.0 + 2.0 * 0.167**2) if k > 1 else 2.0
-    return np.fft.rfftfreq(seg, 1.0 / fs), psd, nu
+    return f, psd, nu
 
 
 def _median_bias(nu: float) -> float:
-    """Median of chi-square(nu) / nu (Wilson-Hilferty): a median of PSD bins under-reads the mean by it."""
-    return (1.0 - 2.0 / (9.0 * nu)) ** 3
-
-
-def _chi2_sf(x: float, dof: float) -> float:
-    """P(chi-square(dof) > x), the regularised upper incomplete gamma function."""
-    if x <= 0:
-        return 1.0
-    return float(jsp.gammaincc(jnp.asarray(dof / 2.0), jnp.asarray(x / 2.0)))
+    """Median of chi-square(nu) / nu: a median of PSD bins under-reads the mean by it."""
+    return float(stats.chi2.median(nu)) / nu
 
 
 def autocorrelation(x, max_lag: int) -> np.ndarray:
     """Sample autocorrelation rho_0..rho_max_lag (biased estimator, rho_0 = 1; zeros for x = 0)."""
+    # stays: numpy's FFT, zero-padded to 2n (no circular wrap); no dependency has a sample ACF
+    # (statsmodels' acf is the same computation), scipy.signal.correlate would be the same three lines
     x = np.asarray(x, np.float64) - np.mean(x)
     n = x.size
     f = np.fft.rfft(x, 2 * n)
@@ -140,6 +138,8 @@ def ljung_box(x, lags: int | None = None, *, differenced: bool = False) -> dict:
     """Ljung-Box portmanteau test of whiteness: Q = n (n + 2) sum_k rho_k^2 / (n - k), k = 1..h,
     p = P(chi-square(h) > Q).  ``differenced``: x is a difference of white noise (rho_1 = -1/2
     expected), so k = 2..h and Q is divided by Bartlett's 1 + 2 rho_1^2 = 1.5."""
+    # the statistic stays ours: scipy has none, statsmodels' acorr_ljungbox (not a dependency) has no
+    # differenced variant; the tail is scipy's
     x = np.asarray(x, np.float64)
     n = x.size
     h = int(lags or max(2, min(20, n // 5)))
@@ -151,7 +151,7 @@ def ljung_box(x, lags: int | None = None, *, differenced: bool = False) -> dict:
     if differenced:
         q /= 1.5
     dof = h - k0 + 1
-    return dict(lags=h, statistic=q, dof=dof, p_value=_chi2_sf(q, dof))
+    return dict(lags=h, statistic=q, dof=dof, p_value=float(stats.chi2.sf(q, dof)))
 
 
 def noise_floor_from_spectrum(x, fs: float, *, differenced: bool = False) -> float:
@@ -167,6 +167,7 @@ def noise_floor_from_spectrum(x, fs: float, *, differenced: bool = False) -> flo
 
 
 def _running_median(p: np.ndarray, half: int) -> np.ndarray:
+    # stays: the window shrinks at the ends; scipy's median filters pad instead (reflect, nearest, zeros)
     out = np.empty_like(p)
     for i in range(p.size):
         lo, hi = max(0, i - half), min(p.size, i + half + 1)
@@ -207,12 +208,8 @@ def spectral_peaks(
     bg = _running_median(psd, _BACKGROUND_HALF_WIDTH) / _median_bias(nu)
     ratio = psd / np.maximum(bg, 1e-300)
     m = f.size - 2  # bins other than DC and Nyquist
-    # smallest ratio whose chi-square tail is below alpha / m: significance across all bins
-    lo, hi = 1.0, 1e4
-    for _ in range(60):
-        mid = math.sqrt(lo * hi)
-        lo, hi = (mid, hi) if _chi2_sf(mid * nu, nu) > _PEAK_ALPHA / m else (lo, mid)
-    threshold = max(min_ratio, hi)
+    # the ratio whose chi-square(nu) / nu tail is alpha / m: significance across all bins
+    threshold = max(min_ratio, float(stats.chi2.isf(_PEAK_ALPHA / m, nu)) / nu)
     hot = (ratio >= threshold) & (np.arange(f.size) >= min_bin) & (np.arange(f.size) < f.size - 1)
     total = float(np.var(x))
     peaks = []

@@ -1,6 +1,7 @@
-"""Residual diagnostics (identification._diagnostics): references are scipy (Welch, chi-square),
-closed forms (the AR(1) autocorrelation time, white-noise spectra) and the known truth of the
-synthetic logs (their residual at the true parameters is the measurement noise, or the mount)."""
+"""Residual diagnostics (identification._diagnostics): references are the textbook Welch estimate by
+hand, closed forms (the chi-square(2) tail and median, the AR(1) autocorrelation time, white-noise
+spectra) and the known truth of the synthetic logs (their residual at the true parameters is the
+measurement noise, or the mount)."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import pytest
 import sgcmg_jax as sj
 from identification import load_log
 from identification._diagnostics import (
+    _median_bias,
     autocorrelation_time,
     diagnose_residual,
     diagnostic_lines,
@@ -42,31 +44,48 @@ def _ar1(phi: float, n: int, seed: int) -> np.ndarray:
     return x
 
 
-def test_welch_matches_scipy_and_the_white_noise_level():
-    from scipy import signal
-
-    x = np.random.default_rng(0).standard_normal(4000) * 3e-6
-    f, p, nu = welch(x, FS)
-    seg = 2 * (f.size - 1)
+def _welch_by_hand(x: np.ndarray, seg: int) -> np.ndarray:
+    """The textbook Welch estimate: the mean of the half-overlapping segments' periodograms (mean
+    removed, Hann window without its zero ends), one-sided (every bin doubled), per Hz."""
     win = np.hanning(seg + 2)[1:-1]
-    f_ref, p_ref = signal.welch(x, FS, window=win, nperseg=seg, noverlap=seg // 2, detrend="constant")
-    np.testing.assert_allclose(f, f_ref)
-    np.testing.assert_allclose(p[1:-1], p_ref[1:-1], rtol=1e-10)
-    assert abs(np.mean(p[1:-1]) / (2 * 9e-12 / FS) - 1) < 0.05  # white: PSD = 2 sigma^2 / fs
+    segments = [x[s : s + seg] for s in range(0, x.size - seg + 1, seg // 2)]
+    per = [np.abs(np.fft.rfft((y - y.mean()) * win)) ** 2 for y in segments]
+    return 2.0 * np.mean(per, axis=0) / (FS * np.sum(win**2))
+
+
+@pytest.mark.parametrize("nperseg", [None, 255])  # the default (a power of 2) and an odd segment: no Nyquist bin
+def test_welch_is_the_averaged_periodogram_at_the_white_noise_level(nperseg):
+    x = np.random.default_rng(0).standard_normal(4000) * 3e-6
+    f, p, nu = welch(x, FS, nperseg)
+    seg = nperseg or 2 * (f.size - 1)
+    np.testing.assert_allclose(f, np.fft.rfftfreq(seg, 1 / FS))
+    np.testing.assert_allclose(p, _welch_by_hand(x, seg), rtol=1e-10)
+    assert abs(np.mean(p) / (2 * 9e-12 / FS) - 1) < 0.05  # white: PSD = 2 sigma^2 / fs
     k = (4000 - seg) // (seg // 2) + 1  # half-overlapping segments
     assert nu == pytest.approx(2 * k / (1 + 2 * 0.167**2))
 
 
-def test_ljung_box_is_the_textbook_statistic_with_scipy_chi2():
-    from scipy import stats
+def test_median_bias_is_the_chi_square_median():
+    # chi-square(2) / 2 is exponential: median ln 2; large nu: 1 - 2 / (3 nu) (the Wilson-Hilferty limit)
+    assert _median_bias(2.0) == pytest.approx(math.log(2.0), rel=1e-12)
+    assert _median_bias(400.0) == pytest.approx(1 - 2 / 1200, rel=1e-5)
 
+
+def test_ljung_box_is_the_textbook_statistic_and_its_chi_square_tail():
     x = _ar1(0.1, 600, seed=1)
-    lb = ljung_box(x, 10)
     xc = x - x.mean()
     rho = [np.sum(xc[k:] * xc[:-k]) / np.sum(xc * xc) for k in range(1, 11)]
     q = 600 * 602 * sum(r * r / (600 - k) for k, r in enumerate(rho, start=1))
-    assert lb["statistic"] == pytest.approx(q, rel=1e-10)
-    assert lb["p_value"] == pytest.approx(stats.chi2.sf(q, 10), rel=1e-8)
+    assert ljung_box(x, 10)["statistic"] == pytest.approx(q, rel=1e-10)
+    # two degrees of freedom: the tail is exp(-Q / 2) in closed form
+    q2 = 600 * 602 * (rho[0] ** 2 / 599 + rho[1] ** 2 / 598)
+    lb = ljung_box(x, 2)
+    assert lb["dof"] == 2 and lb["statistic"] == pytest.approx(q2, rel=1e-10)
+    assert lb["p_value"] == pytest.approx(math.exp(-q2 / 2), rel=1e-10)
+    # increments: lags 2..3 (two degrees of freedom), Q over Bartlett's 1.5
+    q3 = 600 * 602 * (rho[1] ** 2 / 598 + rho[2] ** 2 / 597) / 1.5
+    lb = ljung_box(x, 3, differenced=True)
+    assert lb["dof"] == 2 and lb["p_value"] == pytest.approx(math.exp(-q3 / 2), rel=1e-10)
 
 
 def test_ljung_box_separates_white_from_coloured_and_handles_increments():
