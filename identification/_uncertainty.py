@@ -7,26 +7,21 @@ import math
 
 import numpy as np
 
+from ._diagnostics import autocorrelation_time
 from ._problem import Problem
 
 
 def _integrated_autocorrelation_time(segments, max_lag: int = 2000) -> float:
-    """tau = 1 + 2 sum_k rho_k of residual segments (the initial positive sequence: the sum stops at
-    the first non-positive autocorrelation), averaged over segments weighted by length.  White
-    residuals give ~1; a Gauss-Newton variance that assumes white residuals is too small by tau."""
+    """tau = 1 + 2 sum_k rho_k of residual segments (``_diagnostics.autocorrelation_time``: the sum
+    stops at the first non-positive autocorrelation), averaged over segments weighted by length.
+    White residuals give ~1; a Gauss-Newton variance that assumes white residuals is too small by tau."""
     num, den = 0.0, 0
     for r in segments:
-        r = np.asarray(r, np.float64) - np.mean(r)
-        n = r.size
-        if n < 8 or not np.any(r):
+        r = np.asarray(r, np.float64)
+        if r.size < 8 or not np.any(r - np.mean(r)):
             continue
-        f = np.fft.rfft(r, 2 * n)
-        acf = np.fft.irfft(f * np.conj(f))[: min(n // 4, max_lag)]
-        acf = acf / acf[0]
-        stop = np.flatnonzero(acf[1:] <= 0)
-        k = int(stop[0]) + 1 if stop.size else acf.size
-        num += n * (1.0 + 2.0 * float(np.sum(acf[1:k])))
-        den += n
+        num += r.size * autocorrelation_time(r, max_lag)
+        den += r.size
     return num / den if den else 1.0
 
 
