@@ -24,7 +24,7 @@ import numpy as np
 from ._diagnostics import residual_diagnostics
 from ._errors import FitSpecError
 from ._information import fit_crlb
-from ._intervals import interval_report, transformed_wald
+from ._intervals import _T95, interval_report, transformed_wald
 from ._optimisers import RUNNERS
 from ._options import FitOptions
 from ._problem import Problem
@@ -36,7 +36,6 @@ from .models import FitModel, model_for_logs
 # F_C / F_S and a signed one need none).  It keeps a wild Gauss-Newton step from producing a
 # machine that cannot be simulated; a result at the edge of the box is flagged.
 DEFAULT_RANGE = 30.0
-_T95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
 
 
 @dataclasses.dataclass

@@ -25,8 +25,9 @@ import math
 
 import jax.numpy as jnp
 import numpy as np
+from scipy import stats
 
-_T95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
+_T95 = float(stats.norm.ppf(0.975))  # two-sided 95 % quantile of the normal distribution, 1.95996
 
 NOT_IDENTIFIABLE = "not identifiable from these data"
 

@@ -39,6 +39,7 @@ from collections.abc import Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+from scipy import stats
 
 from ._errors import FitSpecError
 from ._intervals import NOT_IDENTIFIABLE, coordinate, flagged
@@ -51,8 +52,8 @@ LOWER_COST_LR = 0.1
 
 
 def _chi2_1(level: float) -> float:
-    """The ``level`` quantile of chi-squared with one degree of freedom: z_{(1+level)/2}^2."""
-    return float(jax.scipy.special.ndtri((1.0 + level) / 2.0)) ** 2
+    """The ``level`` quantile of chi-squared with one degree of freedom (= z_{(1+level)/2}^2)."""
+    return float(stats.chi2.ppf(level, 1))
 
 
 @dataclasses.dataclass

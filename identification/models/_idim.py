@@ -48,6 +48,7 @@ import sgcmg_jax as sj
 
 from .._axislog import AxisLog
 from .._errors import FitSpecError
+from .._intervals import _T95
 
 # the benchmark's choices, from the dynamics' bandwidth it assumes (20 Hz)
 BANDWIDTH_HZ = 20.0
@@ -83,16 +84,6 @@ def matlab_decimate(x, r: int) -> np.ndarray:
     n = x.size
     nbeg = r - (r * math.ceil(n / r) - n)
     return y[nbeg - 1 :: r]
-
-
-def central_difference(x, h: float) -> np.ndarray:
-    """(x[k+1] - x[k-1]) / 2h inside, one-sided at the two ends (which ``BORDER`` drops at the start)."""
-    x = np.asarray(x, np.float64)
-    d = np.empty_like(x)
-    d[1:-1] = (x[2:] - x[:-2]) / (2 * h)
-    d[0] = (x[1] - x[0]) / h
-    d[-1] = (x[-1] - x[-2]) / h
-    return d
 
 
 def nominal_rate(period_s: float) -> float:
@@ -233,8 +224,9 @@ def idim_rows(
         )
     b, a = _ba(signal.butter(s.order, s.cutoff_hz / (fs / 2)))
     qf = matlab_filtfilt(b, a, q)
-    v = central_difference(qf, h)
-    acc = central_difference(v, h)
+    # np.gradient: central differences inside, one-sided at the two ends (which ``BORDER`` drops at the start)
+    v = np.gradient(qf, h)
+    acc = np.gradient(v, h)
     sl = slice(s.border - 1, None)  # MATLAB's n_border:N_pts
     cols = {"inertia": acc[sl], "viscous": v[sl], "F_C": np.sign(v[sl]), "offset": np.ones(v[sl].size)}
     X = np.column_stack([matlab_decimate(cols[n], nd) for n in FRICTION_COLUMNS[friction]])
@@ -341,7 +333,7 @@ def idim_document(res: IdimResult, logs: Sequence[AxisLog], *, command: str | No
         n: dict(
             value=float(v),
             stderr=float(s),
-            ci95=[float(v - 1.96 * s), float(v + 1.96 * s)],
+            ci95=[float(v - _T95 * s), float(v + _T95 * s)],
             interval="Wald (IDIM-LS, white-residual least squares)",
             unit=UNITS[logs[0].axis][n],
             start=None,
