@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.integrate import cumulative_trapezoid
 
 import sgcmg_jax as sj
 
@@ -649,7 +650,7 @@ def true_flywheel_speed(desc, rng: np.random.Generator | None = None) -> np.ndar
     t = experiment_times(d)
     base = _spec_at(d["flywheel_speed_rpm"], t)
     rev_per_s = base / 60.0
-    angle = np.concatenate([[0.0], np.cumsum(0.5 * (rev_per_s[1:] + rev_per_s[:-1]) * np.diff(t))]) * (2 * math.pi)
+    angle = cumulative_trapezoid(rev_per_s, t, initial=0.0) * (2 * math.pi)
     phi0 = rng.uniform(0.0, 2 * math.pi)
     noise = rng.standard_normal(t.size)
     return base * (1.0 + r * np.sin(angle + phi0)) + base * (r * SPEED_NOISE_OF_RIPPLE) * noise
