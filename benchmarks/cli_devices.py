@@ -45,12 +45,9 @@ def _commit() -> str:
 
 
 def _write(record: dict) -> None:
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=OUT.parent, prefix=".tmp-", suffix=".json")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        json.dump(record, fh, indent=2)
-        fh.write("\n")
-    os.replace(tmp, OUT)
+    from sgcmg_jax import atomic_write_json  # lazy: the parent process needs jax for nothing else
+
+    atomic_write_json(OUT, record)
 
 
 def _run(n: int, duration: float, way: str) -> dict:

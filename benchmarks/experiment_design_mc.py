@@ -52,11 +52,6 @@ OUT = HERE / "results" / "experiment_design_mc.json"
 FREE = ["friction.sigma0", "friction.sigma1", "friction.F_S", "friction.F_C", "friction.omega_s", "bearing.preload"]
 
 
-def atomic_json(path, obj) -> None:
-    """Write ``obj`` as indented JSON atomically (a reader never sees half a file)."""
-    sj.atomic_write_text(path, json.dumps(obj, indent=2) + "\n")
-
-
 def _with_ripple(d: dict, ripple: float | None) -> dict:
     if ripple is None:
         return d
@@ -199,7 +194,7 @@ def main() -> None:
                 fits={},
             )
             record = merged(record, settings, out)
-            atomic_json(out, record)
+            sj.atomic_write_json(out, record)
     for seed in range(a.seeds):
         for name, descs in sets.items():
             fits = record["sets"][name]["fits"]
@@ -211,12 +206,12 @@ def main() -> None:
             record["summary"] = summary(record, truth_vals)
             record["updated"] = time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())
             record["load_average"] = [round(x, 2) for x in os.getloadavg()]
-            atomic_json(out, record)
+            sj.atomic_write_json(out, record)
             print(f"{name} seed {seed}: {time.perf_counter() - t0:.0f} s", flush=True)
     # the summary again over everything on disk (a rerun with every fit done only refreshes it)
     record = merged(record, settings, out)
     record["summary"] = summary(record, truth_vals)
-    atomic_json(out, record)
+    sj.atomic_write_json(out, record)
     print(json.dumps(record.get("summary"), indent=1))
 
 

@@ -40,7 +40,9 @@ def main() -> None:
         info = idf.information_matrix(descs, m.FREE, p)
         out[k] = dict(crlb_relative=dict(zip(m.FREE, info.crlb_relative.tolist())))
         print(k, " ".join(f"{n.split('.')[1]} {100 * c:.3g}%" for n, c in zip(m.FREE, info.crlb_relative)), flush=True)
-    m.atomic_json(OUT, dict(command="python benchmarks/preload_information.py " + " ".join(sys.argv[1:]), points=out))
+    sj.atomic_write_json(
+        OUT, dict(command="python benchmarks/preload_information.py " + " ".join(sys.argv[1:]), points=out)
+    )
 
 
 if __name__ == "__main__":

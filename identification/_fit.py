@@ -21,6 +21,8 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+import sgcmg_jax as sj
+
 from ._diagnostics import residual_diagnostics
 from ._errors import FitSpecError
 from ._information import fit_crlb
@@ -28,7 +30,7 @@ from ._intervals import _T95, interval_report, transformed_wald
 from ._optimisers import RUNNERS
 from ._options import FitOptions
 from ._problem import Problem
-from ._result import FitResult, atomic_json
+from ._result import FitResult
 from ._uncertainty import uncertainty
 from .models import FitModel, model_for_logs
 
@@ -97,7 +99,7 @@ def _load_checkpoint(path, names, method) -> FitState | None:
 def _save(path, state: FitState) -> None:
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        atomic_json(path, state.to_json())
+        sj.atomic_write_json(path, state.to_json())
 
 
 def _progress_bar(options: FitOptions, initial: int):

@@ -19,11 +19,6 @@ from ._intervals import bound_text, interval_entries, interval_table_lines, repo
 from ._problem import Problem
 
 
-def atomic_json(path, obj) -> None:
-    """Write ``obj`` as indented JSON to ``path`` atomically (a reader never sees half a file)."""
-    sj.atomic_write_json(path, obj)
-
-
 @dataclasses.dataclass
 class FitResult:
     """The outcome of ``fit``: values, errors, intervals, identifiability, diagnostics (fit.json's content).
@@ -228,5 +223,5 @@ def write_result(res: FitResult, path, *, command: str | None = None, extra: Map
     """
     doc = result_document(res, command=command)
     doc.update({k: v for k, v in (extra or {}).items() if v is not None})
-    atomic_json(path, doc)
+    sj.atomic_write_json(path, doc)
     return doc
