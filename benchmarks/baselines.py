@@ -157,6 +157,7 @@ def coupled_rhs_batched(p: dict, coef: float, rpm: np.ndarray, f: float, v0: flo
 
 def rk4_batched(rhs, y0: np.ndarray, duration: float, dt: float, out_dt: float = 1e-3) -> np.ndarray:
     """Classical RK4 at constant dt on a batch; the state every ``out_dt``: (n_out, B, 9)."""
+    # stays: the baseline itself (the paper's integrator as a user writes it); scipy has no fixed-step RK4
     stride = int(round(out_dt / dt))
     n_out = int(round(duration / out_dt)) + 1
     assert abs(stride * dt - out_dt) < 1e-15

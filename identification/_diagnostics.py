@@ -211,6 +211,8 @@ def spectral_peaks(
     # the ratio whose chi-square(nu) / nu tail is alpha / m: significance across all bins
     threshold = max(min_ratio, float(stats.chi2.isf(_PEAK_ALPHA / m, nu)) / nu)
     hot = (ratio >= threshold) & (np.arange(f.size) >= min_bin) & (np.arange(f.size) < f.size - 1)
+    # the search stays ours: a peak here is a run of bins above a running background with its skirt,
+    # not a local maximum with a prominence (scipy.signal.find_peaks), which a broad bump has many of
     total = float(np.var(x))
     peaks = []
     i = 1

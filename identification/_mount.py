@@ -45,6 +45,8 @@ class MountParams(NamedTuple):
     gain: float | jax.Array = 0.1
 
 
+# stays rather than jax.scipy.linalg.expm: on this matrix ours matches scipy.linalg.expm to 1e-15,
+# jax's to 1e-12..7e-11 (66 and 440 Hz), and its reverse-mode program compiles ~4x slower
 def _expm(a: jax.Array) -> jax.Array:
     """exp(a) of a small matrix by a fixed scaling and squaring of its Taylor series, squaring
     E = exp(x) - I as (I + E)^2 - I = 2E + E^2 so that the small entries keep their precision."""

@@ -32,10 +32,8 @@ DISTURBANCE_RMS_V = 1.0
 
 
 def _loadmat(path, needed):
-    try:
-        from scipy.io import loadmat
-    except ImportError:  # pragma: no cover - scipy comes with jax
-        raise ImportError("reading .mat files needs scipy: pip install scipy") from None
+    from scipy.io import loadmat  # lazy: only a .mat log needs scipy.io
+
     path = Path(path)
     if not path.is_file():
         raise LogError(path, "no such file", "pass the path of the .mat file of the data set")
@@ -79,7 +77,6 @@ def emps_to_log(
 
     Raises:
         LogError: the file is missing or not a readable ``.mat`` file of the data set.
-        ImportError: scipy, which reads ``.mat`` files, is not installed.
         FileExistsError: a file exists and ``overwrite`` is False.
     """
     d = _loadmat(mat_path, ("t", "qm", "qg", "vir", "gtau", "kp", "kv"))
@@ -149,7 +146,6 @@ def hsm150_to_log(mat_path, out_stem, *, overwrite: bool = False) -> AxisLog:
 
     Raises:
         LogError: the file is missing, unreadable, or its ``data`` is not of shape (n, 7).
-        ImportError: scipy, which reads ``.mat`` files, is not installed.
         FileExistsError: a file exists and ``overwrite`` is False.
     """
     d = _loadmat(mat_path, ("data",))

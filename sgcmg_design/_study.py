@@ -657,6 +657,8 @@ def optimise(
         if scale < 1.0:
             d, slope = d * scale, slope * scale
         predicted = -0.5 * slope
+        # the line search stays ours: a trial is a host-side evaluation that may fail (ok False: backs
+        # off) and is reported to the callback; optax's line searches call a traced value function
         s, accepted = 1.0, None
         for _ in range(max_backtracks):
             trial, g_trial = study.evaluate_u(np.asarray(u) + s * d)

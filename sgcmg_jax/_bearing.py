@@ -171,6 +171,8 @@ def _newton_step(_, carry):
     return jnp.maximum(kappa - step, 0.5 * (1.0 + kappa)), F_rho
 
 
+# stays rather than optimistix.Newton: elementwise, so a step is one JVP and a division (optimistix
+# solves a linear system over the whole array) with a fixed trip count (no data-dependent stop)
 @jax.jit
 def _newton_solve(F_rho: Array) -> Array:
     # fori_loop with a static trip count rather than unrolling: an 8-fold copy of the residual and

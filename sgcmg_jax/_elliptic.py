@@ -40,6 +40,7 @@ __all__ = ["AGM_STEPS", "ellipk", "ellipe", "ellipke", "ellipke_complementary"]
 AGM_STEPS: int = 10
 
 
+# stays: jax.scipy.special has no ellipk/ellipe (jax 0.10), and scipy.special's are not traceable
 def _agm_ke(m: Array, m1: Array) -> tuple[Array, Array]:
     """K and E from the AGM, given both m and m1 = 1 - m (each accurate in its own right)."""
     a = jnp.ones_like(m1)
