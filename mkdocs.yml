@@ -113,6 +113,7 @@ nav:
       - Design study: notebooks/04_design_study.ipynb
       - Real data: notebooks/05_real_data.ipynb
   - Performance: performance.md
+  - Dependencies: dependencies.md
   - Command line: cli.md
   - API reference:
       - api/index.md
