@@ -21,14 +21,16 @@ from typing import Any
 import jax.numpy as jnp
 import numpy as np
 
+import sgcmg_jax as sj
+
 from ._diagnostics import residual_diagnostics
 from ._errors import FitSpecError
 from ._information import fit_crlb
-from ._intervals import interval_report, transformed_wald
+from ._intervals import _T95, interval_report, transformed_wald
 from ._optimisers import RUNNERS
 from ._options import FitOptions
 from ._problem import Problem
-from ._result import FitResult, atomic_json
+from ._result import FitResult
 from ._uncertainty import uncertainty
 from .models import FitModel, model_for_logs
 
@@ -36,7 +38,6 @@ from .models import FitModel, model_for_logs
 # F_C / F_S and a signed one need none).  It keeps a wild Gauss-Newton step from producing a
 # machine that cannot be simulated; a result at the edge of the box is flagged.
 DEFAULT_RANGE = 30.0
-_T95 = 1.959963984540054  # two-sided 95 % quantile of the normal distribution
 
 
 @dataclasses.dataclass
@@ -98,7 +99,7 @@ def _load_checkpoint(path, names, method) -> FitState | None:
 def _save(path, state: FitState) -> None:
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        atomic_json(path, state.to_json())
+        sj.atomic_write_json(path, state.to_json())
 
 
 def _progress_bar(options: FitOptions, initial: int):
