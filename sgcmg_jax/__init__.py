@@ -76,6 +76,19 @@ from ._friction import (  # noqa: E402
     stribeck_curve,
     taylor_force,
 )
+from ._friction_laws import (  # noqa: E402
+    FRICTION_LAWS,
+    ContactCoefficients,
+    Coulomb,
+    FrictionLaw,
+    LuGre,
+    NoFriction,
+    QuasiStatic,
+    Stribeck,
+    Taylor,
+    contact_coefficients,
+    friction_law,
+)
 from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs, stackable_inputs  # noqa: E402
 from ._io import atomic_write_bytes, atomic_write_json, atomic_write_text  # noqa: E402
 from ._model import (  # noqa: E402
@@ -192,6 +205,18 @@ __all__ = [
     "quasistatic_force",
     "taylor_force",
     "steady_state_force",
+    # friction laws as types, one registry (the gimbal's and the axis's)
+    "FrictionLaw",
+    "NoFriction",
+    "Coulomb",
+    "Stribeck",
+    "QuasiStatic",
+    "Taylor",
+    "LuGre",
+    "FRICTION_LAWS",
+    "friction_law",
+    "ContactCoefficients",
+    "contact_coefficients",
     # inputs
     "Inputs",
     "Signal",

@@ -23,7 +23,7 @@ from jaxtyping import Array, Float
 
 from ._bearing import deflection_coefficient, gyroscopic_radial_load, rotational_stiffness
 from ._flywheel import TorqueModel, gimbal_disturbance_torque, rocking_acceleration
-from ._friction import lugre_force, lugre_state_rate, quasistatic_force, taylor_force
+from ._friction_laws import FrictionLaw, LuGre, contact_coefficients, friction_law
 from ._inputs import Inputs
 from ._params import SGCMGParams
 from ._usm import stator_wave_speed
@@ -63,20 +63,20 @@ class SGCMGModel(eqx.Module):
         ``"constant"`` (the paper's "normal" model, k_phi = flywheel.k_phi_normal).
     torque: how T_z is formed (``"reaction"`` default, ``"euler"``, ``"paper"``; see
         ``gimbal_disturbance_torque``).
-    friction: ``"lugre"`` (Eqs. 26-28, default), ``"quasistatic"`` (Eq. 32) or ``"taylor"`` (Eq. 33).
+    friction: the law at the stator/rotor contact, a ``FrictionLaw`` or its name: ``"lugre"``
+        (``LuGre``, Eqs. 26-28, default), ``"quasistatic"`` (``QuasiStatic``, Eq. 32) or
+        ``"taylor"`` (``Taylor``, Eq. 33); held as the law (``SGCMGModel().friction == LuGre()``).
     """
 
     stiffness: Literal["coupled", "constant"] = eqx.field(static=True, default="coupled")
     torque: TorqueModel = eqx.field(static=True, default="reaction")
-    friction: Literal["lugre", "quasistatic", "taylor"] = eqx.field(static=True, default="lugre")
+    friction: FrictionLaw = eqx.field(static=True, default=LuGre(), converter=friction_law)
 
     def __check_init__(self):
         if self.stiffness not in ("coupled", "constant"):
             raise ValueError(f"stiffness={self.stiffness!r}: use 'coupled' or 'constant'")
         if self.torque not in ("reaction", "euler", "paper"):
             raise ValueError(f"torque={self.torque!r}: use 'reaction', 'euler' or 'paper'")
-        if self.friction not in ("lugre", "quasistatic", "taylor"):
-            raise ValueError(f"friction={self.friction!r}: use 'lugre', 'quasistatic' or 'taylor'")
 
 
 def normal_model(**kw) -> SGCMGModel:
@@ -160,13 +160,7 @@ def _terms(t, y: Float[Array, " 9"], args: ModelArgs) -> dict:
     f, v0, alpha, e = _drive(args, t, y)
     w_st = stator_wave_speed(usm, f, v0, alpha)
     slip = w_st - omega
-    if model.friction == "lugre":
-        dxi = lugre_state_rate(slip, xi, fr.sigma0, fr.F_C, fr.F_S, fr.omega_s, fr.eps_slip)
-        force = lugre_force(slip, xi, dxi, fr.sigma0, fr.sigma1)
-    else:
-        dxi = jnp.zeros_like(xi)
-        fn = quasistatic_force if model.friction == "quasistatic" else taylor_force
-        force = fn(slip, fr.F_C, fr.F_S, fr.omega_s, fr.eps_slip)
+    force, dxi = model.friction(slip, xi, contact_coefficients(fr))
     drive_torque = usm.r0 * force
     inertia = usm.I_R + fw.I_r + p.gimbal.I_gy
     domega = (drive_torque - p.gimbal.C_R * omega - t_z) / inertia  # Eq. 26
