@@ -13,9 +13,12 @@ knows nothing of logs or fitting (that is ``identification``).
 
 import jax as _jax
 
+from ._devices import DeviceSettings, configure_cpu_devices
 from ._runtime import RuntimeSettings, configure_runtime, runtime_settings
 
-# Every solver loop compiled from here on is one kernel on a CPU (_runtime.py; SGCMG_FUSED_LOOP=0: off).
+# Before any array exists: every solver loop compiled from here on is one kernel on a CPU
+# (_runtime.py; SGCMG_FUSED_LOOP=0: off), and JAX gets one CPU device per core (_devices.py;
+# SGCMG_DEVICES=1: one device).
 runtime_settings()
 
 # Micro-vibrations are ~1e-6 rad: the physics needs float64.
@@ -265,10 +268,12 @@ __all__ = [
     "AXIS_FRICTION",
     "AXIS_STATE_NAMES",
     "simulate_axis",
-    # runtime: the fused CPU loop set up at import (_runtime.py)
+    # runtime: the fused CPU loop and the CPU devices set up at import (_runtime.py, _devices.py)
     "runtime_settings",
     "configure_runtime",
     "RuntimeSettings",
+    "configure_cpu_devices",
+    "DeviceSettings",
     # I/O
     "atomic_write_text",
     "atomic_write_bytes",

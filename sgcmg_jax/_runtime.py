@@ -36,6 +36,8 @@ import shlex
 import warnings
 from collections.abc import MutableMapping
 
+from ._devices import DeviceSettings, configure_cpu_devices, device_settings
+
 OPT_OUT_ENV = "SGCMG_FUSED_LOOP"
 """Environment variable: ``0`` (or ``off``/``false``/``no``) leaves XLA's default loop runtime."""
 
@@ -61,11 +63,22 @@ class RuntimeSettings:
             user's own ``XLA_FLAGS``).
         reason: one line saying why (set here, the user's own setting, opted out).
         xla_flags: ``XLA_FLAGS`` as it is after the call (``""`` when unset).
+        cpu_devices: the CPU devices JAX has or starts with (``_devices.py``: one per core unless
+            ``SGCMG_DEVICES`` or the user's JAX settings say otherwise); ``None`` where an accelerator
+            platform or a multi-process layout decides, or from a bare :func:`configure_runtime`.
+        devices_reason: one line saying why (``""`` from a bare :func:`configure_runtime`).
     """
 
     fused_loop: bool
     reason: str
     xla_flags: str
+    cpu_devices: int | None = None
+    devices_reason: str = ""
+
+    def __str__(self) -> str:
+        loop = "on" if self.fused_loop else "off"
+        devices = "decided by JAX" if self.cpu_devices is None else str(self.cpu_devices)
+        return f"fused CPU loop: {loop}: {self.reason}\nCPU devices: {devices}: {self.devices_reason}"
 
 
 # the largest solver loop state here (sensitivities of a few parameters over a 9-state) is ~100 KiB
@@ -188,17 +201,35 @@ def _backend_started() -> bool:
 
 
 _SETTINGS: RuntimeSettings | None = None
+_IMPORT_DEVICES: DeviceSettings | None = None
 
 
 def runtime_settings() -> RuntimeSettings:
-    """The runtime settings in force in this process (what ``import sgcmg_jax`` arranged).
+    """The runtime settings in force in this process: what ``import sgcmg_jax`` arranged.
+
+    The first call (made by ``import sgcmg_jax``, before the package creates any array) runs
+    :func:`configure_runtime` (the fused CPU loop) and :func:`configure_cpu_devices` (one CPU device
+    per core), and warns once, naming the fix, where JAX's backend had started too early for either,
+    or where ``SGCMG_DEVICES`` is not a count (JAX then keeps its default device).
 
     Returns:
-        ``RuntimeSettings`` of the import's :func:`configure_runtime` call.
+        ``RuntimeSettings``: the fused loop of the import's :func:`configure_runtime` call and the
+        CPU devices of the latest :func:`configure_cpu_devices` call (the CLI repeats it).
     """
-    global _SETTINGS
+    global _SETTINGS, _IMPORT_DEVICES
     if _SETTINGS is None:
         _SETTINGS = configure_runtime()
-        if _SETTINGS.reason == _TOO_LATE:
-            warnings.warn(_TOO_LATE, stacklevel=2)
-    return _SETTINGS
+        try:
+            _IMPORT_DEVICES = configure_cpu_devices()
+            bad = None
+        except ValueError as exc:  # a warning, not an ImportError: the CLI turns it into exit status 2
+            bad = f"{exc}; JAX keeps its default device"
+            _IMPORT_DEVICES = DeviceSettings(None, None, bad)
+        late = [m for m in (_SETTINGS.reason if _SETTINGS.reason == _TOO_LATE else None, bad) if m]
+        if _IMPORT_DEVICES.too_late:
+            late.append(_IMPORT_DEVICES.reason)
+        if late:
+            warnings.warn("\n".join(late), stacklevel=2)
+    dev = device_settings() or _IMPORT_DEVICES
+    assert dev is not None
+    return dataclasses.replace(_SETTINGS, cpu_devices=dev.cpu_devices, devices_reason=dev.reason)

@@ -7,6 +7,11 @@ import pathlib
 
 import jax
 
+# `import sgcmg_jax` (and the CLI's main()) gives JAX one CPU device per core (sgcmg_jax/_devices.py):
+# the tests keep JAX's one device, as they were written for, and so do the processes they start (they
+# inherit it); the tests of the devices themselves set SGCMG_DEVICES in fresh processes.
+os.environ.setdefault("SGCMG_DEVICES", "1")
+
 # the package's runtime before any array exists: XLA reads XLA_FLAGS once, when JAX's backend starts,
 # and sgcmg_jax's import adds the fused CPU loop to it (sgcmg_jax/_runtime.py)
 import sgcmg_jax  # noqa: E402, F401
@@ -36,9 +41,6 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # The CLI turns on JAX's persistent compilation cache in the user's cache folder; tests that call
 # main() in-process must not write there (tests/test_cache.py sets and clears this itself).
 os.environ.setdefault("SGCMG_NO_CACHE", "1")
-# main() gives JAX one CPU device per core when it runs before JAX has started (sgcmg_cli/_devices.py):
-# in a test worker that would change the device count of every later test, so tests keep one.
-os.environ.setdefault("SGCMG_DEVICES", "1")
 
 
 # The modules whose tests take longest (notebooks, fits, subprocesses), in the order they should

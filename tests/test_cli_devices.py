@@ -1,8 +1,10 @@
-"""The CLI's CPU devices (``sgcmg_cli/_devices.py``): one per core unless the user chose otherwise.
+"""The CLI's CPU devices (``sgcmg_cli/_devices.py``, a thin call of ``sgcmg_jax/_devices.py``): one per
+core unless the user chose otherwise.
 
 The rules are checked on the pure decision function with made-up environments; the effect (JAX
 really shows the devices after ``main()``) in a fresh process, since a process's device count is
 fixed once JAX has started (this test process has one device: conftest sets ``SGCMG_DEVICES=1``).
+The library's import, which runs the same rules, is tested in test_devices.py.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ import textwrap
 import jax
 import pytest
 
-from sgcmg_cli import _devices
+from sgcmg_cli import _devices as cli_devices
 from sgcmg_cli.main import main
+from sgcmg_jax import _devices
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -66,7 +69,7 @@ def test_too_late_leaves_jax_alone(monkeypatch):
     monkeypatch.delenv("XLA_FLAGS", raising=False)
     monkeypatch.delenv("JAX_NUM_CPU_DEVICES", raising=False)
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
-    assert _devices.configure_cpu_devices() is None
+    assert cli_devices.configure_cpu_devices() is None
     assert jax.device_count() == 1
 
 
