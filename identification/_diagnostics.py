@@ -515,7 +515,7 @@ def fit_status(converged: bool, diag: dict | None) -> tuple[str, str]:
 
 STOPPED_SHORT = (
     "WARNING: or the optimiser stopped short of the minimum (a local minimum or a plateau of the cost: "
-    "5 of 50 LM fits from random starts on noise-free logs, and L-BFGS on the gimbal benchmark, end so, "
+    "2 of 50 LM fits from random starts on noise-free logs, and L-BFGS on the gimbal benchmark, end so, "
     "benchmarks/results/) -> refit from other starts (--multistart N, --start FILE) or with --method lm; "
     "a misfit that stays is the model's"
 )

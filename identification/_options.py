@@ -67,8 +67,8 @@ class FitOptions:
             bring the start into the last stage's basin).
         devices: how many of jax's devices the logs are dealt over (``None``, default: all of them; 1:
             one).  Each device integrates its share concurrently: on a CPU started with several host
-            devices (the ``sgcmg`` command line starts one per core; in Python ``jax.config.update(
-            "jax_num_cpu_devices", N)`` before jax's first use) a fit uses every core, where one device
+            devices (``import sgcmg_jax`` starts one per core unless ``SGCMG_DEVICES=1`` or a device
+            count of the user's own was set before it) a fit uses every core, where one device
             runs the logs' solves one after another.  Forward-mode problems only (Levenberg-Marquardt
             and the error bars); the answers equal the one-device ones to the solver's tolerance.
         progress: a tqdm progress bar on stderr (default True).

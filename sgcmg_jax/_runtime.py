@@ -6,7 +6,7 @@ CPU runtime dispatches each kernel of a loop body separately on every iteration 
 state is below ``xla_cpu_small_while_loop_byte_threshold`` (1 KiB by default, smaller than any
 solver loop here); below it, the loop is hoisted into one call compiled as a single kernel (the
 compiled HLO marks it ``frontend_attributes={xla_cpu_small_call="true"}``).  Raising the threshold
-makes every solver loop one kernel: about 2.5x fewer seconds per step for the forward solve and
+makes every solver loop one kernel: about 2.7x fewer seconds per step for the forward solve and
 far more for reverse-mode gradients, with results equal up to rounding (adaptive paths then differ
 at the tolerance level).
 
@@ -189,7 +189,7 @@ def _without(xla_flags: str, entry: str) -> str:
 
 _TOO_LATE = (
     "JAX's backend started before sgcmg_jax was imported, so XLA read XLA_FLAGS without the fused "
-    "loop: solves run ~2.5x slower per step. Fix: import sgcmg_jax before creating any JAX array, or "
+    "loop: solves run ~2.7x slower per step. Fix: import sgcmg_jax before creating any JAX array, or "
     f"export XLA_FLAGS=--xla_backend_extra_options={SMALL_LOOP_OPTION}={SMALL_LOOP_BYTES}"
 )
 
