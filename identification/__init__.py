@@ -45,6 +45,7 @@ from ._experiment import (
 )
 from ._fit import fit, multistart
 from ._information import Information, InformationModel, crlb, information_matrix, measurement_sigma, planned_data
+from ._load import LOG_LOADERS, register_log_format
 from ._logs import GimbalLog, LogError, LogWarning, file_sha256, load_log, load_logs, write_log
 from ._mount import MountParams, mount_reading
 from ._options import FitOptions
@@ -74,6 +75,8 @@ __all__ = [
     "AXIS_LOG_FORMAT",
     "load_log",
     "load_logs",
+    "register_log_format",
+    "LOG_LOADERS",
     "load_axis_log",
     "is_axis_log",
     "write_log",

@@ -1,22 +1,49 @@
-"""Load logs of either format: ``load_logs`` picks the loader of each file by its sidecar's "format".
+"""Load logs of any registered format: ``load_logs`` picks each file's loader by its sidecar's "format".
 
-A log is ``NAME.csv`` plus its JSON sidecar ``NAME.json``; a sidecar declaring "axis-log/1" is
-loaded with ``load_axis_log`` (an ``AxisLog``), any other with ``load_log`` (a ``GimbalLog``, whose
-checks then report a wrong or missing format).  A folder stands for every ``*.csv`` in it.  The
-formats are documented in docs/log_format.md.  This module sits above both format modules (they
-import only ``identification._logio``), so there is no import circle.
+A log is ``NAME.csv`` plus its JSON sidecar ``NAME.json``.  The loaders are a registry,
+:data:`LOG_LOADERS` (format name -> loader): "axis-log/1" is loaded with ``load_axis_log`` (an
+``AxisLog``), and a sidecar of no registered format with ``load_log`` (a ``GimbalLog``, whose checks
+then report a wrong or missing format).  A new format plugs in with :func:`register_log_format`.  A
+folder stands for every ``*.csv`` in it.  The formats are documented in docs/log_format.md.  This
+module sits above the format modules (they import only ``identification._logio``), so there is no
+import circle.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 from ._axislog import AXIS_LOG_FORMAT, load_axis_log
+from ._gimbal_rules import LOG_FORMAT
 from ._gimballog import load_log
 from ._logio import LogError, sidecar_format
 
-__all__ = ["load_logs"]
+__all__ = ["load_logs", "register_log_format", "LOG_LOADERS"]
+
+LOG_LOADERS: dict[str, Callable] = {LOG_FORMAT: load_log, AXIS_LOG_FORMAT: load_axis_log}
+"""Format name (a sidecar's "format") -> its loader ``loader(path, **kwargs) -> log``.  The
+gimbal's loader also takes the files of no registered format (its checks name the problem)."""
+
+
+def register_log_format(name: str, loader: Callable, *, replace: bool = False) -> None:
+    """Make ``load_logs`` (and so ``sgcmg fit``) read logs whose sidecar declares ``format: name``.
+
+    Args:
+        name: the format's name, as its sidecars write it (e.g. "mybench-log/1").
+        loader: ``loader(path, **kwargs)`` returning a log object a fit model's ``prepare``
+            accepts; it should raise ``LogError`` naming the file, the problem and the fix.
+        replace: allow replacing a registered loader (default: refused, so that two plug-ins
+            cannot silently fight over one name).
+
+    Raises:
+        ValueError: ``name`` is registered already and ``replace`` is False.
+    """
+    if name in LOG_LOADERS and not replace:
+        raise ValueError(f"log format {name!r} is registered already; pass replace=True to replace its loader")
+    LOG_LOADERS[name] = loader
+
 
 _LOG_PATTERN = "*.csv"
 
@@ -63,16 +90,16 @@ def _expand(paths) -> list[Path]:
 
 
 def load_logs(paths, **kwargs) -> list:
-    """Load several logs of either format.
+    """Load several logs, each with the loader its sidecar's format names (``LOG_LOADERS``).
 
-    A log whose sidecar declares "axis-log/1" is loaded with ``load_axis_log`` (an ``AxisLog``), any
-    other with ``load_log`` (a ``GimbalLog``).
+    A log whose sidecar declares "axis-log/1" is loaded with ``load_axis_log`` (an ``AxisLog``), one
+    of no registered format with ``load_log`` (a ``GimbalLog``).
 
     Args:
         paths: a path or an iterable of paths; each a log (its .csv, its .json or its stem) or a
             folder, which stands for every ``*.csv`` in it, sorted.
         **kwargs: keyword arguments as for ``load_log`` (``min_samples``, ``max_rate_rad_s``), for the
-            gimbal logs only.
+            gimbal logs only (the loaders of other formats get none).
 
     Returns:
         One loaded log per file, in the order given (a folder's logs sorted by name).
@@ -80,4 +107,9 @@ def load_logs(paths, **kwargs) -> list:
     Raises:
         LogError: a malformed log, or a folder without a ``*.csv`` (the error names it).
     """
-    return [load_axis_log(p) if sidecar_format(p) == AXIS_LOG_FORMAT else load_log(p, **kwargs) for p in _expand(paths)]
+    out = []
+    for p in _expand(paths):
+        fmt = sidecar_format(p)
+        loader = LOG_LOADERS.get(fmt, load_log) if isinstance(fmt, str) else load_log
+        out.append(loader(p, **kwargs) if loader is load_log else loader(p))
+    return out
