@@ -43,6 +43,29 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="axis logs only: held-out logs to simulate with the fitted parameters; their errors "
         "go to fit.json under 'validation'",
     )
+    # sgcmg_jax.VELOCITY_ESTIMATORS' names, written out so that --help needs no JAX import
+    f.add_argument(
+        "--loop",
+        choices=["continuous", "sampled"],
+        default=None,
+        help="closed-loop axis logs only: simulate the loop law continuously on the true state (default) or "
+        "as a digital controller sampled at the log's rate, its command held over the period (--velocity, "
+        "--delay-samples)",
+    )
+    f.add_argument(
+        "--velocity",
+        choices=["central2", "backward", "filtered", "true"],
+        default=None,
+        help="--loop sampled: the controller's velocity estimate, (q_k - q_{k-2})/2h (central2, default: the "
+        "EMPS bench's), (q_k - q_{k-1})/h (backward), backward through a first-order low-pass (filtered, "
+        "--velocity-cutoff) or the true velocity sampled (true)",
+    )
+    f.add_argument(
+        "--velocity-cutoff", type=float, default=None, metavar="HZ", help="--velocity filtered: cut-off (default 100)"
+    )
+    f.add_argument(
+        "--delay-samples", type=int, default=None, metavar="N", help="--loop sampled: computation delay (default 0)"
+    )
     f.add_argument(
         "--mount",
         nargs="?",
@@ -114,6 +137,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
     model = model_for_logs(logs, friction=a.friction)
     if a.mount is not None:
         model = _with_mount(model, a.mount)
+    model = _with_loop(model, a)
     if a.validate and not model.validates:
         raise UsageError(
             f"--validate is not offered for the {model.name} model's logs; compare fits on held-out logs by hand"
@@ -192,6 +216,38 @@ def cmd_fit(a: argparse.Namespace) -> int:
     if not a.no_plots:
         _plots(res, a.out)
     return 0
+
+
+def _with_loop(model, a: argparse.Namespace):
+    """The axis plug-in with ``--loop``/``--velocity``/``--delay-samples``/``--velocity-cutoff`` applied."""
+    from identification.models import AxisFitModel
+
+    sampled_only = {
+        "--velocity": a.velocity,
+        "--velocity-cutoff": a.velocity_cutoff,
+        "--delay-samples": a.delay_samples,
+    }
+    given = [k for k, v in sampled_only.items() if v is not None]
+    if a.loop is None and not given:
+        return model
+    if not isinstance(model, AxisFitModel) or not model.closed_loop:
+        raise UsageError("--loop, --velocity and --delay-samples apply to closed-loop axis logs (e.g. EMPS): drop them")
+    if a.loop != "sampled" and given:
+        raise UsageError(f"{', '.join(given)} set the sampled controller: add --loop sampled")
+    if a.velocity_cutoff is not None and a.velocity != "filtered":
+        raise UsageError("--velocity-cutoff is the filtered derivative's: add --velocity filtered")
+    if a.loop == "continuous":
+        return model
+    import sgcmg_jax as sj
+
+    try:
+        opts = {} if a.velocity_cutoff is None else {"cutoff_hz": a.velocity_cutoff}
+        velocity = sj.velocity_estimator(a.velocity or "central2", **opts)
+        return AxisFitModel(
+            model.friction, closed_loop=True, loop="sampled", velocity=velocity, delay_samples=a.delay_samples or 0
+        )
+    except ValueError as exc:
+        raise UsageError(f"{exc}") from None
 
 
 def _with_mount(model, start_hz: float):

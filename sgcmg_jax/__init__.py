@@ -7,7 +7,8 @@ Tables 1-2, and the generic get/set/check of any parameter PyTree), ``_elliptic`
 ``_usm`` (stator wave speed, Eq. 29), ``_friction`` (LuGre, Eqs. 26-33), ``_inputs`` (signals),
 ``_model`` (coupled vector field), ``_simulate`` (diffrax), ``_campbell`` (Fig. 10-12 maps),
 ``_analysis`` (trajectory figures), ``_sweep`` (batched, chunked, sharded sweeps), ``_axis`` (a 1-DOF
-friction axis built from the same LuGre element, for measured drives such as EMPS and HSM150).  It
+friction axis built from the same LuGre element, for measured drives such as EMPS and HSM150),
+``_sampled`` (sampled-data control: velocity estimators, the sampled loop, the zero-order hold).  It
 knows nothing of logs or fitting (that is ``identification``).
 """
 
@@ -111,6 +112,18 @@ from ._params import (  # noqa: E402
     save_params,
     set_params,
 )
+from ._sampled import (  # noqa: E402
+    VELOCITY_ESTIMATORS,
+    AbstractVelocityEstimator,
+    BackwardDifference,
+    FilteredDerivative,
+    SampledPDLoop,
+    SampledVelocity,
+    TwoSampleDifference,
+    estimate_velocity,
+    simulate_sampled,
+    velocity_estimator,
+)
 from ._sensitivity import ErrorControlledForward  # noqa: E402
 from ._simulate import (  # noqa: E402
     DEFAULT_ATOL,
@@ -144,6 +157,7 @@ from ._axis import (  # noqa: E402, F401
     axis_params_from_dict,
     axis_params_ok,
     axis_params_to_dict,
+    axis_rate,
     axis_vector_field,
     check_axis_params,
     set_axis_params,
@@ -265,6 +279,17 @@ __all__ = [
     "AXIS_FRICTION",
     "AXIS_STATE_NAMES",
     "simulate_axis",
+    # sampled-data control: a discrete controller, zero-order hold, a continuous plant
+    "SampledPDLoop",
+    "AbstractVelocityEstimator",
+    "SampledVelocity",
+    "BackwardDifference",
+    "TwoSampleDifference",
+    "FilteredDerivative",
+    "VELOCITY_ESTIMATORS",
+    "velocity_estimator",
+    "estimate_velocity",
+    "simulate_sampled",
     # runtime: the fused CPU loop set up at import (_runtime.py)
     "runtime_settings",
     "configure_runtime",

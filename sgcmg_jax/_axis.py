@@ -16,8 +16,10 @@ Equation of motion (the EMPS benchmark's model class, with its friction generali
 
 (Canudas de Wit et al. 1995, Eqs. 3-5; the Stribeck curve is Eq. 28 of Pan et al.).  sgn and |.| are
 smoothed with width ``eps_v`` (``smooth_sign``, ``smooth_abs``).  The input force F_in is either a
-recorded signal (open loop) or the output of a known controller (``PDLoop``) acting on the
-simulated state, which is how a closed-loop log is simulated without drift.
+recorded signal (open loop) or the output of a known controller acting on the simulated state,
+which is how a closed-loop log is simulated without drift: ``PDLoop`` evaluates the loop law
+continuously on the true state, ``SampledPDLoop`` (``_sampled``) as a digital controller does, at
+the samples, with its own velocity estimate and the command held between samples.
 
 State y = (q, v, z): position (m | rad), velocity (m/s | rad/s), bristle deflection (m | rad; only
 "lugre" moves it).
@@ -37,6 +39,7 @@ from jaxtyping import Array, Float, Int
 from ._fields import Constraint, documented, f64, is_traced, param
 from ._friction import lugre_force, lugre_state_rate, smooth_sign, stribeck_curve
 from ._params import check_params, parameter_units, params_from_dict, params_ok, params_to_dict, set_params
+from ._sampled import SampledPDLoop, simulate_sampled
 
 AXIS_STATE_NAMES = ("q", "v", "z")
 """State of the 1-DOF friction axis: position q (m or rad), velocity v (m/s or rad/s) and the LuGre
@@ -141,14 +144,15 @@ class AxisInputs(eqx.Module):
 
     ts: sample times (s), increasing.  force: applied force/torque (N | N m) for an open-loop axis.
     reference, disturbance: loop reference position (m | rad) and exogenous command (controller
-    unit) for a closed-loop axis (``loop`` set).  Unused signals are zeros.
+    unit) for a closed-loop axis (``loop`` set: a continuous ``PDLoop`` or a ``SampledPDLoop``,
+    whose controller reads them at the simulation's output times).  Unused signals are zeros.
     """
 
     ts: Float[Array, " n"]
     force: Float[Array, " n"]
     reference: Float[Array, " n"]
     disturbance: Float[Array, " n"]
-    loop: PDLoop | None = None
+    loop: PDLoop | SampledPDLoop | None = None
 
     @staticmethod
     def open_loop(ts, force) -> AxisInputs:
@@ -156,7 +160,7 @@ class AxisInputs(eqx.Module):
         return AxisInputs(ts, f64(force), jnp.zeros_like(ts), jnp.zeros_like(ts), None)
 
     @staticmethod
-    def closed_loop(ts, reference, loop: PDLoop, disturbance=None) -> AxisInputs:
+    def closed_loop(ts, reference, loop: PDLoop | SampledPDLoop, disturbance=None) -> AxisInputs:
         ts = f64(ts)
         d = jnp.zeros_like(ts) if disturbance is None else f64(disturbance)
         return AxisInputs(ts, jnp.zeros_like(ts), f64(reference), d, loop)
@@ -187,7 +191,9 @@ def axis_friction(v, z, p: AxisParams, model: AxisModel):
 
 
 def axis_input_force(t, q, v, inputs: AxisInputs):
-    """F_in at time t and state (q, v): the recorded force, or the loop's output."""
+    """F_in at time t and state (q, v): the recorded force, or the continuous loop's output."""
+    if isinstance(inputs.loop, SampledPDLoop):
+        raise TypeError("axis_input_force: a SampledPDLoop's force depends on past samples; simulate_axis runs it")
     if inputs.loop is None:
         return jnp.interp(t, inputs.ts, inputs.force)
     lp = inputs.loop
@@ -196,13 +202,17 @@ def axis_input_force(t, q, v, inputs: AxisInputs):
     return lp.gain * jnp.clip(u, -lp.saturation, lp.saturation)
 
 
+def axis_rate(y: Float[Array, " 3"], force, p: AxisParams, model: AxisModel) -> Float[Array, " 3"]:
+    """dy/dt of y = (q, v, z) under the input force ``force`` (N | N m)."""
+    v, z = y[1], y[2]
+    f_f, zdot = axis_friction(v, z, p, model)
+    return jnp.stack([v, (force - f_f - p.offset) / p.inertia, zdot])
+
+
 def axis_vector_field(t, y: Float[Array, " 3"], args) -> Float[Array, " 3"]:
     """dy/dt of y = (q, v, z); args = (AxisParams, AxisInputs, AxisModel)."""
     p, inputs, model = args
-    q, v, z = y[0], y[1], y[2]
-    f_f, zdot = axis_friction(v, z, p, model)
-    a = (axis_input_force(t, q, v, inputs) - f_f - p.offset) / p.inertia
-    return jnp.stack([v, a, zdot])
+    return axis_rate(y, axis_input_force(t, y[0], y[1], inputs), p, model)
 
 
 class AxisTrajectory(eqx.Module):
@@ -271,6 +281,46 @@ def _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, ad
     return AxisTrajectory(ts, ys, force, sol.result, steps, jnp.all(jnp.isfinite(ys)))
 
 
+@eqx.filter_jit
+def _axis_sampled_solve(params, inputs, ts, y0, model, solver, substeps, rtol, atol, max_steps, adjoint):
+    from ._simulate import frozen_rms_norm
+
+    lp = inputs.loop
+    scale = jnp.stack([jnp.asarray(1.0), jnp.asarray(1.0), jax.lax.stop_gradient(params.F_S / params.sigma0)])
+
+    def field(t, x, a):
+        (p, mdl), force = a
+        return axis_rate(x * scale, force, p, mdl) / scale
+
+    def controller(state, sample, x, h):
+        return lp(state, sample, x[0] * scale[0], x[1] * scale[1], h)
+
+    # the controller reads the reference and the exogenous command at its samples, the output times
+    r = jnp.interp(ts, inputs.ts, inputs.reference)
+    d = jnp.interp(ts, inputs.ts, inputs.disturbance)
+    state0 = lp.init(y0[0], y0[1], ts[1] - ts[0], r[0], d[0])
+    xs, force, ok = simulate_sampled(
+        field,
+        (params, model),
+        controller,
+        state0,
+        (r, d),
+        ts,
+        y0 / scale,
+        solver=solver,
+        substeps=substeps,
+        rtol=rtol,
+        atol=atol,
+        max_steps=max_steps,
+        adjoint=adjoint,
+        norm=frozen_rms_norm,
+    )
+    ys = xs * scale
+    n_steps = jnp.asarray((ts.shape[0] - 1) * (substeps or 0))  # adaptive: the steps are not counted
+    result = diffrax.RESULTS.where(ok, diffrax.RESULTS.successful, diffrax.RESULTS.max_steps_reached)
+    return AxisTrajectory(ts, ys, force, result, n_steps, jnp.all(jnp.isfinite(ys)))
+
+
 def simulate_axis(
     params: AxisParams,
     inputs: AxisInputs,
@@ -284,6 +334,7 @@ def simulate_axis(
     max_steps: int = 1_000_000,
     adjoint: diffrax.AbstractAdjoint | None = None,
     throw: bool = True,
+    substeps: int | None = None,
 ) -> AxisTrajectory:
     """Integrate the friction axis from ``y0`` = (q, v, z) at ``ts[0]`` and return it at ``ts``.
 
@@ -303,9 +354,18 @@ def simulate_axis(
         adjoint: diffrax adjoint; ``diffrax.ForwardMode()`` for ``jax.jacfwd``.
         throw: raise ``SimulationError`` on a failed solve (default); ``False`` returns failures
             in ``AxisTrajectory.ok`` (batched use).
+        substeps: a ``SampledPDLoop`` only (``inputs.loop``): the controller samples at ``ts``
+            and the axis is integrated over each interval with the held force, by ``substeps``
+            equal steps of ``solver`` (fixed step), or adaptively to ``rtol``/``atol`` (None,
+            default; ``max_steps`` then bounds each interval's solve).
 
     Returns:
-        ``AxisTrajectory``: the states at ``ts``, shape (n, 3), and the solver's status.
+        ``AxisTrajectory``: the states at ``ts``, shape (n, 3), the input force (for a
+        ``SampledPDLoop`` the force held over [t_k, t_{k+1})), and the solver's status.
+
+    Raises:
+        ValueError: ``ts`` is not 1-D with at least 2 times, or ``substeps`` not a whole number >= 1.
+        SimulationError: the solve failed (``throw=True``).
     """
     from ._simulate import SimulationError, reverse_adjoint
 
@@ -315,8 +375,15 @@ def simulate_axis(
         raise ValueError(f"ts must be a 1-D array of at least 2 output times, got shape {ts.shape}")
     y0 = jnp.zeros(3) if y0 is None else jnp.asarray(y0, jnp.float64)
     solver = axis_default_solver(model) if solver is None else solver
-    adjoint = reverse_adjoint(max_steps) if adjoint is None else adjoint
-    tr = _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, adjoint)
+    if isinstance(inputs.loop, SampledPDLoop):
+        if substeps is not None and (int(substeps) != substeps or substeps < 1):
+            raise ValueError(f"substeps={substeps}: a whole number of solver steps per sample >= 1, or None (adaptive)")
+        per_interval = min(max_steps, 4096)  # one sample interval's budget
+        adjoint = reverse_adjoint(per_interval) if adjoint is None else adjoint
+        tr = _axis_sampled_solve(params, inputs, ts, y0, model, solver, substeps, rtol, atol, per_interval, adjoint)
+    else:
+        adjoint = reverse_adjoint(max_steps) if adjoint is None else adjoint
+        tr = _axis_solve(params, inputs, ts, y0, model, solver, rtol, atol, max_steps, adjoint)
     if throw and not is_traced(tr.ys) and not bool(tr.ok):
         raise SimulationError(
             f"simulate_axis: the solver failed ({tr.result}) or the state became non-finite. "

@@ -13,7 +13,11 @@ Two ways to fit an axis log, chosen by the log itself:
   explain: EMPS's test pulses).  The loop holds the simulated position on the reference, so
   nothing drifts, and the simulated command is compared with the logged one: residuals are the
   force (gain x command) and the position, the position weighted by the loop's stiffness
-  kp kv gain so that a position misfit counts as the force it would command.
+  kp kv gain so that a position misfit counts as the force it would command.  The loop is
+  simulated either continuously (``loop="continuous"``: ``sgcmg_jax.PDLoop``, the loop law on the
+  true state) or as the bench's digital controller runs it (``loop="sampled"``:
+  ``sgcmg_jax.SampledPDLoop``, sampled at the log's rate with the command held between samples,
+  its velocity estimated from the sampled positions by ``velocity``, optionally delayed).
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ FREE = {
 }
 # the force/command quantum in which residuals are counted: 0.01 of the loop's command unit
 COMMAND_SCALE = 0.01
+AXIS_LOOPS = ("continuous", "sampled")
 
 
 class AxisFitModel(FitModel):
@@ -50,12 +55,22 @@ class AxisFitModel(FitModel):
         friction: "none" (the no-friction baseline), "coulomb" (default: the EMPS benchmark's class),
             "stribeck" or "lugre".
         closed_loop: the logs are closed-loop records (the loop is simulated; default False).
+        loop: how a closed loop is simulated: "continuous" (default; the loop law evaluated on the
+            true state) or "sampled" (the controller samples at the log's times, holds its command
+            over the period and uses ``velocity``'s estimate; ``sgcmg_jax.SampledPDLoop``).
+        velocity: the sampled controller's velocity estimate, a name of
+            ``sgcmg_jax.VELOCITY_ESTIMATORS`` ("central2", default: (q_k - q_{k-2}) / 2h, the EMPS
+            bench's; "backward", "filtered", "true") or an ``sgcmg_jax.AbstractVelocityEstimator``.
+        delay_samples: the sampled controller's computation delay in samples (default 0).
+        substeps: the sampled loop's integration of each sample interval: None (default: adaptive
+            to ``rtol``/``atol``) or a whole number of fixed Tsit5 steps.
         rtol: the solver's relative tolerance where ``FitOptions.rtol`` is None (default 1e-7).
         atol: its absolute tolerance where ``FitOptions.atol`` is None (default 1e-9).
         max_steps: its step budget where ``FitOptions.max_steps`` is None (default 1 000 000).
 
     Raises:
-        ValueError: an unknown friction law.
+        ValueError: an unknown friction law, loop or velocity estimator; a sampled loop for
+            open-loop logs; a negative ``delay_samples``.
     """
 
     name = "axis"
@@ -81,11 +96,29 @@ class AxisFitModel(FitModel):
         rtol: float = 1e-7,
         atol: float = 1e-9,
         max_steps: int = 1_000_000,
+        *,
+        loop: str = "continuous",
+        velocity: str | sj.AbstractVelocityEstimator = "central2",
+        delay_samples: int = 0,
+        substeps: int | None = None,
     ):
         if friction not in sj.AXIS_FRICTION:
             raise ValueError(f"friction={friction!r}: use one of {sj.AXIS_FRICTION}")
+        if loop not in AXIS_LOOPS:
+            raise ValueError(f"loop={loop!r}: use one of {AXIS_LOOPS}")
+        if loop == "sampled" and not closed_loop:
+            raise ValueError("loop='sampled' simulates a control loop: the logs are open-loop. Fix: drop it")
+        est = sj.velocity_estimator(velocity) if isinstance(velocity, str) else velocity
+        # built once here so that a bad estimator or delay fails before any log is read
+        sj.SampledPDLoop(kp=1.0, kv=1.0, gain=1.0, velocity=est, delay_samples=delay_samples)
+        if substeps is not None and (int(substeps) != substeps or substeps < 1):
+            raise ValueError(f"substeps={substeps}: a whole number of solver steps per sample >= 1, or None")
         self.friction = friction
         self.closed_loop = closed_loop
+        self.loop = loop
+        self.velocity = est
+        self.delay_samples = int(delay_samples)
+        self.substeps = substeps
         self.model = sj.AxisModel(friction)
         self.default_free = FREE[friction]
         self.stages = ("levels",) if closed_loop else ("increments",)
@@ -161,11 +194,16 @@ class AxisFitModel(FitModel):
             targets, scales = {"position": q}, {"position": res}
         else:
             lp = log.loop
-            loop = sj.PDLoop(kp=lp["kp"], kv=lp["kv"], gain=lp["gain"], saturation=lp.get("saturation") or np.inf)
+            gains = dict(kp=lp["kp"], kv=lp["kv"], gain=lp["gain"], saturation=lp.get("saturation") or np.inf)
+            if self.loop == "sampled":
+                loop = sj.SampledPDLoop(**gains, velocity=self.velocity, delay_samples=self.delay_samples)
+            else:
+                loop = sj.PDLoop(**gains)
             r, u = np.asarray(log.reference), np.asarray(log.command)
             d = None
             if log.metadata.get("disturbance") == "reconstructed":
-                d = reconstructed_disturbance(log)
+                # with the velocity the simulated controller computes, so that d is what it adds
+                d = reconstructed_disturbance(log, self.velocity if self.loop == "sampled" else None)
             inputs = sj.AxisInputs.closed_loop(t, r, loop, d)
             f_scale = COMMAND_SCALE * lp["gain"]
             targets = {"position": q, "force": lp["gain"] * u}
@@ -206,6 +244,7 @@ class AxisFitModel(FitModel):
             max_steps=s["max_steps"],
             adjoint=diffrax.ForwardMode() if forward else None,  # None: simulate's reverse_adjoint
             throw=False,
+            substeps=self.substeps,
         )
         return {"position": tr.q, "force": tr.force}, tr.ok
 
@@ -213,15 +252,19 @@ class AxisFitModel(FitModel):
         return validate_axis(self, params, log)
 
 
-def reconstructed_disturbance(log) -> np.ndarray:
+def reconstructed_disturbance(log, velocity: sj.AbstractVelocityEstimator | None = None) -> np.ndarray:
     """The part of the logged command that the loop law does not explain, d = u - kv (kp (r - q) - v),
-    with v the backward difference of the logged position (what a sampled controller computes).
-    On EMPS's estimation record it is +-0.13 V of noise (1 and 99 % quantiles); on the validation
-    record it is the applied train of ~5 V test pulses."""
+    with v the velocity the controller computes from the logged positions: ``velocity`` (an
+    ``sgcmg_jax.AbstractVelocityEstimator``, as the sampled loop's) or, if None, the backward
+    difference.  On EMPS's estimation record it is +-0.13 V of noise (1 and 99 % quantiles); on the
+    validation record it is the applied train of ~5 V test pulses."""
     lp = log.loop
     q, t = np.asarray(log.position), np.asarray(log.t)
     v0 = float((log.metadata.get("initial") or {}).get("velocity", 0.0))  # a window cut mid-motion
-    v = np.concatenate([[v0], np.diff(q) / np.diff(t)])
+    if velocity is None or isinstance(velocity, sj.SampledVelocity):
+        v = np.concatenate([[v0], np.diff(q) / np.diff(t)])
+    else:
+        v = np.asarray(sj.estimate_velocity(velocity, q, float(log.sample_period_s), v0))
     return np.asarray(log.command) - lp["kv"] * (lp["kp"] * (np.asarray(log.reference) - q) - v)
 
 
