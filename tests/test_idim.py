@@ -113,6 +113,9 @@ def test_idim_ls_on_data_emps_gives_the_published_values(real_data_dir, tmp_path
     # number, "about 26-30" (Janot et al. 2019, as summarised in docs/real_data.md)
     assert round(100 * r.relative_error, 2) == 4.08
     assert 25 < r.condition < 30
+    assert not r.warnings and abs(r.inertia_half_cutoff / r.values[0] - 1) < 0.01  # M 94.94 kg at 50 Hz
+    # DATA_EMPS ends moving (0.042 m/s): dropping the filter's end transient moves M by 0.007 kg only
+    assert abs(idim_ls(est, IdimSettings(end_border=None)).values[0] - r.values[0]) < 0.02
 
 
 def test_cli_idim_writes_fit_json_for_an_axis_log(synthetic, tmp_path, capsys):
@@ -149,3 +152,48 @@ def test_idim_ls_refuses_what_it_cannot_estimate(synthetic):
         idim_ls(quantised, friction="lugre")
     with pytest.raises(idn.FitSpecError, match="Nyquist"):
         idim_ls(quantised, IdimSettings(cutoff_hz=600.0))
+
+
+def _spin_up_log(tmp_path, name, sign, res=2 * math.pi / 1e4):
+    """An HSM150-like torque-step record in closed form: J w' = T - B w - F_C sgn(w) - F_0 from rest
+    (w = w_inf (1 - exp(-t / tau)), tau = J / B), the torque stepped at 10 s, 20 s at 1 kHz; it ends
+    spinning at w_inf.  The angle integrates the exponential exactly and is rounded to ``res``."""
+    J, B, fc, f0 = SPIN["inertia"], SPIN["viscous"], SPIN["F_C"], SPIN["offset"]
+    ts = np.arange(20001) * 1e-3
+    torque = sign * np.where(ts < 10.0, 0.05, 0.06)
+    tau = J / B
+    q, w = np.empty(ts.size), np.empty(ts.size)
+    w0 = q0 = 0.0
+    for lo, hi in ((0.0, 10.0), (10.0, 20.0 + 1e-9)):
+        m = (ts >= lo) & (ts < hi)
+        s = ts[m] - lo
+        w_inf = (sign * (0.05 if lo == 0.0 else 0.06) - sign * fc - f0) / B
+        w[m] = w_inf + (w0 - w_inf) * np.exp(-s / tau)
+        q[m] = q0 + w_inf * s + (w0 - w_inf) * tau * (1 - np.exp(-s / tau))
+        s_end = hi - lo if lo == 0.0 else 0.0
+        w0 = w_inf + (w0 - w_inf) * math.exp(-s_end / tau)
+        q0 = q0 + w_inf * s_end + (w[m][0] - w_inf) * tau * (1 - math.exp(-s_end / tau))
+    return idn.write_axis_log(
+        tmp_path / name,
+        t=ts,
+        axis="rotary",
+        position=np.round(q / res) * res,
+        force=torque,
+        sample_period_s=1e-3,
+        sidecar={"encoder_resolution": res},
+    )
+
+
+SPIN = {"inertia": 1.5e-4, "viscous": 1.1e-4, "F_C": 0.026, "offset": 0.009}
+
+
+def test_a_record_that_ends_moving_needs_the_filters_end_transient_dropped(tmp_path):
+    logs = [_spin_up_log(tmp_path, "pos", 1.0), _spin_up_log(tmp_path, "neg", -1.0)]
+    bench = idim_ls(logs)  # the benchmark's settings: nothing dropped at the end
+    fixed = idim_ls(logs, IdimSettings(end_border=None))
+    # measured: 4.38e-5 with the benchmark's settings (HSM150's IDIM-LS gave 4.39e-5), 1.488e-4 without
+    # the end transient (the 1.5e-4 truth, 0.8 % low: the quantisation's errors-in-variables bias)
+    assert abs(fixed.values[0] / SPIN["inertia"] - 1) < 0.02, fixed.table()
+    assert bench.values[0] < 0.5 * SPIN["inertia"], bench.table()
+    assert any("end transient" in w for w in bench.warnings), bench.warnings
+    assert not fixed.warnings, fixed.warnings

@@ -150,10 +150,13 @@ class AxisFitModel(FitModel):
         decimated data); logs too short for its filters fall back to unfiltered central differences.
         Only the start: the fit proper is output error, which needs no derivative of noisy data."""
         logs = [d.log for d in datas]
+        # end_border=None: records that end moving (HSM150) lose the filter's end transient, which
+        # pulls the inertia down (docs/real_data.md, "HSM150's inertia"); the benchmark's EMPS M moves 0.007 kg
         try:  # one direction only (HSM150's single records): F_C and F_0 shared, minimum norm
-            m, fv, fc, f0 = idim_ls(logs, rank_tolerant=True).values
+            m, fv, fc, f0 = idim_ls(logs, IdimSettings(end_border=None), rank_tolerant=True, check_cutoff=False).values
         except FitSpecError:  # a log shorter than the filters' edges
-            m, fv, fc, f0 = idim_ls(logs, IdimSettings(decimation=1, border=2), rank_tolerant=True).values
+            short = IdimSettings(decimation=1, border=2)
+            m, fv, fc, f0 = idim_ls(logs, short, rank_tolerant=True, check_cutoff=False).values
         b = np.concatenate([idim_force(lg) for lg in logs])
         # the fastest speed sets the sgn smoothing width eps_v (1e-3 of it): measured as it always was
         k = np.ones(5) / 5

@@ -114,6 +114,14 @@ class IdimSettings:
         order: its order (default 4).
         decimation: n_d (None, default: round(0.8 f_nyq / (2 x 20 Hz)), 10 at 1 kHz; 1: no decimation).
         border: samples dropped at the start (default 50).
+        end_border: samples dropped at the end: 0 (default, the benchmark's), or None: none where
+            the record ends at rest, else ``END_SETTLING`` fs / f_c (50 at 100 Hz and 1 kHz).  A
+            record that ends moving needs them: the zero-phase filter's start-up at the far end
+            assumes a signal at rest there, and on a position still ramping it leaves a spurious
+            acceleration transient (HSM150 at 214 rad/s: up to 2500 rad/s^2, which pulled the inertia
+            from 9.1e-5 to 4.4e-5 kg m^2; docs/real_data.md, "HSM150's inertia"; on EMPS, which ends
+            at 0.042 m/s, it moves M by 0.007 kg).  "At rest": the speed over the last
+            ``END_SETTLING`` fs / f_c samples below 1 % of the record's fastest (99th percentile).
         delay_samples: the force is paired with the position ``delay_samples`` later (a transport delay
             between command and motion; 0 in the benchmark, the default; for sensitivity studies).
         notch_hz: band-stop (Hz, low, high) applied to position and force alike before everything else
@@ -124,6 +132,7 @@ class IdimSettings:
     order: int = ORDER
     decimation: int | None = None
     border: int = BORDER
+    end_border: int | None = 0
     delay_samples: int = 0
     notch_hz: tuple[float, float] | None = None
 
@@ -153,6 +162,10 @@ class IdimResult:
         per_log: rows per log label.
         X: the observation matrix, shape (N, p).
         y: the force rows (N | N m), shape (N,).
+        inertia_half_cutoff: the inertia estimated with the cut-off halved (None where not checked).
+        warnings: what the checks found, one sentence each: where the inertia moves by more than
+            ``CUTOFF_CHECK_TOLERANCE`` when the cut-off is halved, it is set by the band between the
+            two cut-offs (noise, a ripple, an unmodelled mode), not by the low-frequency dynamics.
     """
 
     names: list[str]
@@ -167,6 +180,8 @@ class IdimResult:
     per_log: dict[str, int]
     X: np.ndarray = dataclasses.field(repr=False)
     y: np.ndarray = dataclasses.field(repr=False)
+    inertia_half_cutoff: float | None = None
+    warnings: list[str] = dataclasses.field(default_factory=list)
 
     def as_dict(self) -> dict[str, float]:
         return dict(zip(self.names, (float(v) for v in self.values)))
@@ -181,6 +196,7 @@ class IdimResult:
             f"decimation {s.resolved_decimation(self.fs)}, {self.n_rows} rows, cond(X) {self.condition:.3g}, "
             f"relative error {100 * self.relative_error:.3g} %"
         )
+        lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 
@@ -189,6 +205,23 @@ def idim_force(log: AxisLog) -> np.ndarray:
     if log.loop is None:
         return np.asarray(log.force, np.float64)
     return float(log.loop["gain"]) * np.asarray(log.command, np.float64)
+
+
+# samples (x fs / f_c) of the filter's start-up transient dropped at the end of a record that ends moving
+END_SETTLING = 5.0
+
+
+def _end_border(q: np.ndarray, h: float, s: IdimSettings) -> int:
+    """``IdimSettings.end_border`` resolved for the position record ``q`` (period ``h``)."""
+    if s.end_border is not None:
+        return int(s.end_border)
+    m = int(math.ceil(END_SETTLING / (h * s.cutoff_hz)))
+    if q.size < 4 * m:
+        return 0
+    speed = np.abs(np.diff(q)) / h
+    fastest = float(np.percentile(speed, 99))
+    v_end = abs(float(q[-1] - q[-1 - m])) / (m * h)
+    return m if fastest > 0 and v_end > 0.01 * fastest else 0
 
 
 def idim_rows(
@@ -225,7 +258,8 @@ def idim_rows(
         q, f = q[k:], f[:-k]
     elif k < 0:
         q, f = q[:k], f[-k:]
-    need = s.border + 3 * max(s.order, 8) + 4 * nd + 4
+    eb = _end_border(q, h, s)
+    need = s.border + eb + 3 * max(s.order, 8) + 4 * nd + 4
     if q.size < need:
         raise FitSpecError(
             f"{log.path}: {q.size} samples are too few for IDIM-LS (at least {need} with border {s.border}, "
@@ -235,11 +269,15 @@ def idim_rows(
     qf = matlab_filtfilt(b, a, q)
     v = central_difference(qf, h)
     acc = central_difference(v, h)
-    sl = slice(s.border - 1, None)  # MATLAB's n_border:N_pts
+    sl = slice(s.border - 1, q.size - eb)  # MATLAB's n_border:N_pts where eb = 0
     cols = {"inertia": acc[sl], "viscous": v[sl], "F_C": np.sign(v[sl]), "offset": np.ones(v[sl].size)}
     X = np.column_stack([matlab_decimate(cols[n], nd) for n in FRICTION_COLUMNS[friction]])
     y = matlab_decimate(f[sl], nd)
     return X, y, fs
+
+
+# the inertia may move by this fraction when the cut-off is halved (EMPS: 0.2 % from 100 to 50 Hz)
+CUTOFF_CHECK_TOLERANCE = 0.2
 
 
 def idim_ls(
@@ -248,6 +286,7 @@ def idim_ls(
     *,
     friction: str = "coulomb",
     rank_tolerant: bool = False,
+    check_cutoff: bool = True,
 ) -> IdimResult:
     """IDIM-LS (the inverse-model least squares of the EMPS benchmark) on one or several axis logs.
 
@@ -259,6 +298,10 @@ def idim_ls(
         friction: "coulomb" (default: the benchmark's four regressors) or "none" (mass and offset).
         rank_tolerant: on a rank-deficient observation matrix return the minimum-norm solution with
             standard errors inf (a fit's start only) instead of raising (default False).
+        check_cutoff: estimate again with the cut-off halved, and (with ``end_border`` 0, where a
+            record ends moving) without its end transient, and warn (``IdimResult.warnings``) where
+            the inertia moves by more than ``CUTOFF_CHECK_TOLERANCE`` (default True): the inverse
+            model's inertia should come from the dynamics' band, well below the cut-off.
 
     Returns:
         The ``IdimResult``.
@@ -298,6 +341,39 @@ def idim_ls(
         stderr = np.full(X.shape[1], np.inf)
     else:
         stderr = sd * np.sqrt(np.diag(np.linalg.inv(X.T @ X)))
+    half, warnings = None, []
+    if check_cutoff and "inertia" in names and rank == X.shape[1]:
+        try:
+            r2 = idim_ls(
+                logs,
+                dataclasses.replace(settings, cutoff_hz=settings.cutoff_hz / 2),
+                friction=friction,
+                rank_tolerant=True,
+                check_cutoff=False,
+            )
+            half = float(r2.values[names.index("inertia")])
+        except FitSpecError:  # too short for the slower filter: not checked
+            half = None
+        m = float(theta[names.index("inertia")])
+        if settings.end_border == 0:
+            auto = dataclasses.replace(settings, end_border=None)
+            ends = [lg.label for lg in logs if _end_border(np.asarray(lg.position), float(lg.sample_period_s), auto)]
+            if ends:
+                r3 = idim_ls(logs, auto, friction=friction, rank_tolerant=True, check_cutoff=False)
+                m3 = float(r3.values[names.index("inertia")])
+                if abs(m3 - m) > CUTOFF_CHECK_TOLERANCE * abs(m):
+                    warnings.append(
+                        f"{', '.join(ends)} end(s) moving: the filter's end transient puts a spurious "
+                        f"acceleration there, and the inertia is {m:.4g} with it but {m3:.4g} without "
+                        "(IdimSettings(end_border=None) drops it)"
+                    )
+        if half is not None and abs(half - m) > CUTOFF_CHECK_TOLERANCE * abs(m):
+            warnings.append(
+                f"the inertia is {m:.4g} at the {settings.cutoff_hz:g} Hz cut-off but {half:.4g} at "
+                f"{settings.cutoff_hz / 2:g} Hz: it is set by the band between them, not by the "
+                "low-frequency dynamics (noise, a ripple, a mode the model lacks, or a filter's end "
+                "transient); do not trust it, and prefer output error (sgcmg fit --method lm)"
+            )
     return IdimResult(
         names=names,
         values=theta,
@@ -311,6 +387,8 @@ def idim_ls(
         per_log=per_log,
         X=X,
         y=y,
+        inertia_half_cutoff=half,
+        warnings=warnings,
     )
 
 
@@ -369,6 +447,10 @@ def idim_document(res: IdimResult, logs: Sequence[AxisLog], *, command: str | No
             order=s.order,
             decimation=s.resolved_decimation(res.fs),
             border=s.border,
+            end_border=s.end_border,
+            end_border_used={
+                lg.label: _end_border(np.asarray(lg.position), float(lg.sample_period_s), s) for lg in logs
+            },
             delay_samples=s.delay_samples,
             notch_hz=list(s.notch_hz) if s.notch_hz else None,
             sample_rate_hz=res.fs,
@@ -377,6 +459,8 @@ def idim_document(res: IdimResult, logs: Sequence[AxisLog], *, command: str | No
             condition=res.condition,
             rows=res.n_rows,
             rows_per_log=res.per_log,
+            inertia_half_cutoff=res.inertia_half_cutoff,
+            warnings=list(res.warnings),
         ),
         data=[dict(path=str(lg.path), sha256=lg.sha256, sidecar_sha256=lg.sidecar_sha256) for lg in logs],
         software=dict(sgcmg_jax=sj.__version__, numpy=np.__version__, python=sys.version.split()[0]),
