@@ -106,3 +106,42 @@ def test_hsm150_coulomb_fit_validates_on_held_out_repeats_and_is_near_the_catalo
     cat = est[0].metadata["catalogue"]
     j = dict(zip(res_c.names, res_c.values))["inertia"]
     assert 0.5 < j / cat["J"] < 2.0, f"J = {j} vs catalogue {cat['J']}"
+
+
+@pytest.fixture(scope="module")
+def emps_full(tmp_path_factory):
+    from conftest import REAL_DATA
+
+    folder = REAL_DATA / "emps"
+    if not folder.is_dir():
+        pytest.skip(f"EMPS data absent: {folder} (see ../shared/real-data/README.md)")
+    out = tmp_path_factory.mktemp("emps_full")
+    return idn.emps_to_log(folder / "DATA_EMPS.mat", out / "est"), idn.emps_to_log(
+        folder / "DATA_EMPS_PULSES.mat", out / "val"
+    )
+
+
+def test_emps_output_error_with_the_sampled_loop_meets_the_published_mass_and_validates(emps_full):
+    """The whole DATA_EMPS record, the loop simulated as the bench runs it (sampled at 1 kHz, command
+    held, the two-sample velocity): M and the offset within 0.5 % of the published IDIM-LS values
+    (measured 95.155 kg, -3.1785 N), F_v and F_C within 3 % (measured +2.5 %, -1.9 %: IDIM-LS's own
+    bias on a sampled loop, benchmarks/sampled_emps.py), and the validation record tracked at least
+    as well as the continuous-loop fit's 0.002437 mm (measured 0.002082 mm)."""
+    est, val = emps_full
+    model = idn.AxisFitModel("coulomb", closed_loop=True, loop="sampled", velocity="central2")
+    base = model.start_params([est], idn.FitOptions())
+    res = idn.fit([est], base=base, model=model, options=idn.FitOptions(**OPTS))
+    got = dict(zip(res.names, map(float, res.values)))
+    assert res.converged, res.table()
+    for n, tol in (("inertia", 0.005), ("offset", 0.005), ("viscous", 0.03), ("F_C", 0.03)):
+        assert abs(got[n] / EMPS_REFERENCE[n] - 1) < tol, f"{n}: {got[n]} vs the benchmark's {EMPS_REFERENCE[n]}"
+    v = idn.validate_axis(model, model.set_params(base, got), val)
+    assert v["position_rms"] <= 2.437e-6 and v["force_rel"] < 0.07, v["position_rms"]
+
+
+def test_hsm150_idim_ls_warns_of_the_end_transient_and_drops_it_on_request(hsm):
+    est, _ = hsm  # windows cut at 12 s: spinning at the end, as the whole records are
+    r = idn.idim_ls(est, rank_tolerant=True)
+    assert any("end transient" in w for w in r.warnings), r.warnings
+    fixed = idn.idim_ls(est, idn.IdimSettings(end_border=None), rank_tolerant=True)
+    assert fixed.values[0] > 1.5 * r.values[0], (fixed.values[0], r.values[0])
