@@ -118,7 +118,7 @@ class IdimSettings:
             the record ends at rest, else ``END_SETTLING`` fs / f_c (50 at 100 Hz and 1 kHz).  A
             record that ends moving needs them: the zero-phase filter's start-up at the far end
             assumes a signal at rest there, and on a position still ramping it leaves a spurious
-            acceleration transient (HSM150 at 214 rad/s: up to 2500 rad/s^2, which pulled the inertia
+            acceleration transient (HSM150 at 180-300 rad/s: 730-1230 rad/s^2, which pulled the inertia
             from 9.1e-5 to 4.4e-5 kg m^2; docs/real_data.md, "HSM150's inertia"; on EMPS, which ends
             at 0.042 m/s, it moves M by 0.007 kg).  "At rest": the speed over the last
             ``END_SETTLING`` fs / f_c samples below 1 % of the record's fastest (99th percentile).
