@@ -130,12 +130,14 @@ def test_sampled_axis_matches_scipy_per_interval_with_numpy_controller(kind, del
     )
     assert bool(tr.ok)
     assert float(np.max(np.abs(f_ref))) == pytest.approx(LOOP["gain"] * LOOP["saturation"])  # it saturates
-    # adaptive: the solvers' tolerance; 4 fixed Tsit5 steps a sample: measured 1.4e-8 of the range in
-    # q and 4e-5 of the force range (the sgn's width 1e-3 m/s makes the reversals stiff)
-    tol = (1e-8, 1e-8) if substeps is None else (1e-7, 3e-4)
-    assert_close(tr.q / np.ptp(q_ref), q_ref / np.ptp(q_ref), atol=tol[0], what="q")
-    assert_close(tr.v / np.ptp(v_ref), v_ref / np.ptp(v_ref), atol=tol[0] * 10, what="v")
-    assert_close(tr.force / np.ptp(f_ref), f_ref / np.ptp(f_ref), atol=tol[1], what="held force")
+    # measured, as fractions of each signal's range: adaptive at rtol 1e-11 at most 1.8e-12 in q, v and
+    # the force (2e-8 at the default rtol 1e-7); 4 fixed Tsit5 steps a sample at most 8.6e-8 (8 steps:
+    # 5.5e-10).  A narrower sgn (EMPS's 1.3e-4 m/s) makes the reversals stiffer: fixed steps then need
+    # more substeps, which is why the adaptive solve is the default
+    tol = 1e-10 if substeps is None else 3e-7
+    assert_close(tr.q / np.ptp(q_ref), q_ref / np.ptp(q_ref), atol=tol, what="q")
+    assert_close(tr.v / np.ptp(v_ref), v_ref / np.ptp(v_ref), atol=tol, what="v")
+    assert_close(tr.force / np.ptp(f_ref), f_ref / np.ptp(f_ref), atol=tol, what="held force")
 
 
 def test_sampled_loop_with_the_true_velocity_tends_to_the_continuous_loop_as_h_shrinks():
@@ -260,3 +262,21 @@ def test_output_error_with_the_sampled_loop_recovers_the_mass_and_the_continuous
     assert m_c / EMPS_LIKE["inertia"] - 1 < -0.03, got
     for n in ("viscous", "F_C", "offset"):
         assert abs(got["sampled"][n] / EMPS_LIKE[n] - 1) < 0.01, (n, got)
+
+
+def test_cli_fits_a_closed_loop_log_with_the_sampled_loop_and_refuses_misuse(tmp_path, capsys):
+    import json
+
+    from sgcmg_cli.main import main
+
+    log = _bench_log(tmp_path, "bench")
+    out = tmp_path / "out"
+    args = ["fit", str(log.path), "--fix", "eps_v=1e-4", "--max-iterations", "10", "--no-plots", "--out", str(out)]
+    assert main([*args, "--loop", "sampled", "--velocity", "central2", "--delay-samples", "0"]) == 0
+    doc = json.loads((out / "fit.json").read_text())
+    assert abs(doc["parameters"]["inertia"]["value"] / EMPS_LIKE["inertia"] - 1) < 0.01
+    # sampled-only options without --loop sampled, and --velocity-cutoff without the filtered derivative
+    assert main([*args, "--velocity", "backward"]) == 2
+    assert "add --loop sampled" in capsys.readouterr().err
+    assert main([*args, "--loop", "sampled", "--velocity-cutoff", "50"]) == 2
+    assert "--velocity filtered" in capsys.readouterr().err
