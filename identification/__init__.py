@@ -59,6 +59,7 @@ from .models import (
     FitModel,
     IdimResult,
     IdimSettings,
+    ParameterSpace,
     SGCMGFitModel,
     idim_document,
     idim_ls,
@@ -126,6 +127,7 @@ __all__ = [
     "planned_data",
     # model plug-ins and the layers a fit is made of
     "models",
+    "ParameterSpace",
     "FitModel",
     "SGCMGFitModel",
     "AxisFitModel",

@@ -77,7 +77,7 @@ def coordinate(transform, base, name: str) -> Coordinate:
         return Coordinate("linear", scale=transform.scales[name])
     up = transform.ratios.get(name)
     if up is not None and up not in transform.names:
-        return Coordinate("logit", upper=float(transform.model.get_param(base, up)))
+        return Coordinate("logit", upper=float(transform.space.get_param(base, up)))
     return Coordinate("log")
 
 

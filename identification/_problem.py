@@ -374,7 +374,7 @@ class Problem:
         self.model = model_for_logs(logs) if model is None else model
         self.options = options or FitOptions()
         self.model.check_options(self.options)
-        self.transform = ParameterTransform(free, bounds, model=self.model, scales=scales)
+        self.transform = ParameterTransform(free, bounds, space=self.model, scales=scales)
         self.base = self.model.check_params(base)
         # a LogData is taken as prepared (a planned experiment: identification._information)
         self.datas = [lg if isinstance(lg, LogData) else self.model.prepare(lg, self.options) for lg in logs]

@@ -1,11 +1,12 @@
 """The one constraint layer: unconstrained fit variables <-> physical parameters.
 
-Every free physical parameter is positive unless the model lists it as signed; a positive one is
+Every free physical parameter is positive unless the space lists it as signed; a positive one is
 fitted as u = log(x) (or, with bounds (lo, hi), as log x = log lo + (log hi - log lo) sigmoid(u)); a
-signed one (an offset) as u = x / s, s a fixed typical magnitude.  A parameter the model pairs with
+signed one (an offset) as u = x / s, s a fixed typical magnitude.  A parameter the space pairs with
 an upper one (Coulomb below static friction, F_C < F_S) is fitted as the ratio x / upper =
-sigmoid(u), so the constraint holds whatever the optimiser does.  Which names exist and how they
-map onto a parameter PyTree is the model plug-in's business (``identification.models``).
+sigmoid(u), so the constraint holds whatever the optimiser does.  Which names exist, which are
+signed or paired and how they map onto a parameter PyTree is the business of a
+``ParameterSpace`` (``identification.models``): a fit's model plug-in, a design study's variables.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import FitSpecError
-from .models import FitModel, SGCMGFitModel
+from .models import ParameterSpace
 
 __all__ = ["ParameterTransform"]
 
@@ -28,7 +29,8 @@ class ParameterTransform:
     Args:
         free: the free parameter names.
         bounds: {name: (lo, hi)} bounds, SI units, 0 < lo < hi (default none).
-        model: the fit plug-in whose names these are (default: the SGCMG model).
+        space: the ``ParameterSpace`` whose names these are (a fit's model plug-in, a design
+            study's variables).
         scales: typical magnitudes of signed parameters (default 1).
 
     Raises:
@@ -41,23 +43,26 @@ class ParameterTransform:
         free: Sequence[str],
         bounds: Mapping[str, tuple[float, float]] | None = None,
         *,
-        model: FitModel | None = None,
+        space: ParameterSpace,
         scales: Mapping[str, float] | None = None,
     ):
-        if model is None:
-            model = SGCMGFitModel()
-        self.model = model
-        self.names = [model.resolve_name(n) for n in free]  # KeyError naming the known ones
+        if not isinstance(space, ParameterSpace):
+            raise FitSpecError(
+                f"space = {space!r}: not a ParameterSpace. Fix: pass the fit's model plug-in "
+                "(identification.models) or a ParameterSpace of your own names"
+            )
+        self.space = space
+        self.names = [space.resolve_name(n) for n in free]  # KeyError naming the known ones
         if len(set(self.names)) != len(self.names):
             raise FitSpecError(f"a parameter is freed twice: {self.names}")
-        self.bounds = {model.resolve_name(k): (float(v[0]), float(v[1])) for k, v in (bounds or {}).items()}
+        self.bounds = {space.resolve_name(k): (float(v[0]), float(v[1])) for k, v in (bounds or {}).items()}
         for n, (lo, hi) in self.bounds.items():
             if not (0 < lo < hi):
                 raise FitSpecError(f"bounds for {n} must satisfy 0 < lo < hi, got ({lo}, {hi})")
-            if n in model.signed:
+            if n in space.signed:
                 raise FitSpecError(f"{n} is signed and fitted without bounds; drop its bounds")
-        self.scales = {n: float((scales or {}).get(n) or 1.0) for n in self.names if n in model.signed}
-        self.ratios = {n: up for n, up in model.ratio_pairs.items() if n in self.names}
+        self.scales = {n: float((scales or {}).get(n) or 1.0) for n in self.names if n in space.signed}
+        self.ratios = {n: up for n, up in space.ratio_pairs.items() if n in self.names}
 
     def to_physical(self, u, base) -> dict[str, jax.Array]:
         out: dict[str, jax.Array] = {}
@@ -67,7 +72,7 @@ class ParameterTransform:
             out[n] = u[i] * self.scales[n] if n in self.scales else self._pos(n, u[i])
         for n, up in self.ratios.items():
             i = self.names.index(n)
-            upper = out.get(up, self.model.get_param(base, up))
+            upper = out.get(up, self.space.get_param(base, up))
             out[n] = upper * jax.nn.sigmoid(u[i])
         return out
 
@@ -83,7 +88,7 @@ class ParameterTransform:
             x = float(values[n])
             if n in self.ratios:
                 up = self.ratios[n]
-                upper = float(values.get(up, self.model.get_param(base, up)))
+                upper = float(values.get(up, self.space.get_param(base, up)))
                 r = x / upper
                 if not 0 < r < 1:
                     raise FitSpecError(f"start {n} = {x} must lie in (0, {up} = {upper})")
@@ -108,4 +113,4 @@ class ParameterTransform:
         return u
 
     def apply(self, u, base):
-        return self.model.set_params(base, self.to_physical(u, base))
+        return self.space.set_params(base, self.to_physical(u, base))

@@ -77,12 +77,15 @@ def default_unknowns(structure: Structure) -> tuple[str, ...]:
     return base + (("mount.gain",) if structure.mount else ())
 
 
-class CalibrationSpace(ident.SGCMGFitModel):
-    """The names a calibration can free, on a ``CalibrationPoint``: identification's SGCMG plug-in
-    (the model's parameters), the mount's "mount.resonance_Hz", "mount.damping_ratio",
-    "mount.gain" (identification's ``MountParams``; also "mount_gain", ...) and the loop gains
-    "loop.kp", "loop.ki" (also "kp", "ki").  Only its parameter methods are used (by
-    ``ParameterTransform``)."""
+class CalibrationSpace(ident.ParameterSpace):
+    """The names a calibration can free, on a ``CalibrationPoint``: the model's parameters (as
+    identification's SGCMG plug-in names them, Coulomb friction paired below static friction), the
+    mount's "mount.resonance_Hz", "mount.damping_ratio", "mount.gain" (identification's
+    ``MountParams``; also "mount_gain", ...) and the loop gains "loop.kp", "loop.ki" (also "kp",
+    "ki").  The ``ParameterSpace`` a calibration's ``ParameterTransform`` maps onto."""
+
+    ratio_pairs = ident.SGCMGFitModel.ratio_pairs
+    _physics = ident.SGCMGFitModel()  # the gimbal's names (without its mount: a point has its own)
 
     def resolve_name(self, name: str) -> str:
         for full in LOOP_NAMES:
@@ -91,7 +94,7 @@ class CalibrationSpace(ident.SGCMGFitModel):
         for prefix in ("mount.", "mount_"):
             if name.startswith(prefix) and name[len(prefix) :] in ident.MountParams._fields:
                 return "mount." + name[len(prefix) :]
-        return super().resolve_name(name)
+        return self._physics.resolve_name(name)
 
     def get_param(self, base, name: str):
         n = self.resolve_name(name)
@@ -100,7 +103,7 @@ class CalibrationSpace(ident.SGCMGFitModel):
             return getattr(base, field)
         if group == "mount":
             return getattr(base.mount, field)
-        return super().get_param(base.physics, n)
+        return self._physics.get_param(base.physics, n)
 
     def set_params(self, base, values):
         loop, mount, phys = {}, {}, {}
@@ -113,7 +116,7 @@ class CalibrationSpace(ident.SGCMGFitModel):
                 mount[field] = v
             else:
                 phys[n] = v
-        physics = super().set_params(base.physics, phys) if phys else base.physics
+        physics = self._physics.set_params(base.physics, phys) if phys else base.physics
         return base._replace(physics=physics, mount=base.mount._replace(**mount), **loop)
 
     def check_unknowns(self, names: Sequence[str], bounds: Mapping[str, tuple[float, float]]) -> None:
@@ -350,7 +353,7 @@ def calibrate(
         raise ident.FitSpecError(f"{names}: mount parameters are free but structure {structure.label} has no mount")
     all_bounds = {**CALIBRATION_BOUNDS, **{space.resolve_name(k): v for k, v in (bounds or {}).items()}}
     space.check_unknowns(names, all_bounds)
-    transform = ident.ParameterTransform(names, {n: all_bounds[n] for n in names}, model=space)
+    transform = ident.ParameterTransform(names, {n: all_bounds[n] for n in names}, space=space)
     point0 = start or CalibrationPoint.paper()
     start_values = {n: _point_value(space, point0, n) for n in names}
     u0 = jnp.asarray(transform.to_unconstrained(start_values, point0))

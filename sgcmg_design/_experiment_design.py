@@ -72,10 +72,9 @@ def criterion_value(fisher, criterion: str = "D"):
     raise ValueError(f"criterion {criterion!r}: use one of {CRITERIA}")
 
 
-class _Variables(idf.FitModel):
-    """The design variables as a ``ParameterTransform`` sees them: names, no physics."""
-
-    name = "design"
+class _Variables(idf.ParameterSpace):
+    """The design variables as a ``ParameterTransform`` sees them: names over a {name: value} dict,
+    all positive (``DesignSpace`` shifts each into a positive range), none paired."""
 
     def __init__(self, names: Sequence[str]):
         self._names = list(names)
@@ -90,21 +89,6 @@ class _Variables(idf.FitModel):
 
     def set_params(self, base, values):
         return {**base, **values}
-
-    def check_params(self, base):
-        return base
-
-    def default_base(self):
-        return {}
-
-    def prepare(self, log, options):  # pragma: no cover - a design space has no logs
-        raise NotImplementedError
-
-    def channels(self, kind):  # pragma: no cover
-        raise NotImplementedError
-
-    def predict(self, params, inputs, ts, init, nuisance, *, options, forward):  # pragma: no cover
-        raise NotImplementedError
 
 
 class DesignSpace:
@@ -135,7 +119,7 @@ class DesignSpace:
         self.names = [k for k in self.bounds if k not in self.fixed]
         self.width = {k: self.bounds[k][1] - self.bounds[k][0] for k in self.names}
         wb = {k: (self.width[k], 2 * self.width[k]) for k in self.names}
-        self.transform = idf.ParameterTransform(self.names, wb, model=_Variables(self.names))
+        self.transform = idf.ParameterTransform(self.names, wb, space=_Variables(self.names))
         w0 = {}
         for k in self.names:
             lo, hi = self.bounds[k]

@@ -170,16 +170,13 @@ class Variable:
     integer: bool = False
 
 
-class _DesignNames(idn.FitModel):
-    """The names ``ParameterTransform`` sees in a study: the parameters and ``DRIVE_VARIABLES``.
+# the drive settings a study may vary, as ``Drive``'s fields
+_DRIVE_FIELDS = {"drive.frequency_Hz": "frequency_Hz", "drive.voltage_V": "voltage_V", "loop.kp": "kp", "loop.ki": "ki"}
 
-    Only the naming part of the plug-in interface is used (the transform needs no data); the base
-    it is handed is a ``(SGCMGParams, Drive)`` pair."""
 
-    name = "design"
-
-    def default_base(self):
-        return sj.paper_params()
+class _DesignNames(idn.ParameterSpace):
+    """The names ``ParameterTransform`` sees in a study: the parameters and ``DRIVE_VARIABLES``,
+    on a ``(SGCMGParams, Drive)`` pair; all positive, none paired."""
 
     def resolve_name(self, name: str) -> str:
         return name if name in DRIVE_VARIABLES else sj.resolve_name(name)
@@ -188,14 +185,11 @@ class _DesignNames(idn.FitModel):
         params, drive = base
         return drive.value(name) if name in DRIVE_VARIABLES else sj.get_param(params, name)
 
-    def prepare(self, log, options):  # pragma: no cover - a study fits no logs
-        raise NotImplementedError("a design study fits no logs")
-
-    def channels(self, kind):  # pragma: no cover
-        raise NotImplementedError("a design study fits no logs")
-
-    def predict(self, params, inputs, ts, init, nuisance, *, options, forward):  # pragma: no cover
-        raise NotImplementedError("a design study fits no logs")
+    def set_params(self, base, values):
+        params, drive = base
+        phys = {k: v for k, v in values.items() if k not in DRIVE_VARIABLES}
+        settings = {_DRIVE_FIELDS[k]: v for k, v in values.items() if k in DRIVE_VARIABLES}
+        return (sj.set_params(params, phys) if phys else params), dataclasses.replace(drive, **settings)
 
 
 def resolve_variable(name: str) -> str:
@@ -364,7 +358,7 @@ class Study:
         self._check()
         self.names = [v.name for v in self.variables]
         self.transform = idn.ParameterTransform(
-            self.names, {v.name: (v.lo, v.hi) for v in self.variables}, model=_DesignNames()
+            self.names, {v.name: (v.lo, v.hi) for v in self.variables}, space=_DesignNames()
         )
         self._plan = _Plan(tuple(self.names), objective, simulation)
         self.evaluations = 0
@@ -768,7 +762,7 @@ class FunctionStudy:
                 raise DesignError(f"bounds ({v.lo:g}, {v.hi:g}) of {v.name} exclude its start {x:g}")
         self.names = [v.name for v in self.variables]
         self.transform = idn.ParameterTransform(
-            self.names, {v.name: (v.lo, v.hi) for v in self.variables}, model=_DesignNames()
+            self.names, {v.name: (v.lo, v.hi) for v in self.variables}, space=_DesignNames()
         )
         names = tuple(self.names)
         self._vg = jax.jit(jax.value_and_grad(lambda x, p: fun(sj.set_params(p, dict(zip(names, x))))))

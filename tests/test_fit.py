@@ -77,7 +77,7 @@ def _start():
 
 
 def test_transform_keeps_coulomb_below_static_friction():
-    tr = idn.ParameterTransform(["F_S", "F_C", "sigma0"])
+    tr = idn.ParameterTransform(["F_S", "F_C", "sigma0"], space=idn.SGCMGFitModel())
     base = sj.paper_params()
     for u in np.random.default_rng(1).normal(scale=5.0, size=(50, 3)):
         vals = tr.to_physical(jnp.asarray(u), base)
@@ -90,7 +90,7 @@ def test_transform_keeps_coulomb_below_static_friction():
     with pytest.raises(idn.FitSpecError, match="F_C"):
         tr.to_unconstrained({**x, "friction.F_C": 20.0}, base)
     with pytest.raises(KeyError, match="unknown parameter"):
-        idn.ParameterTransform(["sigma9"])
+        idn.ParameterTransform(["sigma9"], space=idn.SGCMGFitModel())
 
 
 # slow for CI's 12-minute budget (the suite's longest test): the noisy test below fits the same

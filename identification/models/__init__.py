@@ -1,6 +1,7 @@
 """Model plug-ins of the fitter: the family of interchangeable models one can fit to logs.
 
-``FitModel`` is the interface (``_base``); ``SGCMGFitModel`` fits the coupled gimbal model to
+``ParameterSpace`` is a named parameter space (what ``ParameterTransform`` needs) and ``FitModel``
+the plug-in interface that extends it (``_base``); ``SGCMGFitModel`` fits the coupled gimbal model to
 "sgcmg-log/1" logs, ``AxisFitModel`` a one-degree-of-freedom friction axis to "axis-log/1" logs.
 ``model_for_logs`` picks the plug-in a set of logs calls for.
 """
@@ -8,7 +9,7 @@
 from .._axislog import AxisLog
 from .._errors import FitSpecError
 from ._axis import AxisFitModel, reconstructed_disturbance, validate_axis
-from ._base import FitModel, LogData
+from ._base import FitModel, LogData, ParameterSpace
 from ._idim import IdimResult, IdimSettings, idim_document, idim_ls, write_idim_result
 from ._sgcmg import SGCMGFitModel
 
@@ -49,6 +50,7 @@ __all__ = [
     "IdimResult",
     "IdimSettings",
     "LogData",
+    "ParameterSpace",
     "SGCMGFitModel",
     "idim_document",
     "idim_ls",

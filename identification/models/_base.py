@@ -1,11 +1,20 @@
 """What the fitter needs from a model: the plug-in interface.
 
-The fitter (``identification._problem``, ``_driver``) knows nothing of gimbals or axes.  A model
-plug-in turns a loaded log into arrays (``LogData``), simulates the measured channels from a
-parameter PyTree, and says how its parameters are named, bounded and constrained, which nuisances
-each log carries, which solver settings it honours and what it adds to the report.  Everything
-else (the transform layer, residual formation, Levenberg-Marquardt / optax, the covariance,
-identifiability, reports, checkpoints) is shared.
+The fitter (``identification._problem``, ``_fit``, ``_optimisers``) knows nothing of gimbals or
+axes.  Two interfaces, one inside the other:
+
+- ``ParameterSpace``: a named parameter space, all that the constraint layer
+  (``identification.ParameterTransform``) needs: canonical names (``resolve_name``), reading and
+  replacing leaves of a parameter PyTree (``get_param``, ``set_params``), which names are signed
+  (fitted in linear space) and which are bounded by another (``ratio_pairs``).  A design study or a
+  calibration implements these three methods and two attributes, nothing else.
+- ``FitModel(ParameterSpace)``: a model plug-in.  It turns a loaded log into arrays (``LogData``),
+  simulates the measured channels from a parameter PyTree, and says which nuisances each log
+  carries, which solver settings it honours, what noise its channels carry and what it adds to the
+  report.
+
+Everything else (the transform layer, residual formation, Levenberg-Marquardt / optax, the
+covariance, identifiability, reports, checkpoints) is shared.
 """
 
 from __future__ import annotations
@@ -45,16 +54,47 @@ class LogData:
     label: str
 
 
-class FitModel(abc.ABC):
-    """Base class of model plug-ins.  Subclasses implement the abstract methods and may override
-    the class attributes (immutable here: tuples, frozensets, read-only mappings).
+class ParameterSpace(abc.ABC):
+    """A named parameter space: the names of a parameter PyTree and how they are constrained.
+
+    What ``identification.ParameterTransform`` maps unconstrained fit variables onto.  Subclasses
+    implement ``resolve_name``, ``get_param`` and ``set_params`` and may override the class
+    attributes (immutable: frozensets, read-only mappings).
+
+    Attributes:
+        signed: canonical names fitted in linear space (offsets, any sign); every other name is
+            positive and fitted in log space (bounded: log-sigmoid between its bounds).
+        ratio_pairs: {name: upper} fitted as name = upper * sigmoid(u), so 0 < name < upper
+            always (the gimbal's Coulomb friction below its static friction).
+    """
+
+    signed: frozenset[str] = frozenset()
+    ratio_pairs: Mapping[str, str] = _EMPTY
+
+    @abc.abstractmethod
+    def resolve_name(self, name: str) -> str:
+        """The canonical name of a parameter; ``KeyError`` naming the known ones otherwise."""
+
+    @abc.abstractmethod
+    def get_param(self, base, name: str):
+        """The value of ``name`` (any accepted spelling) in the parameter PyTree ``base``."""
+
+    @abc.abstractmethod
+    def set_params(self, base, values: Mapping[str, Any]):
+        """A copy of ``base`` with the named leaves replaced (values may be traced)."""
+
+
+class FitModel(ParameterSpace):
+    """Base class of model plug-ins: a ``ParameterSpace`` (its names by default those of
+    ``default_base()``'s ``sgcmg_jax`` PyTree) that can also simulate logs.  Subclasses implement
+    the abstract methods and may override the class attributes (immutable here: tuples,
+    frozensets, read-only mappings).
 
     name: the model's name ("sgcmg", "axis"), recorded in fit.json.  default_free: free parameters
     by default.  stages: residual kinds in order, a homotopy ("increments": sample-to-sample
     differences, which do not accumulate a transient misfit; "levels": the samples themselves).
-    n_nuisance: nuisance parameters per log (fitted, reported, not physical).  ratio_pairs:
-    {name: upper} fitted as name = upper * sigmoid(u), so name < upper always.  signed: names
-    fitted in linear space (offsets).  suggestions: name -> an experiment that would determine it
+    n_nuisance: nuisance parameters per log (fitted, reported, not physical).  ratio_pairs, signed:
+    as ``ParameterSpace``.  suggestions: name -> an experiment that would determine it
     better.  solver_defaults: rtol, atol, max_steps used where ``FitOptions`` leaves them ``None``.
     constant_steps: whether ``FitOptions.dt`` (constant solver steps) is offered.  validates:
     whether ``validate`` (held-out logs) is offered.
@@ -64,8 +104,6 @@ class FitModel(abc.ABC):
     default_free: tuple[str, ...] = ()
     stages: tuple[str, ...] = ("levels",)
     n_nuisance: int = 0
-    ratio_pairs: Mapping[str, str] = _EMPTY
-    signed: frozenset[str] = frozenset()
     suggestions: Mapping[str, str] = _EMPTY
     solver_defaults: Mapping[str, Any] = MappingProxyType(dict(rtol=1e-8, atol=1e-8, max_steps=400_000))
     constant_steps: bool = False
@@ -99,6 +137,7 @@ class FitModel(abc.ABC):
         return sj.resolve_name(name, self.default_base())
 
     def get_param(self, base, name: str):
+        """The value of ``name`` in ``base`` (``sgcmg_jax.get_param``)."""
         return sj.get_param(base, self.resolve_name(name))
 
     def set_params(self, base, values: Mapping[str, Any]):
@@ -165,6 +204,12 @@ class FitModel(abc.ABC):
     def predict(self, params, inputs, ts, init, nuisance, *, options, forward: bool) -> tuple[dict[str, Any], Any]:
         """(channel -> simulated samples, ok flag).  Traced: must work under jit/vmap/jacfwd.
         ``forward``: forward-mode sensitivities (diffrax.ForwardMode) rather than reverse mode."""
+
+    def measurement_noise(self, data: LogData) -> float | None:
+        """The white-noise standard deviation of one sample of the fit's one channel in ``data``'s
+        log, in the channel's unit, as the experiment was planned (the Cramer-Rao bound of a fit,
+        ``FitResult.identifiability["crlb"]``, uses it); None (the default): not known, no bound."""
+        return None
 
     def nuisance_grid(self) -> np.ndarray | None:
         """Candidate start values of a scalar nuisance, tried log by log; None: start at 0."""
