@@ -76,11 +76,11 @@ class ParameterSpace(abc.ABC):
         """The canonical name of a parameter; ``KeyError`` naming the known ones otherwise."""
 
     @abc.abstractmethod
-    def get_param(self, base, name: str):
+    def get_param(self, base, name: str) -> Any:
         """The value of ``name`` (any accepted spelling) in the parameter PyTree ``base``."""
 
     @abc.abstractmethod
-    def set_params(self, base, values: Mapping[str, Any]):
+    def set_params(self, base, values: Mapping[str, Any]) -> Any:
         """A copy of ``base`` with the named leaves replaced (values may be traced)."""
 
 
