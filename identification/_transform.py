@@ -72,7 +72,7 @@ class ParameterTransform:
             out[n] = u[i] * self.scales[n] if n in self.scales else self._pos(n, u[i])
         for n, up in self.ratios.items():
             i = self.names.index(n)
-            upper = out.get(up, self.space.get_param(base, up))
+            upper = out[up] if up in out else self.space.get_param(base, up)
             out[n] = upper * jax.nn.sigmoid(u[i])
         return out
 
