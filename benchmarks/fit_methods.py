@@ -71,7 +71,7 @@ def _options(method, size):
 def _conditioning(res) -> dict:
     """Condition numbers of J^T J at the solution, J the Jacobian of the residuals in u (the
     fitted, transformed variables, nuisances included)."""
-    jac = np.asarray(jax.jacfwd(res.problem.residuals_u)(jnp.asarray(res.u)))
+    jac = np.asarray(jax.jacfwd(res.rebuild_problem().residuals_u)(jnp.asarray(res.u)))
     h = jac.T @ jac
     d = 1.0 / np.sqrt(np.diag(h))
     return dict(cond_JTJ=float(np.linalg.cond(h)), cond_JTJ_diagonal_scaled=float(np.linalg.cond(h * np.outer(d, d))))

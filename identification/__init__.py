@@ -51,7 +51,7 @@ from ._options import FitOptions
 from ._problem import Problem
 from ._profile import Profile, profile
 from ._readers import emps_to_log, hsm150_to_log
-from ._result import FitResult, result_document, write_result
+from ._result import ChannelFit, FitResult, LogFit, result_document, write_result
 from ._synthesize import mount_response, synthesize
 from ._transform import ParameterTransform
 from .models import (
@@ -105,6 +105,8 @@ __all__ = [
     "Profile",
     "FitOptions",
     "FitResult",
+    "LogFit",
+    "ChannelFit",
     "result_document",
     "write_result",
     "validate_axis",

@@ -401,8 +401,7 @@ def residual_diagnostics(problem, u) -> dict:
                 count_rate=_count_rate(d.targets[c], fs, res) if res else None,
             )
             per_log.append(dict(log=d.label, channel=c, residual_kind=problem.kind, **doc))
-    advice = getattr(problem.model, "resonance_advice", None)
-    findings = _findings(per_log, advice)
+    findings = _findings(per_log, problem.model.resonance_advice)
     mismatch = any(e["findings"] for e in per_log)
     return dict(
         verdict="model mismatch" if mismatch else "model explains the data",
@@ -466,7 +465,7 @@ def _findings(per_log: Sequence[dict], advice) -> list[dict]:
         )
         if also:
             msg += f"; also in {', '.join(also)}, where it coincides with a flywheel harmonic"
-        fix = advice(f) if advice else "model it, or exclude the band from the fit"
+        fix = advice(f) or "model it, or exclude the band from the fit"
         out.append(dict(kind="resonance", frequency_Hz=f, logs=logs, message=msg, fix=fix))
     for group in _cluster([h for h in harmonic if not any(abs(h[0] - x[0]) <= 3.0 for x in unexplained)], 3.0):
         p = max(group, key=lambda t: t[1]["power_ratio"])[1]
@@ -474,8 +473,9 @@ def _findings(per_log: Sequence[dict], advice) -> list[dict]:
             "either the unbalance/rocking model is off or a stand resonance sits near this speed; a log at "
             "another flywheel speed tells them apart"
         )
-        if advice:
-            fix += f"; if the line stays at {p['frequency_Hz']:.1f} Hz: {advice(p['frequency_Hz'])}"
+        line_advice = advice(p["frequency_Hz"])
+        if line_advice:
+            fix += f"; if the line stays at {p['frequency_Hz']:.1f} Hz: {line_advice}"
         out.append(
             dict(
                 kind="flywheel_line",

@@ -18,7 +18,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import jax.numpy as jnp
 import numpy as np
 
 import sgcmg_jax as sj
@@ -30,7 +29,7 @@ from ._intervals import _T95, interval_report, transformed_wald
 from ._optimisers import RUNNERS
 from ._options import FitOptions
 from ._problem import Problem
-from ._result import FitResult
+from ._result import FitResult, log_fits
 from ._uncertainty import uncertainty
 from .models import FitModel, model_for_logs
 
@@ -243,24 +242,24 @@ def _run_stages(stages, state: FitState, u, runner_type, options, checkpoint, ba
         stagnation_rtol = options.stagnation_rtol if final else options.homotopy_stagnation_rtol
         runner = runner_type(pr)
         # a run of accepted steps that each change the cost by less than the stage's test ends it
-        # within a chunk (Levenberg-Marquardt; the others test per chunk)
-        if hasattr(runner, "stall_rtol"):
-            runner.stall_rtol = stagnation_rtol
-        if hasattr(runner, "converged_se"):
-            runner.converged_se = options.converged_se if final else options.homotopy_converged_se
-            runner.dof = pr.dof
+        # within a chunk (Levenberg-Marquardt; the others test per chunk and ignore this)
+        runner.set_stopping(
+            stall_rtol=stagnation_rtol,
+            converged_se=options.converged_se if final else options.homotopy_converged_se,
+            dof=pr.dof,
+        )
         solver_state = runner_type.initial_state if state.solver_state is None else state.solver_state
         converged = False
         flat = 0  # iterations in a row over which the cost stood still (the stagnation test below)
         while not converged and state.stage_iterations < budget:
             steps = min(options.checkpoint_every, budget - state.stage_iterations)
-            evaluated = getattr(runner, "evaluations", 0)
+            evaluated = runner.evaluations
             u, solver_state, done, converged = runner.chunk(u, solver_state, steps)
-            state.evaluations += getattr(runner, "evaluations", 0) - evaluated
+            state.evaluations += runner.evaluations - evaluated
             state.stage_iterations += done
             state.iterations += done
             # the cost from the optimiser's own last evaluation where it has one (no new solve)
-            last = getattr(runner, "residuals_and_jacobian", lambda _u: None)(u)
+            last = runner.residuals_and_jacobian(u)
             if last is not None:
                 pr.remember_jacobian(u, *last)
             state.history.append(0.5 * float(np.sum(last[0] ** 2)) if last is not None else pr.cost(u))
@@ -288,12 +287,15 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
     p = problem.n_phys
     vals, se = unc["x"][:p], unc["se"][:p]
     # rms of the fitted residuals (of the samples or of their increments), per channel, in its unit
-    per = problem.residual_blocks(problem.residuals_u(jnp.asarray(u)))
+    r, predictions = problem.evaluate(u)
+    per = problem.residual_blocks(r)
     rms = {
         c: float(np.sqrt(np.mean(np.square(np.concatenate([p_[j] for p_ in per])))) * problem.scales[c])
         for j, (c, _) in enumerate(problem.channels)
     }
     names = state.names
+    model = problem.model
+    base_values = model.params_to_dict(problem.base)
     identifiability: dict[str, Any] = dict(
         condition=unc["condition"],
         weak=unc["weak"],
@@ -326,13 +328,20 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
         history_stages=state.history_stages,
         identifiability=identifiability,
         start=start_vals,
-        problem=problem,
+        model_name=model.name,
+        method=problem.options.method,
+        units={n: model.unit(n) for n in [*base_values, *names]},
+        base=problem.base,
+        base_values=base_values,
+        nuisances=model.nuisance_document(problem.datas, unc["x"][p:]),
+        logs=log_fits(problem, u, predictions),
         u=u,
         wall_time_s=time.perf_counter() - t_start,
         compile_time_s=setup_time,
         # does the model explain the data? (residual SD vs noise floor, whiteness, spectral lines)
         diagnostics=residual_diagnostics(problem, u),
         evaluations=state.evaluations,
+        _problem=problem,
     )
 
 

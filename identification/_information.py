@@ -1,8 +1,8 @@
 """Fisher information and Cramer-Rao bounds of planned experiments (no data needed).
 
 For an experiment description (``docs/experiments.md``) the fitter's residual of the encoder angle
-(``Problem._one``: the model plug-in's prediction with its offset profiled out, one residual unit
-per encoder count) is differentiated in forward mode with respect to the free parameters and the
+(``Problem.log_residuals``: the model plug-in's prediction with its offset profiled out, one
+residual unit per encoder count) is differentiated in forward mode with respect to the free parameters and the
 log's nuisances, at the parameter values the experiment is planned for.  With white measurement
 noise of variance s^2 the information of one log is
 
@@ -40,6 +40,7 @@ from ._experiment import _as_desc, _inputs, experiment_initial_state, experiment
 from ._options import FitOptions
 from ._problem import Problem
 from .models import LogData, SGCMGFitModel
+from .models._sgcmg import measurement_sigma  # the gimbal's noise model, public here
 
 __all__ = [
     "Information",
@@ -49,26 +50,6 @@ __all__ = [
     "information_matrix",
     "crlb",
 ]
-
-
-def measurement_sigma(desc) -> float:
-    """The white-noise standard deviation (rad) of one encoder sample of an experiment:
-    sqrt(angle_noise_rad^2 + q^2 / 12), q = 2 pi / encoder_counts_per_rev (quantisation as uniform
-    noise, see the module docstring).
-
-    Args:
-        desc: an experiment description (``docs/experiments.md``): a dict or the path of its JSON
-            file.
-
-    Returns:
-        s (rad), the standard deviation of one sample's measurement error.
-
-    Raises:
-        ExperimentError: a description that is not valid (naming the key and the fix).
-    """
-    m = _as_desc(desc)["measurement"]
-    q = 2 * math.pi / m["encoder_counts_per_rev"]
-    return math.sqrt(m["angle_noise_rad"] ** 2 + q * q / 12.0)
 
 
 def planned_data(desc) -> LogData:
@@ -215,20 +196,22 @@ class InformationModel:
         self.names = self.problem.transform.names
         self.values = np.array([float(model.get_param(self.problem.base, n)) for n in self.names])
         self.datas = datas
+        # the one measured channel (the gimbal's encoder angle), as the plug-in names it
+        self.channel = self.problem.channels[0][0]
 
     def residuals(self, dlnx, nuisance, inputs, ts, init, scale):
         """The residual (rad) of one log at x = values * exp(dlnx), zero targets."""
         x = jnp.asarray(self.values) * jnp.exp(dlnx)
         params = self.problem.model.set_params(self.problem.base, dict(zip(self.names, x)))
-        targets = {"angle": jnp.zeros_like(ts)}
-        r, _ok = self.problem._one(params, inputs, ts, targets, init, nuisance)
+        targets = {self.channel: jnp.zeros_like(ts)}
+        r, _ok = self.problem.log_residuals(params, inputs, ts, targets, init, nuisance)
         return r * scale
 
     def jacobian(self, inputs, ts, init, nuisance):
         """(J_p, J_n, r): d r / d ln x (n_samples, p), d r / d nuisance (n_samples, 1) and the
         residual r itself (the simulated angle less its mean), all in rad."""
         p = len(self.names)
-        scale = self.problem.scales["angle"]
+        scale = self.problem.scales[self.channel]
 
         def f(a, b):
             r = self.residuals(a, b, inputs, ts, init, scale)
@@ -322,8 +305,9 @@ def information_matrix(
         return jnp.log(jnp.stack([phys[n] for n in im.names]))
 
     dlnx_du = np.asarray(jax.jacfwd(lnx)(u_phys))
-    jac_p = np.linalg.solve(dlnx_du.T, jac_u[:, :p].T).T * pr.scales["angle"]  # rad per unit ln x
-    jac_n = jac_u[:, p:] * pr.scales["angle"]
+    scale = pr.scales[im.channel]
+    jac_p = np.linalg.solve(dlnx_du.T, jac_u[:, :p].T).T * scale  # rad per unit ln x
+    jac_n = jac_u[:, p:] * scale
     offs = np.cumsum([0] + pr.n_per_log)
     sig = np.array([measurement_sigma(d) for d in descs])
     fl = []
@@ -370,33 +354,22 @@ def crlb(
     return info.table()
 
 
-def log_sigma(log) -> float:
-    """The white-noise SD (rad) of a gimbal log's samples: ``measurement_sigma`` of its
-    ``x_experiment`` when it is synthetic (of the description itself for ``planned_data``), else
-    its encoder's quantisation alone (q / sqrt(12), a lower bound: a real encoder has noise
-    besides)."""
-    if isinstance(log, dict) and "measurement" in log:  # a planned experiment (planned_data)
-        return measurement_sigma(log)
-    meta = getattr(log, "metadata", None)
-    desc = meta.get("x_experiment") if isinstance(meta, dict) else None
-    if isinstance(desc, dict):
-        return measurement_sigma(desc)
-    q = float(getattr(log, "encoder_resolution_rad", None) or 0.0)
-    return q / math.sqrt(12.0)
-
-
 def fit_crlb(problem: Problem, unc: Mapping[str, Any]) -> dict[str, float] | None:
     """The Cramer-Rao bound (SI) of a fit's free parameters for the logs it was given, at the
-    fitted values, with each log's noise SD from ``log_sigma`` (the noise the experiment was
-    planned with, not the fitted residuals): {name: crlb}.  ``unc``: ``_uncertainty.uncertainty``'s
-    result.  With one noise level for all logs this is the fit's white-noise covariance with the
-    residual variance replaced by the planned one (no new Jacobian); otherwise the fitter's
-    physical Jacobian is recomputed and each log weighted by 1 / s_log^2.  Nuisances (phases) are
-    fitted parameters here too.  None for a model other than the gimbal's."""
-    if not isinstance(problem.model, SGCMGFitModel) or [c for c, _ in problem.channels] != ["angle"]:
+    fitted values, with each log's noise SD from the plug-in's ``measurement_noise`` (the gimbal:
+    ``log_sigma``, the noise the experiment was planned with, not the fitted residuals):
+    {name: crlb}.  ``unc``: ``_uncertainty.uncertainty``'s result.  With one noise level for all
+    logs this is the fit's white-noise covariance with the residual variance replaced by the
+    planned one (no new Jacobian); otherwise the fitter's physical Jacobian is recomputed and each
+    log weighted by 1 / s_log^2.  Nuisances (phases) are fitted parameters here too.  None where
+    the fit has more than one channel or the plug-in knows no noise level of a log."""
+    if len(problem.channels) != 1:
         return None
-    scale = problem.scales["angle"]
-    sig = np.array([log_sigma(d.log) for d in problem.datas]) / scale  # residual units
+    noise = [problem.model.measurement_noise(d) for d in problem.datas]
+    if any(s is None for s in noise):
+        return None
+    scale = problem.scales[problem.channels[0][0]]
+    sig = np.array(noise, dtype=np.float64) / scale  # residual units
     p = problem.n_phys
     if not np.all(sig > 0):
         return None

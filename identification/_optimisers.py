@@ -1,14 +1,16 @@
 """The optimisers of a fit, driven chunk by chunk so that a fit can checkpoint and resume.
 
-Each runner takes a ``Problem`` and offers ``chunk(u, solver_state, steps) -> (u, solver_state,
-iterations done, converged)``, its solver state JSON-serialisable, so that a resumed fit continues
-on the same path.  ``RUNNERS`` maps ``FitOptions.method`` to its runner.
+Each runner is an ``AbstractRunner``: it takes a ``Problem`` and offers ``chunk(u, solver_state,
+steps) -> (u, solver_state, iterations done, converged)``, its solver state JSON-serialisable, so
+that a resumed fit continues on the same path.  ``RUNNERS`` maps ``FitOptions.method`` to its
+runner.
 """
 
 from __future__ import annotations
 
+import abc
 import functools
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -61,7 +63,42 @@ def _gn_distance(st, dof):
     return jnp.linalg.norm(jac @ delta) / jnp.sqrt(jnp.sum(r**2) / dof), jnp.max(jnp.abs(r))
 
 
-class LMRunner:
+class AbstractRunner(abc.ABC):
+    """What the fit driver (``_fit``) needs of an optimiser: the interface of every runner.
+
+    Attributes:
+        forward: whether the runner's stage problems simulate with forward-mode sensitivities
+            (a Gauss-Newton Jacobian) rather than reverse mode (a gradient); a class attribute.
+        initial_state: the solver state a fresh stage starts from (``chunk``'s ``saved``); a class
+            attribute.
+        problem: the ``Problem`` (or a problem-like object: the profile's) it minimises.
+        evaluations: Jacobian (LM) or value-and-gradient (L-BFGS, Adam) evaluations so far.
+    """
+
+    forward: ClassVar[bool]
+    initial_state: ClassVar[Any]
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        self.evaluations = 0
+
+    def set_stopping(self, *, stall_rtol: float, converged_se: float | None, dof: int) -> None:  # noqa: B027
+        """The stage's stopping tests that a runner applies within a chunk (Levenberg-Marquardt:
+        a run of small decreases, a short Gauss-Newton step); a runner that tests per chunk only
+        ignores them (the default)."""
+
+    @abc.abstractmethod
+    def chunk(self, u0: np.ndarray, saved, steps: int) -> tuple[np.ndarray, Any, int, bool]:
+        """Up to ``steps`` iterations from ``u0`` and the solver state ``saved`` (``initial_state``
+        or what the last chunk returned): (u, solver state, iterations done, converged)."""
+
+    def residuals_and_jacobian(self, u) -> tuple[np.ndarray, np.ndarray] | None:
+        """(residuals, Jacobian) at ``u`` from the runner's own last evaluation, unnormalised,
+        where it has them at ``u``; None (the default) otherwise (the driver then evaluates)."""
+        return None
+
+
+class LMRunner(AbstractRunner):
     """optimistix Levenberg-Marquardt driven step by step, so that a fit can checkpoint.
 
     A chunk continues the solver state the last one returned (its arrays, JSON-serialisable: the
@@ -71,17 +108,17 @@ class LMRunner:
     ``stall_rtol`` of it (a flat floor that optimistix's step-size test does not see), or when the
     Gauss-Newton step is shorter than ``converged_se`` standard errors; the driver sets both.
 
-    ``problem`` offers ``lm_fn_aux`` (optimistix's ``fn(y, args) -> (residuals, aux)``), ``n_residuals``,
-    ``normaliser`` and, optionally, ``lm_args()`` (default: the normaliser).
+    ``problem`` offers ``options``, ``model.failed_residual``, ``lm_fn_aux`` (optimistix's
+    ``fn(y, args) -> (residuals, aux)``), ``lm_args()`` (its ``args``), ``n_residuals`` and
+    ``normaliser``.
     """
 
     forward = True  # Gauss-Newton Jacobians by forward-mode sensitivities
     initial_state = 1.0  # optimistix's initial trust-region step size
 
     def __init__(self, problem: Problem, stall_rtol: float = 0.0, stall_steps: int = 2):
+        super().__init__(problem)  # evaluations: Jacobians (optimistix linearises once per step)
         o = problem.options
-        self.problem = problem
-        self.evaluations = 0  # Jacobian evaluations: optimistix linearises once per step
         self.solver = optx.LevenbergMarquardt(rtol=o.lm_rtol, atol=o.lm_atol)
         self.stall_rtol, self.stall_steps = stall_rtol, stall_steps
         # the statistical stop (FitOptions.converged_se): off unless the driver sets both
@@ -90,16 +127,18 @@ class LMRunner:
         self.distance: float | None = None  # the last accepted point's, in standard errors
         self._last = None  # (y, solver state) after the last chunk
 
-    def _args(self):
-        lm_args = getattr(self.problem, "lm_args", None)
-        return lm_args() if lm_args is not None else jnp.asarray(self.problem.normaliser)
+    def set_stopping(self, *, stall_rtol: float, converged_se: float | None, dof: int) -> None:
+        """Within a chunk, end the stage after ``stall_steps`` accepted steps each lowering the cost
+        by less than ``stall_rtol`` of it, or at a Gauss-Newton step shorter than ``converged_se``
+        standard errors (``dof`` degrees of freedom; None: no such test)."""
+        self.stall_rtol, self.converged_se, self.dof = stall_rtol, converged_se, dof
 
     def chunk(self, u0: np.ndarray, saved, steps: int):
         """``saved``: a trust-region step size (a fresh stage: the solver starts at ``u0``), or the
         whole solver state a chunk returned (its arrays as lists: the next chunk continues where
         the last stopped, with no step spent re-evaluating its point, on a resumed fit too)."""
         fn, solver = self.problem.lm_fn_aux, self.solver
-        args = self._args()
+        args = self.problem.lm_args()
         y = jnp.asarray(u0)
         st = _lm_init(solver, fn, y, args, self.problem.n_residuals)
         ref, stalled = None, 0
@@ -235,7 +274,7 @@ def _lbfgs_step(memory, rtol, core, u, state, a):
     return u + jnp.asarray(upd), (s_dir, s_ls), value, predicted, get("num_linesearch_steps")
 
 
-class LBFGSRunner:
+class LBFGSRunner(AbstractRunner):
     """optax L-BFGS with its zoom line search (strong Wolfe conditions) on the fit's cost.
 
     The cost is that of Levenberg-Marquardt, f(u) = 1/2 sum (a r_i(u))^2 over the same residuals,
@@ -261,11 +300,10 @@ class LBFGSRunner:
     initial_state = None
 
     def __init__(self, problem: Problem):
+        super().__init__(problem)
         o = problem.options
-        self.problem = problem
         self.rtol = o.lbfgs_rtol
         self.memory = o.lbfgs_memory
-        self.evaluations = 0
 
     def value_and_grad(self, u) -> tuple[float, np.ndarray]:
         """The cost f(u) = 1/2 sum (a r_i(u))^2 and its reverse-mode gradient, as the runner uses them."""
@@ -305,7 +343,7 @@ def _adam_update(settings, g, s, u):
     return _adam(*settings).update(g, s, u)
 
 
-class AdamRunner:
+class AdamRunner(AbstractRunner):
     """optax Adam on the same cost, with its state checkpointed as plain lists.
 
     For stochastic or mini-batched objectives; on a deterministic fit L-BFGS or LM converge in
@@ -319,9 +357,8 @@ class AdamRunner:
     initial_state = None
 
     def __init__(self, problem: Problem):
+        super().__init__(problem)
         o = problem.options
-        self.problem = problem
-        self.evaluations = 0
         self.settings = (o.adam_learning_rate, o.adam_final_learning_rate, o.max_iterations)
         self.opt = _adam(*self.settings)
 
@@ -345,7 +382,7 @@ class AdamRunner:
         return np.asarray(u), _saved(state), done, converged
 
 
-RUNNERS: dict[str, type[LMRunner] | type[LBFGSRunner] | type[AdamRunner]] = {
+RUNNERS: dict[str, type[AbstractRunner]] = {
     "lm": LMRunner,
     "lbfgs": LBFGSRunner,
     "adam": AdamRunner,

@@ -461,7 +461,11 @@ class Problem:
         return (self.core, jnp.asarray(self.normaliser))
 
     # -- model evaluation (traced: for use inside other programs) ---------------------------
-    def _one(self, params, inputs, ts, targets, init, nuis):
+    def log_residuals(self, params, inputs, ts, targets, init, nuis):
+        """One log's (residuals, ok flag) at the parameter PyTree ``params``, its ``inputs``,
+        sample times ``ts``, channel -> ``targets``, initial state ``init`` and nuisances ``nuis``,
+        in residual units, of this problem's kind and channels (offsets profiled out where the
+        plug-in asks).  Traced: for use inside other programs (jacfwd, vmap)."""
         return self.core.one(params, inputs, ts, targets, init, nuis)
 
     def _residuals_u(self, u):
@@ -477,6 +481,11 @@ class Problem:
     def residuals_u(self, u):
         """The residual vector at u (compiled; traced where called inside a program)."""
         return _primal(self.core, u)[0]
+
+    def evaluate(self, u) -> tuple[jax.Array, list]:
+        """(the residual vector, per log (channel -> prediction, ok flag)) at u, one compiled
+        evaluation (``residuals_u``'s)."""
+        return _primal(self.core, jnp.asarray(u))
 
     def residuals_x(self, x):
         """The residual vector at the physical values x (then nuisances)."""
@@ -548,10 +557,11 @@ class Problem:
             out.append(ri[:, 1:] if self.kind == "increments" else ri)
         return out
 
-    def channel_results(self, u) -> list[dict[str, dict[str, np.ndarray]]]:
+    def channel_results(self, u, predictions=None) -> list[dict[str, dict[str, np.ndarray]]]:
         """Per log, per channel: measured, fitted (offset-corrected where the offset is profiled)
-        and residual = fitted - measured, in the channel's physical unit."""
-        _, preds = _primal(self.core, jnp.asarray(u))
+        and residual = fitted - measured, in the channel's physical unit.  ``predictions``:
+        ``evaluate(u)``'s, where already at hand (default: evaluated here)."""
+        preds = self.evaluate(u)[1] if predictions is None else predictions
         out = []
         for d, (pred, _ok) in zip(self.datas, preds):
             chans = {}

@@ -171,6 +171,10 @@ class _Held:
 
         self.lm_fn_aux = lambda v, a: (residuals(v, a[1]) * a[0], None)
 
+    def lm_args(self):
+        """The argument of ``lm_fn_aux``: the pair (the normaliser, the held t)."""
+        return jnp.asarray(self.normaliser)
+
     def _upper(self, t, w):
         """F_S from the held ln F_C = t and the free w: F_S = L + (H - L) sigmoid(w) within F_S's
         box (lo, H), L = max(F_C, lo), so that F_C < F_S and the box both hold for every w;
@@ -258,7 +262,7 @@ def profile(
         FitSpecError: a name that is not a free parameter of the fit, ``level`` outside (0, 1),
             ``max_points`` < 2, or ``z_tol`` / ``lr_tol`` <= 0.
     """
-    problem = result.problem
+    problem = result.rebuild_problem()
     if names is None:
         todo = flagged(result.identifiability, result.names)
     elif isinstance(names, str) and names == "all":
@@ -299,7 +303,7 @@ def profile(
 
 def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_its, chunk, lr_tol, progress) -> Profile:
     t0 = time.perf_counter()
-    problem = result.problem
+    problem = result.rebuild_problem()
     tr = problem.transform
     i = tr.names.index(name)
     coord = coordinate(tr, problem.base, name)
@@ -308,7 +312,7 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
     se_t = abs(coord.dt_dx(x_hat)) * float(result.stderr[i])
     limits = _limits(tr, problem.base, name, coord, t_hat, se_t)
     held = _Held(problem, i, coord)
-    runner = LMRunner(held)  # type: ignore[arg-type]  # duck-typed: options, n_residuals, lm_fn_aux
+    runner = LMRunner(held)  # type: ignore[arg-type]  # duck-typed: options, n_residuals, lm_fn_aux, lm_args
     stag = problem.options.stagnation_rtol
     zc = math.sqrt(crit)
     # ref: the lowest cost seen; where a profile point undercuts the fit (a fit stopped on a flat

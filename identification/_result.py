@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import diffrax
 import jax
@@ -15,15 +16,82 @@ import optimistix as optx
 import sgcmg_jax as sj
 
 from ._diagnostics import diagnostic_lines, fit_status
+from ._errors import FitSpecError
 from ._intervals import bound_text, interval_entries, interval_table_lines, reported_interval
 from ._problem import Problem
 
 
 @dataclasses.dataclass
-class FitResult:
-    """The outcome of ``fit``: values, errors, intervals, identifiability, diagnostics (fit.json's content).
+class ChannelFit:
+    """One measured channel of one log at a fit's optimum, in the channel's physical unit.
 
-    p is the number of free parameters; values in SI units (``problem.model.unit(name)``).
+    Attributes:
+        unit: the channel's unit ("rad", "m"; "" where the plug-in does not say).
+        measured: the log's samples, shape (n,).
+        fitted: the simulated samples, offset-corrected where the plug-in profiles the offset, (n,).
+        residual: fitted - measured, shape (n,).
+    """
+
+    unit: str
+    measured: np.ndarray
+    fitted: np.ndarray
+    residual: np.ndarray
+
+
+@dataclasses.dataclass
+class LogFit:
+    """One log of a fit: where it came from and its channels at the optimum.
+
+    Attributes:
+        label: the log's label (as the reports and diagnostics name it).
+        path: the log's file.
+        sha256: the hash of the log's data file (None where not read from a file).
+        sidecar_sha256: the hash of its sidecar (None where none).
+        ts: the sample times (s), shape (n,).
+        channels: channel -> ``ChannelFit``.
+        true_params: the ``true_params`` a synthetic log's sidecar records ({name: value}), or None.
+    """
+
+    label: str
+    path: str
+    sha256: str | None
+    sidecar_sha256: str | None
+    ts: np.ndarray
+    channels: dict[str, ChannelFit]
+    true_params: dict | None = None
+
+
+def log_fits(problem: Problem, u, predictions=None) -> list[LogFit]:
+    """The ``LogFit`` of every log of ``problem`` at the unconstrained optimum ``u``
+    (``predictions``: ``problem.evaluate(u)``'s, where at hand)."""
+    out = []
+    for d, chans in zip(problem.datas, problem.channel_results(u, predictions)):
+        meta = getattr(d.log, "metadata", None)
+        truth = meta.get("true_params") if isinstance(meta, dict) else None
+        out.append(
+            LogFit(
+                label=d.label,
+                path=str(d.log.path),
+                sha256=getattr(d.log, "sha256", None),
+                sidecar_sha256=getattr(d.log, "sidecar_sha256", None),
+                ts=np.asarray(d.ts),
+                channels={
+                    c: ChannelFit(problem.model.channel_unit(c, d), ch["measured"], ch["fitted"], ch["residual"])
+                    for c, ch in chans.items()
+                },
+                true_params=dict(truth) if truth else None,
+            )
+        )
+    return out
+
+
+@dataclasses.dataclass
+class FitResult:
+    """The outcome of ``fit``: values, errors, intervals, identifiability, diagnostics (fit.json's
+    content), per-log predictions and residuals, and where they came from: plain data.
+
+    p is the number of free parameters; values in SI units (``units[name]``).  Whoever needs the
+    residual function itself (a profile, a Jacobian) gets it from ``rebuild_problem``.
 
     Attributes:
         names: the free parameters, in order (length p).
@@ -41,7 +109,15 @@ class FitResult:
         identifiability: the identifiability report (poorly determined, correlated pairs, weak
             combinations with suggested experiments, intervals, profiles).
         start: the start values, {name: value}.
-        problem: the ``Problem`` that was fitted.
+        model_name: the model plug-in's name ("sgcmg", "axis").
+        method: the optimiser (``FitOptions.method``).
+        units: {name: SI unit} of every parameter, free and held.
+        base: the parameter PyTree the held parameters were taken from (the fit's base, SI).
+        base_values: {name: value} of every parameter in ``base``, in the model's order (SI).
+        nuisances: the fitted nuisances as fit.json records them (the gimbal: each log's flywheel
+            phase, rad).
+        logs: per log, a ``LogFit``: its path, label, hashes, and its channels' measured, fitted
+            and residual samples at the optimum.
         u: the optimum in the unconstrained variables (physical, then nuisances).
         wall_time_s: wall time of the fit (s).
         compile_time_s: the start's time (s): the phase grid (8 residual evaluations) including the
@@ -52,7 +128,7 @@ class FitResult:
         history_stages: the stage's residual kind at each ``history`` entry ("increments", "levels";
             the cost jumps where it changes: another cost function) (default empty).
         held_sources: {name: where its value came from} for every parameter held at its value in
-            ``problem.base`` (``fit``'s ``held_sources``; default empty: ``held`` then says "the
+            ``base`` (``fit``'s ``held_sources``; default empty: ``held`` then says "the
             fit's base").
     """
 
@@ -68,7 +144,13 @@ class FitResult:
     history: list[float]
     identifiability: dict
     start: dict
-    problem: Problem
+    model_name: str
+    method: str
+    units: dict[str, str]
+    base: Any
+    base_values: dict[str, float]
+    nuisances: dict
+    logs: list[LogFit]
     u: np.ndarray
     wall_time_s: float
     compile_time_s: float
@@ -77,16 +159,66 @@ class FitResult:
     history_iterations: list[int] = dataclasses.field(default_factory=list)  # iterations at each history entry
     history_stages: list[str] = dataclasses.field(default_factory=list)  # the stage's kind at each entry
     held_sources: dict[str, str] = dataclasses.field(default_factory=dict)
+    # the last stage's Problem of the fit that made this result: not data (not in fit.json, not
+    # compared); ``rebuild_problem`` hands it out or makes a new one from the logs
+    _problem: Problem | None = dataclasses.field(default=None, repr=False, compare=False)
 
     def held(self) -> dict[str, dict]:
         """The parameters not fitted: {name: {"value", "unit", "source"}}, in the model's order,
-        values in SI units from ``problem.base``."""
-        model = self.problem.model
+        values in SI units from ``base``."""
         return {
-            n: dict(value=v, unit=model.unit(n), source=self.held_sources.get(n, "the fit's base"))
-            for n, v in model.params_to_dict(self.problem.base).items()
+            n: dict(value=v, unit=self.units[n], source=self.held_sources.get(n, "the fit's base"))
+            for n, v in self.base_values.items()
             if n not in self.names
         }
+
+    def rebuild_problem(self, logs: Sequence | None = None) -> Problem:
+        """The residual function of this fit's last stage (forward mode, the error bars' own), for
+        what needs it rather than the result's data: a profile, a Jacobian, new diagnostics.
+
+        Args:
+            logs: None (default): the ``Problem`` the fit ran, kept with the result (no new
+                compile, its last Jacobian remembered).  Else the fit's logs, loaded again (the
+                same files: ``logs``' sha256 must match), from which a new ``Problem`` of the same
+                plug-in, free names, base, bounds, options and stage is made; its programs are the
+                ones the fit compiled (they are keyed by value), unless the process is new.
+
+        Returns:
+            The ``Problem``, its normaliser the fit's last stage's.
+
+        Raises:
+            FitSpecError: a result made without a fit (nothing to rebuild from), or ``logs`` that are
+                not the fit's (a different count, order or content).
+        """
+        fitted = self._problem
+        if fitted is None:
+            raise FitSpecError(
+                "this FitResult carries no fit setup to rebuild its problem from. Fix: rebuild it with "
+                "identification.Problem(logs, res.names, res.base, ...) and the fit's options"
+            )
+        if logs is None:
+            return fitted
+        logs = list(logs)
+        hashes = [getattr(lg, "sha256", None) for lg in logs]
+        if hashes != [lf.sha256 for lf in self.logs]:
+            raise FitSpecError(
+                f"rebuild_problem: {len(logs)} logs given, not the fit's {len(self.logs)} (or not the same "
+                f"files in the same order: {[lf.path for lf in self.logs]}). Fix: pass the logs the fit was given"
+            )
+        tr = fitted.transform
+        problem = Problem(
+            logs,
+            self.names,
+            self.base,
+            tr.bounds,
+            fitted.options,
+            kind=fitted.kind,
+            forward=True,
+            model=fitted.model,
+            scales=tr.scales,
+        )
+        problem.normaliser = fitted.normaliser
+        return problem
 
     def table(self) -> str:
         lines = [f"{'parameter':<18}{'value':>14}{'std. error':>13}{'95 % interval':>30}{'start':>12}   interval"]
@@ -137,20 +269,20 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
             stderr_white=float(res.identifiability["stderr_white"][n]),
             # the Cramer-Rao bound of the logs given (identification._information.fit_crlb)
             crlb=(res.identifiability.get("crlb") or {}).get(n),
-            unit=res.problem.model.unit(n),
+            unit=res.units[n],
             start=res.start[n],
         )
     truth = {}
-    for d in res.problem.datas:
-        tp = d.log.metadata.get("true_params") if isinstance(d.log.metadata, dict) else None
+    for lf in res.logs:
+        tp = lf.true_params
         if tp:
             truth = {n: tp.get(n) for n in res.names if n in tp}
     return dict(
         format="sgcmg-fit/1",
         parameters=params,
         correlation=dict(names=res.names, matrix=res.correlation.tolist()),
-        model=res.problem.model.name,
-        nuisances=_nuisance_doc(res),
+        model=res.model_name,
+        nuisances=res.nuisances,
         cost=res.cost,
         cost_history=res.history,
         # the iterations done and the stage's residual kind at each entry (the cost jumps where it changes)
@@ -161,14 +293,11 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
         status=fit_status(res.converged, res.diagnostics)[0],
         status_detail=fit_status(res.converged, res.diagnostics)[1],
         diagnostics=res.diagnostics,
-        method=res.problem.options.method,
+        method=res.method,
         identifiability=res.identifiability,
         true_params_in_logs=truth or None,
-        data=[
-            dict(path=str(d.log.path), sha256=d.log.sha256, sidecar_sha256=d.log.sidecar_sha256)
-            for d in res.problem.datas
-        ],
-        fixed={n: v for n, v in res.problem.model.params_to_dict(res.problem.base).items() if n not in res.names},
+        data=[dict(path=lf.path, sha256=lf.sha256, sidecar_sha256=lf.sidecar_sha256) for lf in res.logs],
+        fixed={n: v for n, v in res.base_values.items() if n not in res.names},
         free=list(res.names),
         held=res.held(),
         software=dict(
@@ -203,10 +332,6 @@ def _held_lines(held: Mapping[str, Mapping], n_free: int, width: int = 100) -> l
             line += sep + item
         lines.append(line)
     return lines
-
-
-def _nuisance_doc(res: FitResult) -> dict:
-    return res.problem.model.nuisance_document(res.problem.datas, res.phases)
 
 
 def write_result(res: FitResult, path, *, command: str | None = None, extra: Mapping | None = None) -> dict:

@@ -276,7 +276,7 @@ def _number(text: str, what: str) -> float:
 def _validate(res, model, paths):
     from identification import load_logs
 
-    params = model.set_params(res.problem.base, dict(zip(res.names, res.values)))
+    params = model.set_params(res.base, dict(zip(res.names, res.values)))
     out = []
     for lg in load_logs(paths):
         v = model.validate(params, lg)
@@ -318,7 +318,7 @@ def _logs_figure(res):
     """One row per log and channel, three panels: the rate (sample-to-sample differences / dt) of
     the measured and fitted channel, the residual (fitted - measured) with +-1 noise floor (the
     diagnostics'), and its amplitude spectrum (2 |FFT| / n: a sinusoid's amplitude) with the lines
-    the diagnostics found.  Every axis in the channel's unit (``FitModel.channel_unit``), prefixed
+    the diagnostics found, from ``res.logs``.  Every axis in the channel's unit (``ChannelFit.unit``), prefixed
     where the values are small (urad); the residuals and their spectra of one channel share one
     unit and one scale over all the logs, so that the rows compare."""
     from matplotlib.ticker import NullFormatter
@@ -326,32 +326,29 @@ def _logs_figure(res):
     from ._common import FIG_WIDTH, axis_label, pyplot, unit_scale
 
     plt = pyplot()
-    pr = res.problem
     diag = {(e["log"], e["channel"]): e for e in (res.diagnostics or {}).get("logs", [])}
-    rows = [(d, c, ch[c]) for d, ch in zip(pr.datas, pr.channel_results(res.u)) for c in ch]
+    rows = [(lf, c, ch) for lf in res.logs for c, ch in lf.channels.items()]
     # one residual unit per channel: from every log's residual and noise floor
     pooled: dict[str, list] = {}
     for d, c, ch in rows:
-        pooled.setdefault(c, [pr.model.channel_unit(c, d)]).extend(
-            [ch["residual"], [diag.get((d.label, c), {}).get("noise_floor") or 0.0]]
-        )
+        pooled.setdefault(c, [ch.unit]).extend([ch.residual, [diag.get((d.label, c), {}).get("noise_floor") or 0.0]])
     res_unit = {c: unit_scale(np.concatenate(v[1:]), v[0]) for c, v in pooled.items()}
     shared: dict[str, list] = {}  # channel -> (residual, spectrum axes, lines marked) per row
     fig = plt.figure(figsize=(FIG_WIDTH, 0.5 + 2.9 * len(rows)), layout="constrained")
     subs = fig.subfigures(len(rows), 1, squeeze=False)[:, 0]
     for k, (sub, (d, c, ch)) in enumerate(zip(subs, rows)):
-        unit = pr.model.channel_unit(c, d)
-        name = os.path.splitext(os.path.basename(str(d.log.path)))[0]
-        title = name if d.label in (name, str(d.log.path)) else f"{name}: {d.label}"
+        unit = ch.unit
+        name = os.path.splitext(os.path.basename(d.path))[0]
+        title = name if d.label in (name, d.path) else f"{name}: {d.label}"
         sub.suptitle(f"{title}  [{c}]", fontsize=11, ha="left", x=0.01, fontweight="bold")
         ax = sub.subplots(1, 3, gridspec_kw=dict(width_ratios=[1.1, 1.1, 1]))
         t, dt = d.ts, np.diff(d.ts)
-        rates = np.diff(ch["measured"]) / dt, np.diff(ch["fitted"]) / dt
+        rates = np.diff(ch.measured) / dt, np.diff(ch.fitted) / dt
         f_rate, u_rate = unit_scale(np.concatenate(rates), f"{unit}/s" if unit else "")
         ax[0].plot(t[1:], f_rate * rates[0], lw=1.2, color="C0", label="measured")
         ax[0].plot(t[1:], f_rate * rates[1], lw=0.7, color="C1", label="fitted")
         ax[0].set_ylabel(axis_label(_RATE_NAMES.get(c, f"{c} rate"), u_rate))
-        ri = ch["residual"]
+        ri = ch.residual
         e = diag.get((d.label, c), {})
         floor = e.get("noise_floor")
         f_res, u_res = res_unit[c]

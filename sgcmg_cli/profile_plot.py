@@ -21,7 +21,6 @@ def plot_profiles(result, path) -> str | None:
     from ._common import FIG_WIDTH, axis_label, figure, savefig, unit_scale
 
     ivs = result.identifiability.get("intervals") or {}
-    model = result.problem.model
     n = len(profs)
     cols = min(n, 2)
     rows = math.ceil(n / cols)
@@ -30,7 +29,7 @@ def plot_profiles(result, path) -> str | None:
     for k, (ax, (name, pr)) in enumerate(zip(axes.flat, profs.items())):
         lr = pr["curve"]["statistic"]
         # the parameter in its unit with an SI prefix where large or small (sigma0: kN/m, not x10^5)
-        f, unit = unit_scale(pr["curve"]["values"], model.unit(name))
+        f, unit = unit_scale(pr["curve"]["values"], result.units[name])
         xs = [f * v for v in pr["curve"]["values"]]
         ax.plot(xs, lr, "o-", ms=3, label="profile statistic")
         ax.axhline(pr["threshold"], color="k", lw=0.8, label=f"95 % threshold {pr['threshold']:.2f}")

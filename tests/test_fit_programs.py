@@ -49,7 +49,7 @@ def test_a_second_fit_of_other_logs_of_the_same_shapes_compiles_nothing(tmp_path
 def test_the_error_bars_jacobian_is_the_optimisers_last_and_equals_a_fresh_one(tmp_path):
     logs = _make_logs(tmp_path, 0.25, scenarios=SCENARIO)
     res = idn.fit(logs, FREE, start={k: 1.2 * TRUTH[k] for k in FREE}, options=_opts())
-    pr = res.problem
+    pr = res.rebuild_problem()
     cached_r, cached_j = pr.value_and_jac_u(res.u)  # remembered from the last LM step
     r, j = _value_and_jac(pr.core, jnp.asarray(res.u))
     assert_close(cached_r, np.asarray(r), rtol=0, atol=1e-10)

@@ -118,17 +118,16 @@ def _fake_fit(n_logs=2):
     a residual of ~1 urad, a diagnosed line, two stages in the cost history."""
     rng = np.random.default_rng(0)
     ts = np.arange(400) * 1e-3
-    datas, chans, diag = [], [], []
+    logs, diag = [], []
     for k in range(n_logs):
         meas = 0.1 * ts + 2e-6 * np.sin(2 * np.pi * 75 * ts) + 1e-6 * rng.standard_normal(ts.size)
         fitted = 0.1 * ts
-        datas.append(SimpleNamespace(ts=ts, label=f"log{k}", log=SimpleNamespace(path=f"data/logs/log{k}.csv")))
-        chans.append({"angle": dict(measured=meas, fitted=fitted, residual=fitted - meas)})
+        ch = SimpleNamespace(unit="rad", measured=meas, fitted=fitted, residual=fitted - meas)
+        logs.append(SimpleNamespace(ts=ts, label=f"log{k}", path=f"data/logs/log{k}.csv", channels={"angle": ch}))
         diag.append(dict(log=f"log{k}", channel="angle", noise_floor=1e-6, peaks=[dict(frequency_Hz=75.0, harmonic=1)]))
-    model = SimpleNamespace(channel_unit=lambda c, d: "rad", unit=lambda n: "N")
-    problem = SimpleNamespace(datas=datas, channel_results=lambda u: chans, model=model)
     return SimpleNamespace(
-        problem=problem,
+        logs=logs,
+        units={"friction.sigma0": "N", "friction.F_S": "N", "bearing.preload": "N"},
         u=None,
         diagnostics=dict(logs=diag),
         names=["friction.sigma0", "friction.F_S", "bearing.preload"],
@@ -232,7 +231,7 @@ def test_the_profile_figure_names_its_axes(monkeypatch, tmp_path):
     made = []
     monkeypatch.setattr(common, "savefig", lambda fig, path, announce=True: made.append(fig))
     res = _fake_fit()
-    res.problem.model.unit = lambda n: "N/m"  # sigma0's 1e5 N/m read in kN/m, not with a x10^5
+    res.units["friction.sigma0"] = "N/m"  # sigma0's 1e5 N/m read in kN/m, not with a x10^5
     xs = np.linspace(1e5, 3e5, 9)
     res.identifiability = dict(
         profiles={

@@ -117,7 +117,7 @@ def test_flat_side_is_reported_not_identifiable():
 def _fd_se_in_coordinate(res, name, to_t, from_t):
     """The Gauss-Newton std. error of t(name) from central differences of the residuals in t
     (the other parameters as they are: the physical values), s^2 from the fit."""
-    pr = res.problem
+    pr = res.rebuild_problem()
     x = np.array(res.values, np.float64)
     i = res.names.index(name)
     t0 = to_t(x[i])

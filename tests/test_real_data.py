@@ -23,7 +23,7 @@ def _fit(logs, friction, away):
     base = model.start_params(logs, idn.FitOptions())
     start = {n: float(getattr(base, n)) * away.get(n, 1.0) for n in model.default_free}
     res = idn.fit(logs, base=base, start=start, model=model, options=idn.FitOptions(**OPTS))
-    return model, res, model.set_params(res.problem.base, dict(zip(res.names, res.values)))
+    return model, res, model.set_params(res.base, dict(zip(res.names, res.values)))
 
 
 @pytest.fixture(scope="module")

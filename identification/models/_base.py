@@ -211,6 +211,11 @@ class FitModel(ParameterSpace):
         ``FitResult.identifiability["crlb"]``, uses it); None (the default): not known, no bound."""
         return None
 
+    def resonance_advice(self, frequency_Hz: float) -> str | None:
+        """What to do about a residual line at ``frequency_Hz`` that the model does not explain
+        (the fit's diagnostics print it); None (the default): the generic advice."""
+        return None
+
     def nuisance_grid(self) -> np.ndarray | None:
         """Candidate start values of a scalar nuisance, tried log by log; None: start at 0."""
         return None

@@ -13,7 +13,7 @@ import numpy as np
 import sgcmg_jax as sj
 
 from .._errors import FitSpecError
-from .._experiment import experiment_from_log, initial_state_from_log
+from .._experiment import _as_desc, experiment_from_log, initial_state_from_log
 from .._logs import GimbalLog
 from .._mount import MOUNT_OVERSAMPLE, MountParams, check_uniform, mount_reading, oversampled_times
 from ._base import FitModel, LogData
@@ -292,8 +292,47 @@ class SGCMGFitModel(FitModel):
             )
         return f"fit with the mount model (sgcmg fit --mount {frequency_Hz:.1f}), or exclude the band"
 
+    def measurement_noise(self, data):
+        """The encoder angle's white-noise SD (rad) of ``data``'s log: ``log_sigma``."""
+        return log_sigma(data.log)
+
     def nuisance_grid(self):
         return np.linspace(0, 2 * math.pi, self.phase_grid, endpoint=False)
+
+
+def measurement_sigma(desc) -> float:
+    """The white-noise standard deviation (rad) of one encoder sample of an experiment:
+    sqrt(angle_noise_rad^2 + q^2 / 12), q = 2 pi / encoder_counts_per_rev (quantisation as uniform
+    noise, see the module docstring).
+
+    Args:
+        desc: an experiment description (``docs/experiments.md``): a dict or the path of its JSON
+            file.
+
+    Returns:
+        s (rad), the standard deviation of one sample's measurement error.
+
+    Raises:
+        ExperimentError: a description that is not valid (naming the key and the fix).
+    """
+    m = _as_desc(desc)["measurement"]
+    q = 2 * math.pi / m["encoder_counts_per_rev"]
+    return math.sqrt(m["angle_noise_rad"] ** 2 + q * q / 12.0)
+
+
+def log_sigma(log) -> float:
+    """The white-noise SD (rad) of a gimbal log's samples: ``measurement_sigma`` of its
+    ``x_experiment`` when it is synthetic (of the description itself for ``planned_data``), else
+    its encoder's quantisation alone (q / sqrt(12), a lower bound: a real encoder has noise
+    besides)."""
+    if isinstance(log, dict) and "measurement" in log:  # a planned experiment (planned_data)
+        return measurement_sigma(log)
+    meta = getattr(log, "metadata", None)
+    desc = meta.get("x_experiment") if isinstance(meta, dict) else None
+    if isinstance(desc, dict):
+        return measurement_sigma(desc)
+    q = float(getattr(log, "encoder_resolution_rad", None) or 0.0)
+    return q / math.sqrt(12.0)
 
 
 def _checked_mount(m: MountParams) -> MountParams:
