@@ -148,3 +148,59 @@ def test_all_lists_only_what_exists_and_is_public(pkg):
 def test_typed_packages_ship_py_typed():
     for pkg in PACKAGES:
         assert (REPO / pkg / "py.typed").is_file(), f"{pkg}/py.typed is missing"
+
+
+def _raises_not_implemented(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+    for node in ast.walk(fn):
+        if isinstance(node, ast.Raise) and node.exc is not None:
+            exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            if isinstance(exc, ast.Name) and exc.id == "NotImplementedError":
+                return True
+    return False
+
+
+def _is_abstract(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> bool:
+    return any(ast.unparse(d).split(".")[-1] == "abstractmethod" for d in fn.decorator_list)
+
+
+def test_no_not_implemented_stub_outside_an_abstract_method():
+    """A plug-in implements its interface, it does not stub it: a narrow interface
+    (``ParameterSpace``) is what a class that needs only names subclasses."""
+    bad = []
+    for p in MODULES.values():
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and _raises_not_implemented(node):
+                if not _is_abstract(node):
+                    bad.append(f"{p.relative_to(REPO)}:{node.lineno}: {node.name} raises NotImplementedError")
+    assert not bad, "\n".join(bad)
+
+
+# names under which the fitter holds a plug-in or a runner
+_PLUGIN_OR_RUNNER = ("model", "runner", "space", "runner_type")
+
+
+def test_no_hasattr_probing_of_a_plugin_or_runner():
+    """The fitter calls what ``FitModel`` / ``ParameterSpace`` and ``AbstractRunner`` declare
+    (with defaults there), never ``hasattr(model, ...)`` or ``getattr(runner, "...", default)``."""
+    bad = []
+    paths = [p for m, p in MODULES.items() if m.startswith(("identification", "sgcmg_design"))]
+    for path in paths + [REPO / "sgcmg_cli" / "fit.py"]:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)):
+                continue
+            if node.func.id not in ("hasattr", "getattr") or not node.args:
+                continue
+            if node.func.id == "getattr" and len(node.args) < 3 and not isinstance(node.args[1], ast.Constant):
+                continue  # getattr(obj, computed_name): a field read, not a probe
+            target = node.args[0]
+            names = {n.id for n in ast.walk(target) if isinstance(n, ast.Name)}
+            names |= {n.attr for n in ast.walk(target) if isinstance(n, ast.Attribute)}
+            if names & set(_PLUGIN_OR_RUNNER):
+                bad.append(f"{path.relative_to(REPO)}:{node.lineno}: {ast.unparse(node)}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_runners_share_one_abstract_base():
+    from identification._optimisers import RUNNERS, AbstractRunner
+
+    assert all(issubclass(r, AbstractRunner) for r in RUNNERS.values())

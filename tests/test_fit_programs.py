@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from helpers import assert_close
 from test_fit import TRUTH, _make_logs
 
@@ -101,3 +102,24 @@ def test_the_gimbal_plug_in_holds_the_rocking_looser_and_the_residuals_do_not_mo
     err = {k: float(np.max(np.abs(res[k] - res["converged"]))) for k in ("gimbal", "default")}
     # in encoder counts (the residual unit)
     assert err["gimbal"] < max(3 * err["default"], 3e-3), err
+
+
+def test_a_result_is_plain_data_and_rebuilds_its_problem_from_the_logs(tmp_path):
+    logs = _make_logs(tmp_path, 0.25, scenarios=SCENARIO)
+    res = idn.fit(logs, FREE, start={k: 1.2 * TRUTH[k] for k in FREE}, options=_opts())
+    live = res.rebuild_problem()
+    (lf,) = res.logs
+    ch = lf.channels["angle"]
+    # the per-log data are the residuals the fit minimised (levels, offset profiled out), in rad
+    r = np.asarray(live.residuals_u(res.u)) * live.scales["angle"]
+    assert_close(ch.residual, r, rtol=0, atol=1e-15)
+    assert_close(ch.fitted - ch.measured, ch.residual, rtol=0, atol=1e-15)
+    assert ch.unit == "rad" and lf.sha256 == logs[0].sha256
+    assert res.units["friction.sigma0"] == "N/rad" and set(res.base_values) >= set(res.names)
+    # a new Problem from the same logs: the same residuals, the same normalised cost
+    again = res.rebuild_problem(logs)
+    assert again is not live
+    assert_close(np.asarray(again.residuals_u(res.u)), np.asarray(live.residuals_u(res.u)), rtol=0, atol=0)
+    assert again.normaliser == live.normaliser
+    with pytest.raises(idn.FitSpecError, match="not the fit's"):
+        res.rebuild_problem(logs + logs)
