@@ -52,7 +52,7 @@ from ._options import FitOptions
 from ._problem import Problem
 from ._profile import Profile, profile
 from ._readers import emps_to_log, hsm150_to_log
-from ._result import FitResult, result_document, write_result
+from ._result import ChannelFit, FitResult, LogFit, result_document, write_result
 from ._synthesize import mount_response, synthesize
 from ._transform import ParameterTransform
 from .models import (
@@ -60,6 +60,7 @@ from .models import (
     FitModel,
     IdimResult,
     IdimSettings,
+    ParameterSpace,
     SGCMGFitModel,
     idim_document,
     idim_ls,
@@ -107,6 +108,8 @@ __all__ = [
     "Profile",
     "FitOptions",
     "FitResult",
+    "LogFit",
+    "ChannelFit",
     "result_document",
     "write_result",
     "validate_axis",
@@ -129,6 +132,7 @@ __all__ = [
     "planned_data",
     # model plug-ins and the layers a fit is made of
     "models",
+    "ParameterSpace",
     "FitModel",
     "SGCMGFitModel",
     "AxisFitModel",
