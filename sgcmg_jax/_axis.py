@@ -37,8 +37,8 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from ._fields import Constraint, documented, f64, is_traced, param
-from ._friction import lugre_force, lugre_state_rate, smooth_sign, stribeck_curve
-from ._params import check_params, parameter_units, params_from_dict, params_ok, params_to_dict, set_params
+from ._friction_laws import ContactCoefficients, FrictionLaw, LuGre, friction_law
+from ._params import check_params
 from ._sampled import SampledPDLoop, simulate_sampled
 
 AXIS_STATE_NAMES = ("q", "v", "z")
@@ -90,40 +90,6 @@ class AxisParams(eqx.Module):
     )
 
 
-AXIS_PARAMETER_UNITS: dict[str, str] = parameter_units(AxisParams)
-
-
-# The axis's names for the generic functions of ``_params`` (kept so that no caller breaks).
-
-
-def axis_params_to_dict(p: AxisParams) -> dict[str, float]:
-    """``params_to_dict`` of an ``AxisParams``: ``{name: float}`` in SI units."""
-    return params_to_dict(p)
-
-
-def axis_params_from_dict(d, base: AxisParams | None = None, friction: str | None = None) -> AxisParams:
-    """``params_from_dict`` for the axis: ``AxisParams`` from ``{name: value}`` (SI units), missing
-    names from ``base`` (default ``AxisParams()``), validated (``check_axis_params(..., friction)``;
-    ``friction=None`` applies every constraint, F_C <= F_S included).  Unknown names: ``KeyError``;
-    out-of-range values: ``ParameterError``."""
-    return params_from_dict(d, AxisParams() if base is None else base, friction=friction)
-
-
-def set_axis_params(p: AxisParams, values) -> AxisParams:
-    """Copy of ``p`` with the named leaves replaced (values may be traced); ``set_params``."""
-    return set_params(p, values)
-
-
-def check_axis_params(p: AxisParams, friction: str = "lugre") -> AxisParams:
-    """Raise ``ParameterError`` naming every out-of-range value (concrete values only); ``check_params``."""
-    return check_params(p, friction)
-
-
-def axis_params_ok(p: AxisParams, friction: str | None = None) -> Array:
-    """Traced boolean of every check of ``check_axis_params`` (for ``eqx.error_if``); ``params_ok``."""
-    return params_ok(p, friction)
-
-
 class PDLoop(eqx.Module):
     """The cascade position/velocity loop of the EMPS benchmark, in controller units.
 
@@ -166,28 +132,26 @@ class AxisInputs(eqx.Module):
         return AxisInputs(ts, jnp.zeros_like(ts), f64(reference), d, loop)
 
 
+def _axis_law(law) -> FrictionLaw:
+    return friction_law(law, AXIS_FRICTION)
+
+
 class AxisModel(eqx.Module):
-    """Structural choice: ``friction`` in "none" | "coulomb" | "stribeck" | "lugre" (static: it changes
-    the code)."""
+    """Structural choice: the friction law (static: it changes the code), a ``FrictionLaw`` or its
+    name in ``AXIS_FRICTION``: "none" (``NoFriction``), "coulomb" (``Coulomb``), "stribeck"
+    (``Stribeck``) or "lugre" (``LuGre``), the laws the gimbal's contact uses too."""
 
-    friction: str = eqx.field(static=True, default="lugre")
+    friction: FrictionLaw = eqx.field(static=True, default=LuGre(), converter=_axis_law)
 
-    def __check_init__(self):
-        if self.friction not in AXIS_FRICTION:
-            raise ValueError(f"friction={self.friction!r}: use one of {AXIS_FRICTION}")
+
+def axis_coefficients(p: AxisParams) -> ContactCoefficients:
+    """The axis's friction coefficients for a ``FrictionLaw``: sigma2 = the viscous F_v, v_s, eps_v."""
+    return ContactCoefficients(p.sigma0, p.sigma1, p.viscous, p.F_C, p.F_S, p.v_s, p.eps_v)
 
 
 def axis_friction(v, z, p: AxisParams, model: AxisModel):
     """(friction force F_f, bristle rate z') at velocity v and bristle state z."""
-    if model.friction == "none":
-        return jnp.zeros_like(v), jnp.zeros_like(z)
-    if model.friction == "coulomb":
-        return p.F_C * smooth_sign(v, p.eps_v) + p.viscous * v, jnp.zeros_like(z)
-    if model.friction == "stribeck":
-        f_f = stribeck_curve(v, p.F_C, p.F_S, p.v_s) * smooth_sign(v, p.eps_v) + p.viscous * v
-        return f_f, jnp.zeros_like(z)
-    zdot = lugre_state_rate(v, z, p.sigma0, p.F_C, p.F_S, p.v_s, p.eps_v)
-    return lugre_force(v, z, zdot, p.sigma0, p.sigma1, p.viscous), zdot
+    return model.friction(v, z, axis_coefficients(p))
 
 
 def axis_input_force(t, q, v, inputs: AxisInputs):
@@ -369,7 +333,7 @@ def simulate_axis(
     """
     from ._simulate import SimulationError, reverse_adjoint
 
-    check_axis_params(params, model.friction)
+    check_params(params, model.friction.name)
     ts = jnp.asarray(ts, jnp.float64)
     if ts.ndim != 1 or ts.shape[0] < 2:
         raise ValueError(f"ts must be a 1-D array of at least 2 output times, got shape {ts.shape}")
@@ -387,6 +351,6 @@ def simulate_axis(
     if throw and not is_traced(tr.ys) and not bool(tr.ok):
         raise SimulationError(
             f"simulate_axis: the solver failed ({tr.result}) or the state became non-finite. "
-            "Raise max_steps, loosen rtol, or check the parameters (check_axis_params)."
+            "Raise max_steps, loosen rtol, or check the parameters (sgcmg_jax.check_params)."
         )
     return tr

@@ -131,7 +131,7 @@ class AxisFitModel(FitModel):
         return sj.AxisParams()
 
     def check_params(self, base):
-        return sj.check_params(base, self.model.friction)
+        return sj.check_params(base, self.model.friction.name)
 
     def base_from_file(self, path):
         # checked with this plug-in's friction law: F_S matters only with a Stribeck term
