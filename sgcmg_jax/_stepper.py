@@ -141,16 +141,7 @@ def lean_solve(
     Returns ``(ys, result, num_accepted_steps, num_rejected_steps)`` like diffeqsolve's ``sol.ys``,
     ``sol.result`` and ``sol.stats`` (with ``throw=False``: rows not reached are inf).
     """
-    inner = controller.controller if isinstance(controller, diffrax.ClipStepSizeController) else controller
-    if not isinstance(inner, diffrax.PIDController) or (
-        isinstance(controller, diffrax.ClipStepSizeController) and controller.step_ts is not None
-    ):
-        raise ValueError(
-            "engine='lean' needs a diffrax.PIDController, or a ClipStepSizeController(PIDController, "
-            f"jump_ts=...) without step_ts; got {controller!r}"
-        )
-    if max_steps is None:
-        raise ValueError("engine='lean' needs a finite max_steps")
+    _check_controller(controller, max_steps)
     tab = _tableau(solver)
     ts = jnp.asarray(ts)
     n_ts = ts.shape[0]
@@ -159,9 +150,7 @@ def lean_solve(
     term = diffrax.ODETerm(field)
     error_order = solver.error_order(term)
 
-    t1_clip_floor = t1
-    for _ in range(100):
-        t1_clip_floor = eqxi.prevbefore(t1_clip_floor)
+    t1_clip_floor = _clip_floor(t1)
 
     # diffeqsolve hands the controller its terms wrapped (WrapTerm, for the time direction); the
     # initial-step heuristic then sees no ODETerm and starts from dt0 = 0.01 s.  Same here.
@@ -174,18 +163,9 @@ def lean_solve(
     # iteration repeats it (same inputs, so bitwise the same step and the same acceptance) and
     # writes the next output, until the last one it covers; only then does the state advance and
     # the step count.  With steps shorter than the output spacing (this model: ~30 us steps, 1 ms
-    # outputs) nothing is repeated, and no nested loop runs per step.  The write is a
-    # ``lax.cond`` (skipped on the steps that cover no output time).
-    if reverse:
-
-        def outer(cond, body, init):
-            return eqxi.while_loop(
-                cond, body, init, max_steps=max_steps + n_ts, buffers=lambda s: s.ys, kind="checkpointed"
-            )
-    else:
-
-        def outer(cond, body, init):
-            return lax.while_loop(cond, body, init)
+    # outputs) nothing is repeated, and no nested loop runs per step.  The write
+    # (``_write_output``) is skipped on the steps that cover no output time.
+    outer = _outer_loop(reverse, max_steps + n_ts)
 
     def cond(s: _State):
         return (s.tprev < t1) & (s.n_acc + s.n_rej < max_steps) & (s.result == diffrax.RESULTS.successful)
@@ -215,13 +195,7 @@ def lean_solve(
             interp = solver.interpolation_cls(t0=s.tprev, t1=s.tnext, y0=s.y, y1=y1, k=jnp.stack(ks))
             return interp.evaluate(ts[i])
 
-        if reverse or _WRITE == "scratch":
-            # equinox's checkpointed-loop buffers support only ``.at[].set()``: write every
-            # iteration, to the scratch row ``n_ts`` when there is nothing to write (never read
-            # back, so it carries no cotangent).
-            ys = s.ys.at[jnp.where(write, i, n_ts)].set(value())
-        else:
-            ys = lax.cond(write, lambda ys: lax.dynamic_update_index_in_dim(ys, value(), i, 0), lambda ys: ys, s.ys)
+        ys = _write_output(s.ys, write, i, value, scratch_row=n_ts if reverse or _WRITE == "scratch" else None)
 
         acc = keep & advance
         adv = lambda a, b: jnp.where(advance, a, b)
@@ -240,9 +214,75 @@ def lean_solve(
             result=result,
         )
 
+    final = outer(cond, body, _initial_state(t0, tnext, y0, f0, cstate, n_ts))
+    result = diffrax.RESULTS.where(
+        (final.tprev < t1) & (final.result == diffrax.RESULTS.successful),
+        diffrax.RESULTS.max_steps_reached,
+        final.result,
+    )
+    return final.ys[:n_ts], result, final.n_acc, final.n_rej
+
+
+def _check_controller(controller, max_steps) -> None:
+    """Raise ValueError unless ``controller`` is a ``PIDController``, or a ``ClipStepSizeController``
+    around one with ``jump_ts`` only, and ``max_steps`` is finite: what the loop supports."""
+    inner = controller.controller if isinstance(controller, diffrax.ClipStepSizeController) else controller
+    if not isinstance(inner, diffrax.PIDController) or (
+        isinstance(controller, diffrax.ClipStepSizeController) and controller.step_ts is not None
+    ):
+        raise ValueError(
+            "engine='lean' needs a diffrax.PIDController, or a ClipStepSizeController(PIDController, "
+            f"jump_ts=...) without step_ts; got {controller!r}"
+        )
+    if max_steps is None:
+        raise ValueError("engine='lean' needs a finite max_steps")
+
+
+def _clip_floor(t1):
+    """The time 100 ULP below ``t1``: a step ending beyond it is clipped to ``t1`` (``_clip_to_end``)."""
+    t1_clip_floor = t1
+    for _ in range(100):
+        t1_clip_floor = eqxi.prevbefore(t1_clip_floor)
+    return t1_clip_floor
+
+
+def _outer_loop(reverse: bool, max_iterations: int):
+    """The loop ``(cond, body, init) -> final``: with ``reverse``, equinox's checkpointed while loop
+    (``jax.grad`` works; the output buffer ``ys`` is declared as such), else ``lax.while_loop``
+    (forward mode only)."""
+    if reverse:
+
+        def outer(cond, body, init):
+            return eqxi.while_loop(
+                cond, body, init, max_steps=max_iterations, buffers=lambda s: s.ys, kind="checkpointed"
+            )
+    else:
+
+        def outer(cond, body, init):
+            return lax.while_loop(cond, body, init)
+
+    return outer
+
+
+def _write_output(ys, write, i, value, *, scratch_row: int | None):
+    """``ys`` with row ``i`` set to ``value()`` where ``write``.
+
+    ``scratch_row`` given: write on every iteration, to that row when there is nothing to write
+    (equinox's checkpointed-loop buffers support only ``.at[].set()``; the scratch row is never
+    read back, so it carries no cotangent).  None: a ``lax.cond`` that skips the write (and the
+    interpolation) on the steps that cover no output time.
+    """
+    if scratch_row is not None:
+        return ys.at[jnp.where(write, i, scratch_row)].set(value())
+    return lax.cond(write, lambda ys: lax.dynamic_update_index_in_dim(ys, value(), i, 0), lambda ys: ys, ys)
+
+
+def _initial_state(t0, tnext, y0, f0, cstate, n_ts: int) -> _State:
+    """The loop's first state: at ``t0`` with the first step to ``tnext``, nothing written (the
+    output buffer, ``n_ts`` rows and the scratch row, all inf), no steps counted."""
     zero = jnp.asarray(0)
     dtype = jnp.result_type(y0)
-    init = _State(
+    return _State(
         tprev=t0,
         tnext=tnext,
         y=y0,
@@ -255,13 +295,6 @@ def lean_solve(
         n_rej=zero,
         result=diffrax.RESULTS.successful,
     )
-    final = outer(cond, body, init)
-    result = diffrax.RESULTS.where(
-        (final.tprev < t1) & (final.result == diffrax.RESULTS.successful),
-        diffrax.RESULTS.max_steps_reached,
-        final.result,
-    )
-    return final.ys[:n_ts], result, final.n_acc, final.n_rej
 
 
 def _wrapped(term):
