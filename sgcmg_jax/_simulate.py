@@ -408,6 +408,23 @@ def simulate(
     """
     check_params(params)
     check_inputs(inputs, params)
+    ts = _checked_times(ts)
+    y0, t0 = _checked_start(y0, t0, ts)
+    solver = default_solver() if solver is None else solver
+    adjoint = reverse_adjoint(max_steps) if adjoint is None else adjoint
+    _check_solve_options(adjoint, adaptive, dt0, engine, max_steps)
+    scale = check_tolerance_scale(tolerance_scale)
+    traj, ok_params = _solve(
+        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine, scale
+    )
+    if not throw:
+        return traj
+    return _thrown_on_failure(traj, ok_params, max_steps)
+
+
+def _checked_times(ts) -> Array:
+    """``ts`` as a float64 array; ValueError unless 1-D and non-empty, and (where concrete) finite
+    and strictly increasing."""
     ts = jnp.asarray(ts, jnp.float64)
     if ts.ndim != 1 or ts.shape[0] < 1:
         raise ValueError(f"ts must be a 1-D array of output times, got shape {ts.shape}")
@@ -417,6 +434,12 @@ def simulate(
             raise ValueError("ts contains NaN/inf. Fix: pass finite output times.")
         if tsn.size > 1 and not np.all(np.diff(tsn) > 0):
             raise ValueError("ts must be strictly increasing. Fix: sort the output times and drop duplicates.")
+    return ts
+
+
+def _checked_start(y0, t0, ts: Array) -> tuple[Array, Array]:
+    """``(y0, t0)`` as float64: the state (default at rest; ValueError unless of shape (9,)) and the
+    start time (default ``ts[0]``; ValueError where a concrete ``t0`` lies after ``ts[0]``)."""
     if y0 is None:
         y0 = initial_state()
     y0 = jnp.asarray(y0, jnp.float64)
@@ -425,8 +448,13 @@ def simulate(
     t0 = ts[0] if t0 is None else jnp.asarray(t0, jnp.float64)
     if not (is_traced(ts) or is_traced(t0)) and float(t0) > float(ts[0]):
         raise ValueError(f"t0 = {float(t0)} lies after the first output time {float(ts[0])}. Fix: t0 <= ts[0].")
-    solver = default_solver() if solver is None else solver
-    adjoint = reverse_adjoint(max_steps) if adjoint is None else adjoint
+    return y0, t0
+
+
+def _check_solve_options(adjoint, adaptive: bool, dt0, engine: str, max_steps) -> None:
+    """ValueError for option combinations ``simulate`` cannot run: ``ErrorControlledForward`` or no
+    ``dt0`` with constant steps; an unknown ``engine``; ``engine="lean"`` with constant steps or
+    without a finite ``max_steps``."""
     if isinstance(adjoint, ErrorControlledForward) and not adaptive:
         raise ValueError("adjoint=ErrorControlledForward() controls adaptive steps: drop adaptive=False")
     if not adaptive and dt0 is None:
@@ -438,12 +466,12 @@ def simulate(
             raise ValueError("engine='lean' takes adaptive steps only; use engine='diffrax' for adaptive=False")
         if max_steps is None:
             raise ValueError("engine='lean' needs a finite max_steps")
-    scale = check_tolerance_scale(tolerance_scale)
-    traj, ok_params = _solve(
-        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine, scale
-    )
-    if not throw:
-        return traj
+
+
+def _thrown_on_failure(traj: Trajectory, ok_params, max_steps) -> Trajectory:
+    """``traj`` where the solve succeeded with parameters in range; else ``SimulationError``
+    (concrete), or, traced, ``traj`` with ``eqx.error_if`` checks on its states (they raise when the
+    compiled program runs)."""
     if is_traced(traj.ys):
         ys = eqx.error_if(
             traj.ys,
