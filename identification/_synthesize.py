@@ -116,8 +116,6 @@ def synthesize(
     rng = np.random.default_rng(seed)
 
     t = experiment_times(desc)
-    dt = desc["sample_period_s"]
-    n = t.size
     speed = true_flywheel_speed(desc, rng)  # first draws of rng (None without ripple)
     inputs = _inputs(desc, speed)
     # The flywheel has been spinning long before the log starts: its rocking sits on the steady
@@ -126,29 +124,57 @@ def synthesize(
     y0 = sj.steady_initial_state(params, inputs, gimbal_rate=y_rest[5], xi=y_rest[6], spin_angle=y_rest[7])
 
     mount = meas["mount_resonance_Hz"] is not None and meas["mount_gain"] > 0.0
-    if mount:
-        k = MOUNT_OVERSAMPLE
-        ts_sim = oversampled_times(t, k)
-    else:
-        k = 1
-        ts_sim = t
+    k = MOUNT_OVERSAMPLE if mount else 1
+    ts_sim = oversampled_times(t, k) if mount else t
     max_steps = max(sj.DEFAULT_MAX_STEPS, int(math.ceil(STEPS_PER_SECOND * desc["duration_s"])))
     try:
         traj = sj.simulate(params, inputs, ts_sim, y0=y0, max_steps=max_steps)
     except sj.SimulationError as exc:
         raise sj.SimulationError(f"synthesize {desc['label']!r}: the simulation failed: {exc}") from exc
+    counts = _encoder_counts(traj, ts_sim, t.size, k, meas, mount, rng)
+    fly, drive, speed_loop, reference = _logged_inputs(desc, t, speed)
+    out_stem = os.fspath(out_stem)
+    return write_log(
+        out_stem,
+        t=t,
+        theta_counts=counts,
+        encoder_counts_per_rev=meas["encoder_counts_per_rev"],
+        flywheel_speed_rpm=fly,
+        drive=drive,
+        reference_rate=reference,
+        sample_period_s=desc["sample_period_s"],
+        label=desc["label"],
+        experiment=desc["experiment"],
+        notes=_notes(mount),
+        synthetic=True,
+        true_params=sj.params_to_dict(params),
+        speed_loop=speed_loop,
+        extra={"x_experiment": desc, "x_seed": seed, "x_generator": _generator(traj, max_steps, k)},
+        overwrite=overwrite,
+    )
+
+
+def _encoder_counts(traj, ts_sim, n: int, k: int, meas: dict, mount: bool, rng) -> np.ndarray:
+    """The encoder's integer counts at the ``n`` sample times (every ``k``-th of the simulated
+    times ``ts_sim``): the gimbal angle, plus with ``mount`` the flexible mount's response (the
+    fit's mount model, ``SGCMGFitModel(mount=True)``, calls the same function), plus white angle
+    noise (the next ``n`` draws of ``rng``), rounded to the nearest count of
+    ``meas["encoder_counts_per_rev"]``."""
     theta_sim = np.asarray(traj.theta, np.float64)
     theta = theta_sim[::k]
     reading = theta.copy()
     if mount:
-        # the fit's mount model (SGCMGFitModel(mount=True)) calls the same function
         mp = MountParams(meas["mount_resonance_Hz"], meas["mount_damping_ratio"], meas["mount_gain"])
         reading = np.asarray(mount_reading(ts_sim, theta_sim, np.asarray(traj.omega, np.float64), mp, k))
     reading = reading + meas["angle_noise_rad"] * rng.standard_normal(n)
     cpr = meas["encoder_counts_per_rev"]
-    counts = np.rint(reading / (2 * math.pi / cpr)).astype(np.int64)
+    return np.rint(reading / (2 * math.pi / cpr)).astype(np.int64)
 
-    # Inputs as logged: what varies is a column, what is constant goes to constant_inputs.
+
+def _logged_inputs(desc: dict, t: np.ndarray, speed: np.ndarray | None):
+    """``(flywheel speed, drive, speed_loop, reference)`` as logged: what varies is a column, what is
+    constant a float (it goes to ``constant_inputs``); the speed as the hall sensor reports it,
+    rounded to ``HALL_RESOLUTION_RPM``; the reference rate only where it varies."""
     if speed is None:
         nominal = _spec_at(desc["flywheel_speed_rpm"], t)
         fly = np.round(nominal, 1) if _varies(nominal) else float(nominal[0])
@@ -166,8 +192,13 @@ def synthesize(
         ref = _spec_at(sl["reference_rad_s"], t)
         if _varies(ref):
             reference = ref
+    return fly, drive, speed_loop, reference
 
-    generator = {
+
+def _generator(traj, max_steps: int, k: int) -> dict[str, Any]:
+    """The sidecar's ``x_generator``: program, package versions, solver settings and steps taken,
+    quantization, hall resolution and the mount's oversampling ``k``."""
+    return {
         "program": "identification.synthesize",
         "versions": {
             "sgcmg_jax": sj.__version__,
@@ -186,28 +217,13 @@ def synthesize(
         "hall_resolution_rpm": HALL_RESOLUTION_RPM,
         "mount_oversample": k,
     }
-    notes = (
+
+
+def _notes(mount: bool) -> str:
+    """The sidecar's ``notes``: that the log is synthetic, and its measurement model."""
+    return (
         "SYNTHETIC: simulated with sgcmg_jax and measured by identification.synthesize "
         "(encoder quantization, white angle noise, BLDC speed ripple"
         + (", flexible mount" if mount else "")
         + "); not a bench measurement."
-    )
-    out_stem = os.fspath(out_stem)
-    return write_log(
-        out_stem,
-        t=t,
-        theta_counts=counts,
-        encoder_counts_per_rev=cpr,
-        flywheel_speed_rpm=fly,
-        drive=drive,
-        reference_rate=reference,
-        sample_period_s=dt,
-        label=desc["label"],
-        experiment=desc["experiment"],
-        notes=notes,
-        synthetic=True,
-        true_params=sj.params_to_dict(params),
-        speed_loop=speed_loop,
-        extra={"x_experiment": desc, "x_seed": seed, "x_generator": generator},
-        overwrite=overwrite,
     )
