@@ -31,6 +31,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     f.add_argument(
         "--friction",
+        # sgcmg_jax.AXIS_FRICTION, written out (the parser is built before jax may be imported);
+        # tests/test_cli.py checks the two agree
         choices=["none", "coulomb", "stribeck", "lugre"],
         default=None,
         help="axis logs only: the friction law (default coulomb; none = the no-friction baseline)",

@@ -22,6 +22,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--initial-rate-deg-s", type=float, default=0.0, help="initial gimbal rate, deg/s")
     s.add_argument("--model", choices=["coupled", "normal"], default="coupled")
     s.add_argument("--torque", choices=["reaction", "euler", "paper"], default="reaction")
+    # sgcmg_jax.GIMBAL_FRICTION, written out: the parser is built before jax may be imported
+    # (main: EQX_ON_ERROR and the devices come first); tests/test_cli.py checks the two agree
     s.add_argument("--friction", choices=["lugre", "quasistatic", "taylor"], default="lugre")
     s.add_argument("--rtol", type=float, default=1e-8)
     s.add_argument("--max-steps", type=int, default=2_000_000)

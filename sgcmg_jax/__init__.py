@@ -96,6 +96,7 @@ from ._friction_laws import (  # noqa: E402
 from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs, stackable_inputs  # noqa: E402
 from ._io import atomic_write_bytes, atomic_write_json, atomic_write_text  # noqa: E402
 from ._model import (  # noqa: E402
+    GIMBAL_FRICTION,
     GIMBAL_TOLERANCE_SCALE,
     STATE_NAMES,
     STATE_SCALE,
@@ -223,6 +224,7 @@ __all__ = [
     "steady_state_force",
     # friction laws as types, one registry (the gimbal's and the axis's)
     "FrictionLaw",
+    "GIMBAL_FRICTION",
     "NoFriction",
     "Coulomb",
     "Stribeck",

@@ -56,6 +56,15 @@ of the rocking (Campbell maps, transients, the sweep's figures).  Step counts an
 scales: docs/model.md ("Solver and convergence") and docs/performance.md."""
 
 
+GIMBAL_FRICTION = ("lugre", "quasistatic", "taylor")
+"""The laws of ``FRICTION_LAWS`` the paper writes for the USM contact (Eqs. 26-28, 32, 33): the
+choices of ``SGCMGModel(friction=...)``."""
+
+
+def _gimbal_law(law) -> FrictionLaw:
+    return friction_law(law, GIMBAL_FRICTION)
+
+
 class SGCMGModel(eqx.Module):
     """Structural choices of the model (static: they change control flow, not values).
 
@@ -70,7 +79,7 @@ class SGCMGModel(eqx.Module):
 
     stiffness: Literal["coupled", "constant"] = eqx.field(static=True, default="coupled")
     torque: TorqueModel = eqx.field(static=True, default="reaction")
-    friction: FrictionLaw = eqx.field(static=True, default=LuGre(), converter=friction_law)
+    friction: FrictionLaw = eqx.field(static=True, default=LuGre(), converter=_gimbal_law)
 
     def __check_init__(self):
         if self.stiffness not in ("coupled", "constant"):

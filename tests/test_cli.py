@@ -215,3 +215,19 @@ def test_simulate_rejects_nonpositive_times(bad, tmp_path, capsys):
         code = exc.code
     assert code == 2
     assert bad[0].lstrip("-").replace("-", "_") in capsys.readouterr().err.replace("-", "_")
+
+
+def test_the_friction_choices_of_the_command_line_are_the_registrys():
+    """The parser is built before jax is imported, so it writes the names out: they must be the
+    models' own (sgcmg_jax.GIMBAL_FRICTION, AXIS_FRICTION), every one a law of FRICTION_LAWS."""
+    import sgcmg_jax as sj
+    from sgcmg_cli.main import build_parser
+
+    def choices(command):
+        sub = next(a for a in build_parser()._actions if a.dest == "command")
+        parser = sub.choices[command]
+        return tuple(next(a for a in parser._actions if a.dest == "friction").choices)
+
+    assert choices("simulate") == sj.GIMBAL_FRICTION
+    assert choices("fit") == sj.AXIS_FRICTION
+    assert set(sj.GIMBAL_FRICTION) | set(sj.AXIS_FRICTION) <= set(sj.FRICTION_LAWS)
