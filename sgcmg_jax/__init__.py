@@ -142,10 +142,8 @@ from ._sampled import (  # noqa: E402
     velocity_estimator,
 )
 from ._sensitivity import ErrorControlledForward  # noqa: E402
+from ._settings import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, SolverOptions, SolverSettings  # noqa: E402
 from ._simulate import (  # noqa: E402
-    DEFAULT_ATOL,
-    DEFAULT_MAX_STEPS,
-    DEFAULT_RTOL,
     REVERSE_CHECKPOINTS,
     SimulationError,
     Trajectory,
@@ -265,6 +263,8 @@ __all__ = [
     "ErrorControlledForward",
     "trajectory_outputs",
     "describe_failure",
+    "SolverSettings",
+    "SolverOptions",
     "DEFAULT_RTOL",
     "DEFAULT_ATOL",
     "DEFAULT_MAX_STEPS",

@@ -6,6 +6,8 @@ recorded in ``docs/model.md`` ("Solver and convergence").
 
 from __future__ import annotations
 
+from typing import Unpack
+
 import diffrax
 import equinox as eqx
 import jax
@@ -18,15 +20,8 @@ from ._inputs import Inputs, check_inputs
 from ._model import N_STATE, STATE_NAMES, STATE_SCALE, ModelArgs, SGCMGModel, derived_outputs, make_args, vector_field
 from ._params import SGCMGParams, check_params, params_ok
 from ._sensitivity import ErrorControlledForward, make_error_controlled_solve, result_of
+from ._settings import DEFAULT_MAX_STEPS, SolverOptions, SolverSettings
 
-DEFAULT_RTOL = 1e-8
-"""Default relative tolerance of ``simulate``'s PID step controller (convergence study:
-benchmarks/results/convergence.md)."""
-DEFAULT_ATOL = 1e-8  # on the scaled state (see STATE_SCALE): 1e-14 rad on the rocking angles
-"""Default absolute tolerance of ``simulate``, on the state divided by ``STATE_SCALE`` (so 1e-14 rad
-on the rocking angles, 1e-8 rad on the gimbal angle)."""
-DEFAULT_MAX_STEPS = 500_000
-"""Default step budget of one ``simulate`` call; a solve that needs more fails (``SimulationError``)."""
 REVERSE_CHECKPOINTS = 16_384
 """Checkpoints of the default reverse-mode adjoint (``reverse_adjoint``): every step of a solve
 of up to this many steps is kept for the backward pass."""
@@ -185,9 +180,12 @@ def default_solver() -> diffrax.AbstractSolver:
 
 
 @eqx.filter_jit
-def _solve(
-    params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine, scale
-):
+def _solve(params, inputs, ts, y0, t0, model, settings: SolverSettings, scale):
+    # simulate resolved the defaults: a solver and an adjoint are set
+    solver, adjoint = settings.solver, settings.adjoint
+    assert solver is not None and adjoint is not None
+    rtol, atol, dt0, dtmax = settings.rtol, settings.atol, settings.dt0, settings.dtmax
+    max_steps, adaptive, engine = settings.max_steps, settings.adaptive, settings.engine
     args = make_args(model, params, inputs)
     scale_np = np.asarray(scale, dtype=np.float64)  # a constant of the program, never a tracer
     scale = jnp.asarray(scale)  # a static tuple: folded into the program
@@ -341,17 +339,8 @@ def simulate(
     y0: Float[Array, " 9"] | None = None,
     t0=None,
     model: SGCMGModel = SGCMGModel(),
-    solver: diffrax.AbstractSolver | None = None,
-    rtol: float = DEFAULT_RTOL,
-    atol: float = DEFAULT_ATOL,
-    dt0: float | None = None,
-    dtmax: float | None = None,
-    max_steps: int = DEFAULT_MAX_STEPS,
-    adjoint: diffrax.AbstractAdjoint | None = None,
-    throw: bool = True,
-    adaptive: bool = True,
-    engine: str = "diffrax",
-    tolerance_scale: Float[ArrayLike, " 9"] | None = None,
+    settings: SolverSettings | None = None,
+    **options: Unpack[SolverOptions],
 ) -> Trajectory:
     """Integrate the coupled SGCMG model and return the state at the times ``ts`` (s).
 
@@ -366,31 +355,11 @@ def simulate(
         y0: initial state, shape (9,) in the order of ``STATE_NAMES`` (``initial_state(...)``,
             ``steady_initial_state(...)``); default: everything at rest.
         t0: start time (s); default ``ts[0]``.
-        model: structural choices (coupled or constant stiffness, torque variant, friction form).
-        solver: a diffrax solver; default ``default_solver()`` (Tsit5).
-        rtol: relative tolerance of the PID step controller on the scaled state (default 1e-8).
-        atol: absolute tolerance on the state divided by ``tolerance_scale`` (default 1e-8).
-        dt0: first step (s); default chosen by diffrax; with ``adaptive=False`` the constant step.
-        dtmax: largest step (s); default none.
-        max_steps: step budget (default 500000); a solve that needs more fails.
-        adjoint: ``reverse_adjoint(max_steps)`` (default, reverse mode: ``jax.grad``),
-            ``diffrax.ForwardMode()`` (for ``jax.jvp`` / ``jax.jacfwd``, the Gauss-Newton fits: the
-            tangents on the state's steps) or ``ErrorControlledForward()`` (forward mode with the
-            sensitivities under the step controller's error control: ``_sensitivity.py``).
-        throw: raise ``SimulationError`` when the solver fails or the state turns non-finite; with
-            ``throw=False`` the status is in ``Trajectory.result`` / ``Trajectory.ok`` (batched use).
-        adaptive: ``False`` takes constant steps of ``dt0`` (for step-size studies and for gradients
-            of the exact discrete map; the paper's setting is RK4 at 1e-4 s).
-        engine: ``"diffrax"`` (default, the reference: ``diffrax.diffeqsolve``) or ``"lean"`` (the
-            same solver, controller and dense output in a leaner loop, ``_stepper.py``: cheaper
-            steps, equal to diffeqsolve up to rounding; adaptive steps, explicit FSAL solvers such
-            as Tsit5/Dopri5/Dopri8; step inputs are clipped at their jumps as diffeqsolve does).
-        tolerance_scale: per state component, the magnitude the tolerances are relative to, shape
-            (9,): the solver integrates the state divided by it, so ``atol`` is absolute on that
-            scaled state.  Default ``STATE_SCALE`` (the typical magnitudes: the rocking angles held
-            to ~1e-14 rad).  ``GIMBAL_TOLERANCE_SCALE`` holds the rocking 100x looser, for solves
-            whose outputs are the gimbal's angle and rate (the fits): fewer steps, the gimbal angle
-            within the solver's error of the default's (docs/model.md, "Solver and convergence").
+        model: structural choices (coupled or constant stiffness, torque variant, friction law).
+        settings: the solver settings (``SolverSettings``: solver, tolerances, steps, adjoint,
+            failures, engine, tolerance scale); default ``SolverSettings()``.
+        **options: fields of ``SolverSettings`` (``rtol=1e-10``, ``adjoint=diffrax.ForwardMode()``,
+            ``throw=False``, ...), each replacing the one of ``settings``.
 
     Returns:
         ``Trajectory``: ``ts`` (n,), ``ys`` (n, 9) in SI units, the solver's ``result``, ``ok`` and
@@ -406,20 +375,21 @@ def simulate(
             ``ErrorControlledForward``; an unknown ``engine``, or ``engine="lean"`` with constant
             steps or ``max_steps=None``; a bad ``tolerance_scale`` (``check_tolerance_scale``).
     """
+    st = (SolverSettings() if settings is None else settings).replace(**options)
     check_params(params)
     check_inputs(inputs, params)
     ts = _checked_times(ts)
     y0, t0 = _checked_start(y0, t0, ts)
-    solver = default_solver() if solver is None else solver
-    adjoint = reverse_adjoint(max_steps) if adjoint is None else adjoint
-    _check_solve_options(adjoint, adaptive, dt0, engine, max_steps)
-    scale = check_tolerance_scale(tolerance_scale)
-    traj, ok_params = _solve(
-        params, inputs, ts, y0, t0, model, solver, rtol, atol, dt0, max_steps, adjoint, dtmax, adaptive, engine, scale
+    st = st.replace(
+        solver=default_solver() if st.solver is None else st.solver,
+        adjoint=reverse_adjoint(st.max_steps) if st.adjoint is None else st.adjoint,
     )
-    if not throw:
+    _check_solve_options(st.adjoint, st.adaptive, st.dt0, st.engine, st.max_steps)
+    scale = check_tolerance_scale(st.tolerance_scale)
+    traj, ok_params = _solve(params, inputs, ts, y0, t0, model, st, scale)
+    if not st.throw:
         return traj
-    return _thrown_on_failure(traj, ok_params, max_steps)
+    return _thrown_on_failure(traj, ok_params, st.max_steps)
 
 
 def _checked_times(ts) -> Array:
