@@ -20,26 +20,22 @@ from typing import Any
 import numpy as np
 
 from ._logio import (
-    Key,
     LogError,
-    check_sidecar,
     checked_before_writing,
     csv_text,
     first,
     float_cells,
-    format_key,
     nearest,
-    parse_sidecar,
     read_bytes,
     read_table,
     readonly,
     refuse_overwrite,
     resolve,
     sha256_hex,
-    sidecar_format,
-    sidecar_text,
     write_pair,
 )
+from ._schema import Key
+from ._sidecar import check_sidecar, format_key, parse_sidecar, sidecar_format, sidecar_text
 
 AXIS_LOG_FORMAT = "axis-log/1"
 """The ``format`` value of an axis log's sidecar (docs/log_format.md, "Axis logs")."""
@@ -60,22 +56,22 @@ _SIDECAR_TEMPLATE = '{"format": "axis-log/1", "axis": "linear", "sample_period_s
 _HEADER_EXAMPLE = "time_s,position_m,force_N"
 
 
-def _number(fix: str, **kw) -> Key:
+def _number_key(fix: str, **kw) -> Key:
     return Key("number", fix, **kw)
 
 
 # The loop law: command = kv (kp (r - q) - v), force = gain * clip(command, +-saturation).
 _LOOP_SCHEMA = {
-    "kp": _number('write the position gain in 1/s, e.g. "kp": 10.0', required=True, positive=True, unit="1/s"),
-    "kv": _number(
+    "kp": _number_key('write the position gain in 1/s, e.g. "kp": 10.0', required=True, positive=True, unit="1/s"),
+    "kv": _number_key(
         'write the velocity gain in command units s/m (or s/rad), e.g. "kv": 100.0', required=True, positive=True
     ),
-    "gain": _number(
+    "gain": _number_key(
         'write the force per command unit, e.g. "gain": 35.0 (command = kv (kp (r - q) - v), force = gain * command)',
         required=True,
         positive=True,
     ),
-    "saturation": _number(
+    "saturation": _number_key(
         'write the command limit in command units, e.g. "saturation": 10.0, or null for none', positive=True
     ),
 }
@@ -92,8 +88,8 @@ _SIDECAR_SCHEMA = {
         required=True,
         choices=AXIS_KINDS,
     ),
-    "sample_period_s": _number('add "sample_period_s": 0.001 for 1 kHz', required=True, positive=True, unit="s"),
-    "encoder_resolution": _number(
+    "sample_period_s": _number_key('add "sample_period_s": 0.001 for 1 kHz', required=True, positive=True, unit="s"),
+    "encoder_resolution": _number_key(
         'write the position step of one count, e.g. "encoder_resolution": 1e-6',
         positive=True,
         unit="m or rad per count",
@@ -112,7 +108,7 @@ _SIDECAR_SCHEMA = {
     "initial": Key(
         "object",
         'write "initial": {"velocity": 0.0}',
-        keys={"velocity": _number('write the velocity at the first sample, e.g. "velocity": 0.0', unit="m/s or rad/s")},
+        keys={"velocity": _number_key('write the velocity at the first sample, e.g. "velocity": 0.0', unit="m/s or rad/s")},
     ),
     "label": Key("string", 'write it in double quotes: "label": "..."'),
     "notes": Key("string", 'write it in double quotes: "notes": "..."'),
@@ -120,7 +116,7 @@ _SIDECAR_SCHEMA = {
     "catalogue": Key(
         "object",
         'write the manufacturer values as {"name": number, ...}',
-        values=_number("write the catalogue value as a plain JSON number"),
+        values=_number_key("write the catalogue value as a plain JSON number"),
     ),
     "role": Key("string", 'write it in double quotes, e.g. "role": "estimation"'),
 }

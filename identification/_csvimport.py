@@ -507,7 +507,7 @@ def load_csv_mapping(path) -> dict:
     Raises:
         LogError: the file is missing, unreadable or not a JSON object.
     """
-    from ._logio import parse_sidecar
+    from ._sidecar import parse_sidecar
 
     p = Path(os.fspath(path))
     data = read_bytes(p, "mapping file", "check the path of the --map file")

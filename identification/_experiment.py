@@ -30,7 +30,7 @@ from scipy.integrate import cumulative_trapezoid
 
 import sgcmg_jax as sj
 
-from ._logio import DuplicateKey, is_finite_number, nearest, no_duplicates
+from ._schema import DuplicateKey, is_finite_number, nearest, no_duplicates
 
 __all__ = [
     "EXPERIMENT_KINDS",

@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ._logio import Key, LogError, LogWarning, first, fmt, format_key, nearest
+from ._logio import LogError, LogWarning, first, fmt, nearest
+from ._schema import Key
+from ._sidecar import format_key
 
 LOG_FORMAT = "sgcmg-log/1"
 HEADER_EXAMPLE = "time_s,gimbal_angle_rad,flywheel_speed_rpm"

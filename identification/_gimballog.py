@@ -40,21 +40,19 @@ from ._gimbal_rules import (
 )
 from ._logio import (
     LogError,
-    check_sidecar,
     checked_before_writing,
     csv_text,
     first,
     float_cells,
-    parse_sidecar,
     read_bytes,
     read_table,
     readonly,
     refuse_overwrite,
     resolve,
     sha256_hex,
-    sidecar_text,
     write_pair,
 )
+from ._sidecar import check_sidecar, parse_sidecar, sidecar_text
 
 __all__ = ["LOG_FORMAT", "COLUMNS", "CONSTANT_INPUTS", "SIDECAR_KEYS", "GimbalLog", "load_log", "write_log"]
 

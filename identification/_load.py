@@ -14,7 +14,8 @@ from pathlib import Path
 
 from ._axislog import AXIS_LOG_FORMAT, load_axis_log
 from ._gimballog import load_log
-from ._logio import LogError, sidecar_format
+from ._logio import LogError
+from ._sidecar import sidecar_format
 
 __all__ = ["load_logs"]
 

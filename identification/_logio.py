@@ -1,4 +1,4 @@
-"""The core shared by both log formats ("sgcmg-log/1" and "axis-log/1"): errors, files, cells, sidecars.
+"""The core shared by both log formats ("sgcmg-log/1" and "axis-log/1"): errors, files, CSV cells.
 
 A log of either format is ``NAME.csv`` (UTF-8; one header row of unit-carrying column names, then
 one row of plain decimal numbers per sample) plus a JSON sidecar ``NAME.json`` next to it
@@ -7,9 +7,9 @@ one row of plain decimal numbers per sample) plus a JSON sidecar ``NAME.json`` n
 * the error types :class:`LogError` and :class:`LogWarning`;
 * files: the (csv, json) pair of a path, reading bytes, SHA-256, the overwrite guard, atomic writes;
 * the CSV table: strict header and row syntax, number cells (one plain finite decimal number each);
-* the sidecar: strict JSON (no repeated key, no NaN/Infinity) and a declarative schema
-  (a table of :class:`Key`) checked by one generic checker, :func:`check_sidecar`;
-* nearest-name hints for misspelt keys and columns.
+* nearest-name hints for misspelt columns (from the schema layer, ``_schema``).
+
+The sidecar (strict JSON and its declarative schema) is ``_sidecar``.
 
 Nothing here imports a format module: both formats build on this one (no import circle).  Reading
 needs only NumPy and the standard library; writing imports ``sgcmg_jax.atomic_write_text`` lazily.
@@ -18,24 +18,20 @@ needs only NumPy and the standard library; writing imports ``sgcmg_jax.atomic_wr
 from __future__ import annotations
 
 import csv
-import dataclasses
-import difflib
 import hashlib
 import io
-import json
-import math
 import os
-import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple, overload
 
 import numpy as np
 
+from ._schema import NUMBER, is_finite_number, is_number, nearest
+
 __all__ = [
     "LogError",
     "LogWarning",
-    "Key",
     "Table",
     "file_sha256",
     "sha256_hex",
@@ -49,16 +45,9 @@ __all__ = [
     "nearest",
     "first",
     "fmt",
-    "DuplicateKey",
-    "no_duplicates",
-    "parse_sidecar",
-    "sidecar_format",
-    "format_key",
-    "check_sidecar",
     "readonly",
     "float_cells",
     "csv_text",
-    "sidecar_text",
     "refuse_overwrite",
     "checked_before_writing",
     "write_pair",
@@ -116,32 +105,6 @@ class LogWarning(UserWarning):
 # --------------------------------------------------------------------------------------------------
 # Small helpers
 # --------------------------------------------------------------------------------------------------
-
-
-def is_number(x) -> bool:
-    """A JSON number: int or float, not bool (``True`` is an int in Python)."""
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-def is_finite_number(x) -> bool:
-    """A JSON number that is a finite float64 (a 400-digit integer is not: it overflows float)."""
-    if not is_number(x):
-        return False
-    try:
-        return math.isfinite(x)
-    except OverflowError:
-        return False
-
-
-def nearest(name: str, choices: Iterable[str], *, cutoff: float = 0.5) -> str | None:
-    """The allowed name closest to a misspelt one (difflib), trying case-insensitively second."""
-    choices = list(choices)
-    m = difflib.get_close_matches(name, choices, n=1, cutoff=cutoff)
-    if not m:
-        m = difflib.get_close_matches(name.lower(), [c.lower() for c in choices], n=1, cutoff=cutoff)
-        if m:
-            m = [c for c in choices if c.lower() == m[0]]
-    return m[0] if m else None
 
 
 def first(mask: np.ndarray) -> int | None:
@@ -270,8 +233,6 @@ def write_pair(cpath: Path, csv_content: str, jpath: Path, json_content: str) ->
 # CSV: the table of numbers
 # --------------------------------------------------------------------------------------------------
 
-# One plain decimal number, optionally signed, optionally with an exponent; spaces around allowed.
-NUMBER = re.compile(r"\s*[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\s*")
 _NAN_TEXT = {"nan", "+nan", "-nan", "na", "n/a", "null", "none"}
 _INF_TEXT = {"inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
 
@@ -486,252 +447,3 @@ def float_cells(a) -> list[str]:
 def csv_text(columns: Mapping[str, Sequence[str]]) -> str:
     """The CSV text of columns of cells: the header row, then one row per sample, ``\\n`` line ends."""
     return ",".join(columns) + "\n" + "".join(",".join(r) + "\n" for r in zip(*columns.values()))
-
-
-# --------------------------------------------------------------------------------------------------
-# Sidecar: strict JSON
-# --------------------------------------------------------------------------------------------------
-
-
-class DuplicateKey(Exception):
-    """A JSON object gives a key twice (``args[0]``: the key); json.loads would keep the last silently."""
-
-
-def no_duplicates(pairs):
-    """``object_pairs_hook`` for json.loads that raises :class:`DuplicateKey`."""
-    seen = {}
-    for k, v in pairs:
-        if k in seen:
-            raise DuplicateKey(k)
-        seen[k] = v
-    return seen
-
-
-def _reject_constant(name):
-    raise ValueError(f"{name} is not valid JSON (non-finite numbers are not allowed)")
-
-
-def parse_sidecar(jpath: Path, data: bytes, template: str) -> dict:
-    """The sidecar's JSON object; ``template``: the format's minimal sidecar, quoted in fixes.
-
-    UTF-8 (a byte-order mark is tolerated), not empty, valid JSON without a repeated key or a
-    NaN/Infinity, and an object; anything else raises :class:`LogError` (JSON syntax errors with
-    the line and character column).
-    """
-    text = _decode(
-        jpath,
-        data,
-        "the sidecar",
-        "save the sidecar as UTF-8 JSON",
-        f"write a JSON object into it, at least {template}",
-        empty="the sidecar file is empty",
-    )
-    try:
-        doc = json.loads(text, object_pairs_hook=no_duplicates, parse_constant=_reject_constant)
-    except DuplicateKey as e:
-        raise LogError(jpath, f"the sidecar gives the key {e.args[0]!r} twice", "keep one of the two entries") from None
-    except json.JSONDecodeError as e:
-        raise LogError(
-            jpath,
-            f"the sidecar is not valid JSON: {e.msg}",
-            "correct the JSON syntax there (keys and strings in double quotes, no trailing commas, no comments)",
-            line=e.lineno,
-            column=e.colno,
-        ) from None
-    except ValueError as e:  # NaN / Infinity constants
-        raise LogError(
-            jpath, f"the sidecar is not valid JSON: {e}", "write finite numbers only (or strings for notes)"
-        ) from None
-    except RecursionError:
-        raise LogError(
-            jpath,
-            "the sidecar nests objects or arrays too deeply to read",
-            f"write a flat JSON object, at least {template}",
-        ) from None
-    if not isinstance(doc, dict):
-        raise LogError(
-            jpath,
-            f"the sidecar must be a JSON object, not a {type(doc).__name__}",
-            f"wrap the settings in {{...}}, at least {template}",
-        )
-    return doc
-
-
-def sidecar_format(path) -> str | None:
-    """The ``format`` a log's sidecar declares; None when it cannot be read or declares none (never raises).
-
-    Used to pick a log's loader; the loader then reports any problem with the sidecar in full.
-    """
-    try:
-        _, jpath = resolve(path)
-        with open(jpath, "rb") as fh:
-            doc = json.loads(fh.read().decode("utf-8-sig"))
-    except (OSError, ValueError, RecursionError):
-        return None
-    value = doc.get("format") if isinstance(doc, dict) else None
-    return value if isinstance(value, str) else None
-
-
-def sidecar_text(doc: Mapping[str, Any], cpath: Path) -> str:
-    """The sidecar as written: 2-space indented JSON and a final newline; NumPy values become numbers."""
-    try:
-        return json.dumps(doc, indent=2, allow_nan=False, default=_json_default) + "\n"
-    except (TypeError, ValueError) as e:
-        raise ValueError(f"the sidecar for {cpath} cannot be written as JSON: {e}") from None
-
-
-def _json_default(o):
-    if hasattr(o, "tolist"):
-        return o.tolist()
-    if hasattr(o, "__array__"):
-        return np.asarray(o).tolist()
-    if isinstance(o, (set, frozenset)):
-        return sorted(o)
-    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
-
-
-# --------------------------------------------------------------------------------------------------
-# Sidecar: the declarative schema and its one checker
-# --------------------------------------------------------------------------------------------------
-
-# JSON type -> (test, what the message says the value must be)
-_TYPES: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "string": (lambda v: isinstance(v, str), "a string"),
-    "bool": (lambda v: isinstance(v, bool), "true or false"),
-    "integer": (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
-    "number": (is_finite_number, "a finite number"),
-    "object": (lambda v: isinstance(v, dict), "a JSON object"),
-    "choice": (lambda v: True, ""),  # checked against Key.choices
-    "any": (lambda v: True, "anything"),
-}
-
-
-@dataclasses.dataclass(frozen=True)
-class Key:
-    """One sidecar key of a format's schema: its JSON type, whether it is required, its range and unit.
-
-    ``type``: "string", "bool", "integer", "number" (finite), "object", "choice" (one of
-    ``choices``) or "any".  ``fix``: what to write instead (every error on the key quotes it).
-    ``positive``: a number or integer must be > 0; ``most``: an upper limit.  ``unit``: shown with
-    the requirement ("a number > 0 (s)").  ``problem``: a template replacing the generic sentence
-    for a wrong value ({name}, {value}, {want}).  An object may list its own ``keys`` (a nested
-    schema; others are errors, ``unknown(key)`` may return a (problem suffix, fix) hint for one),
-    or give one ``values`` Key for every entry.  null means the same as an absent key.
-    """
-
-    type: str
-    fix: str
-    required: bool = False
-    positive: bool = False
-    most: float | None = None
-    unit: str = ""
-    choices: tuple = ()
-    problem: str | None = None
-    keys: Mapping[str, Key] | None = None
-    values: Key | None = None
-    unknown: Callable[[str], tuple[str, str] | None] | None = None
-
-    def __post_init__(self):
-        if self.type not in _TYPES:
-            raise ValueError(f"unknown sidecar key type {self.type!r}")
-
-    def want(self) -> str:
-        """What the value must be, as the error message says it."""
-        if self.type == "choice":
-            opts = [repr(c) for c in self.choices]
-            return " or ".join(opts) if len(opts) <= 2 else "one of " + ", ".join(opts)
-        text = _TYPES[self.type][1]
-        if self.positive:
-            text = text.replace("a finite number", "a number") + " > 0"
-        if self.most is not None:
-            text += f" and <= {self.most:g}"
-        return text + (f" ({self.unit})" if self.unit else "")
-
-    def accepts(self, v) -> bool:
-        if self.type == "choice":
-            return any(v == c and type(v) is type(c) for c in self.choices)
-        if not _TYPES[self.type][0](v):
-            return False
-        if self.type in ("number", "integer"):  # Python compares int with float exactly: no overflow
-            return (not self.positive or v > 0) and (self.most is None or v <= self.most)
-        return True
-
-
-def format_key(name: str, fix: str) -> Key:
-    """The required ``format`` key of a format whose format string is ``name``."""
-    return Key(
-        "choice",
-        fix,
-        required=True,
-        choices=(name,),
-        problem="the sidecar's format is {value!r}; this loader reads {want} only",
-    )
-
-
-def _shown(v) -> str:
-    """A JSON value for a message: scalars as written, containers by their JSON type."""
-    if isinstance(v, dict):
-        return "an object"
-    if isinstance(v, list):
-        return "an array"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    return repr(v)
-
-
-def check_sidecar(jpath: Path, doc: Mapping[str, Any], schema: Mapping[str, Key]) -> None:
-    """Check a sidecar against its format's schema; the first problem raises :class:`LogError`.
-
-    Order: unknown top-level keys (all of them, with the nearest allowed name; ``x_``-prefixed keys
-    are the user's own and always allowed), then each schema key in order: present if required,
-    of its type and range, and, for an object, its own keys.
-    """
-    unknown = [k for k in doc if k not in schema and not k.startswith("x_")]
-    if unknown:
-        hints = []
-        for k in unknown:
-            near = nearest(k, schema)
-            hints.append(f"{k!r}" + (f" (did you mean {near!r}?)" if near else ""))
-        raise LogError(
-            jpath,
-            f"unknown sidecar key{'s' if len(unknown) > 1 else ''} {', '.join(hints)}; "
-            f"allowed keys: {', '.join(schema)}, and any key starting with 'x_'",
-            "rename the key to an allowed one, or prefix your own keys with 'x_' (for example 'x_operator')",
-        )
-    for name, key in schema.items():
-        _check_value(jpath, doc, name, key, name)
-
-
-def _check_value(jpath: Path, parent: Mapping, name: str, key: Key, dotted: str) -> None:
-    v = parent.get(name)
-    if v is None:
-        if key.required:
-            raise LogError(jpath, f"the sidecar has no {dotted!r} key (required)", key.fix)
-        return
-    if not key.accepts(v):
-        template = key.problem or "{name} must be {want}, not {shown}"
-        problem = template.format(name=dotted, value=v, want=key.want(), shown=_shown(v))
-        raise LogError(jpath, problem, key.fix)
-    if key.type != "object":
-        return
-    if key.keys is not None:
-        for k in v:
-            if k not in key.keys:
-                _unknown_nested(jpath, dotted, k, key)
-        for sub, subkey in key.keys.items():
-            _check_value(jpath, v, sub, subkey, f"{dotted}.{sub}")
-    elif key.values is not None:
-        for sub in v:
-            _check_value(jpath, v, sub, key.values, f"{dotted}.{sub}")
-
-
-def _unknown_nested(jpath: Path, dotted: str, k: str, key: Key) -> None:
-    allowed = tuple(key.keys or ())
-    text = f"{dotted} has an unknown key {k!r}; allowed: {', '.join(allowed)}"
-    hint = key.unknown(k) if key.unknown else None
-    if hint:
-        raise LogError(jpath, text + hint[0], hint[1])
-    near = nearest(k, allowed)
-    if near:
-        raise LogError(jpath, text + f" (did you mean {near!r}?)", f"rename it to {near!r}")
-    raise LogError(jpath, text, "remove it or use one of the allowed names")
