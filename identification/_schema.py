@@ -361,10 +361,11 @@ def _value(v: Any, dotted: str, key: Key, ctx: Context) -> Any:
         why = key.problem_of(v)
         if why is not None:
             raise style.wrong(dotted, key, v, why)
+        checked: Any = v  # of the key's type now
         if key.type == "object":
-            v = _object(v, dotted, key, ctx)
+            v = _object(checked, dotted, key, ctx)
         elif key.type == "number":
-            v = float(v)
+            v = float(checked)
     if key.after is not None:
         key.after(v, dotted, ctx)
     return v
