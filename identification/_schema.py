@@ -201,8 +201,11 @@ class Key:
     a template replacing the input's sentence for a wrong value ({name}, {value}, {want},
     {shown}).  An object may list its own ``keys`` (a nested schema; others are errors,
     ``unknown(key)`` may return a (problem suffix, fix) hint for one), or give one ``values`` Key
-    for every entry.  ``null``: what a JSON null means: "absent" (the default applies), "keep"
-    (null is a value: it stays None) or "error" (the style's default: see :class:`Style`).
+    for every entry, and with ``required_first`` have every required key's presence checked before
+    any value, and with ``check_first`` have those keys checked before the others (the
+    normalised object keeps the schema's order).  ``null``: what a JSON null means: "absent"
+    (the default applies), "keep" (null is a value: it stays None) or "error" (the style's
+    default: see :class:`Style`).
     ``default``: filled in when the key is absent (:data:`ABSENT`: left out).  ``parse(value,
     dotted, ctx)``: a parser replacing the type check (for shapes a type cannot say, such as
     "a number or steps"); ``after(value, dotted, ctx)``: a check of the parsed value against
@@ -224,6 +227,8 @@ class Key:
     values: Key | None = None
     unknown: Callable[[str], tuple[str, str] | None] | None = None
     null: str | None = None
+    required_first: bool = False
+    check_first: tuple[str, ...] = ()
     default: Any = ABSENT
     parse: Callable[[Any, str, Context], Any] | None = None
     after: Callable[[Any, str, Context], None] | None = None
@@ -376,9 +381,15 @@ def _object(v: Mapping, dotted: str, key: Key, ctx: Context) -> dict:
         unknown = [k for k in v if k not in key.keys]
         if unknown:
             raise ctx.style.unknown(dotted, unknown, tuple(key.keys), key)
+        if key.required_first:
+            for sub, subkey in key.keys.items():
+                if subkey.required and sub not in v:
+                    raise ctx.style.missing(f"{dotted}.{sub}", subkey)
         out: dict[str, Any] = {}
-        _walk(v, key.keys, dotted, ctx, out)
-        return out
+        if key.check_first:
+            _walk(v, {k: key.keys[k] for k in key.check_first}, dotted, ctx, out)
+        _walk(v, {k: s for k, s in key.keys.items() if k not in key.check_first}, dotted, ctx, out)
+        return {k: out[k] for k in key.keys if k in out}
     if key.values is not None:
         return {sub: _value(x, f"{dotted}.{sub}", key.values, ctx) for sub, x in v.items()}
     return dict(v)
