@@ -10,12 +10,16 @@ gimbal log, with a report of what it assumed.
 
 The private modules, by concept:
 
-- logs: ``_logio`` (the I/O core both formats share: errors, files, cells, sidecars),
+- inputs: ``_schema`` (the one schema layer of every JSON input: strict JSON, what a number is,
+  ``SchemaKey`` tables checked by ``check_keys`` in each input's voice, a ``SchemaStyle``);
+- logs: ``_logio`` (the I/O core both formats share: errors, files, CSV cells), ``_sidecar``
+  (the JSON sidecar: strict JSON and its schema),
   ``_gimbal_rules`` and ``_gimballog`` (the gimbal format's rules, its loader and writer),
   ``_axislog`` (the axis format), ``_load`` (``load_logs``: either format, by the sidecar),
   ``_logs`` (the gimbal format's names, re-exported in one place), ``_readers`` (the EMPS and
   HSM150 data sets to axis logs), ``_csvimport`` (a DAQ's CSV export to a gimbal log);
-- experiments: ``_experiment`` (descriptions to ``sgcmg_jax.Inputs``), ``_synthesize``
+- experiments: ``_description`` (experiment descriptions: schema, validation, loading),
+  ``_experiment`` (descriptions to ``sgcmg_jax.Inputs``), ``_synthesize``
   (simulate and measure like the bench), ``_mount`` (the test stand's flexible mount as a
   measurement model), ``_information`` (Fisher information and Cramer-Rao bounds);
 - the fitter: ``_options`` (``FitOptions``), ``_transform`` (the one constraint layer),
@@ -52,6 +56,9 @@ from ._problem import Problem
 from ._profile import Profile, profile
 from ._readers import emps_to_log, hsm150_to_log
 from ._result import FitResult, result_document, write_result
+from ._schema import DuplicateKey, check_keys, nearest, number_problem, number_text, strict_loads
+from ._schema import Key as SchemaKey
+from ._schema import Style as SchemaStyle
 from ._synthesize import mount_response, synthesize
 from ._transform import ParameterTransform
 from .models import (
@@ -88,6 +95,14 @@ __all__ = [
     "file_sha256",
     # experiments and synthetic data
     "load_experiment",
+    "SchemaKey",
+    "DuplicateKey",
+    "SchemaStyle",
+    "check_keys",
+    "nearest",
+    "number_problem",
+    "number_text",
+    "strict_loads",
     "parse_experiment",
     "experiment_inputs",
     "experiment_times",

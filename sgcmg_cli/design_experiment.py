@@ -14,31 +14,12 @@ correlations of the designed and the baseline set, the optimiser's history, run 
 from __future__ import annotations
 
 import argparse
-import json
-import math
+import dataclasses
 import os
 import time
 from typing import Any
 
 from ._common import UsageError, savefig
-
-KEYS = {
-    "free": "free parameters (default: the gimbal model's six)",
-    "params": "parameter file (JSON, SI) the design is planned at, relative to the request; null: the paper's",
-    "total_duration_s": "total log time (s), split equally over the experiments",
-    "experiments": "number of logs",
-    "segments": "drive segments per log (equal lengths; a step at each boundary)",
-    "sample_period_s": "sample period (s), default 0.001",
-    "criterion": '"D" (default), "A" or "E"',
-    "iterations": "optimiser iterations (default 20)",
-    "learning_rate": "Adam step in the unconstrained variables (default 0.1)",
-    "rtol": "solver tolerance while optimising (default 1e-8; the reported bounds always use the default)",
-    "limits": "physical limits: flywheel_speed_rpm, voltage_V, frequency_Hz, phase_rad ([lo, hi]), gimbal_rate_rad_s",
-    "measurement": "measurement block of every designed log (docs/experiments.md)",
-    "baseline": "experiment descriptions to compare against: a folder or a list of files, relative to the request",
-    "notes": "free text",
-}
-LIMIT_KEYS = ("flywheel_speed_rpm", "voltage_V", "frequency_Hz", "phase_rad", "gimbal_rate_rad_s")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -56,125 +37,15 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return s
 
 
-def _err(path, key, problem, fix) -> UsageError:
-    return UsageError(f"{path}: {key}: {problem}. Fix: {fix}")
+def parse_request(path: str):
+    """The request, validated, defaults filled in (``sgcmg_design.load_design_request``); a problem is a
+    ``UsageError`` naming the file, the key and the fix."""
+    import sgcmg_design as sd
 
-
-def _range(path, key, v, lo_ok, hi_ok) -> tuple[float, float]:
-    if not (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)):
-        raise _err(path, f"limits.{key}", f"{v!r} is not a [lo, hi] pair of numbers", "give two numbers, lo <= hi")
-    lo, hi = float(v[0]), float(v[1])
-    if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
-        raise _err(path, f"limits.{key}", f"[{lo}, {hi}] is not finite with lo <= hi", "swap or correct them")
-    if lo < lo_ok or hi > hi_ok:
-        raise _err(path, f"limits.{key}", f"[{lo}, {hi}] leaves the range [{lo_ok:g}, {hi_ok:g}]", "stay within it")
-    return lo, hi
-
-
-def parse_request(path: str) -> dict[str, Any]:
-    """The request, validated, defaults filled in; every problem is a ``UsageError`` naming the key."""
     try:
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
-    if not isinstance(doc, dict):
-        raise UsageError(f"{path}: a design request is a JSON object (see docs/experiment_design.md)")
-    unknown = sorted(set(doc) - set(KEYS))
-    if unknown:
-        raise _err(path, unknown[0], "unknown key", "use one of " + ", ".join(KEYS))
-    here = os.path.dirname(os.path.abspath(path))
-    req: dict[str, Any] = {}
-
-    def number(key, default, lo, hi, integer=False):
-        v = doc.get(key, default)
-        if v is None or isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise _err(path, key, f"{v!r} is not a number", f"give {KEYS[key]}")
-        if integer and int(v) != v:
-            raise _err(path, key, f"{v!r} is not a whole number", "give a whole number")
-        if not lo <= v <= hi:
-            raise _err(path, key, f"{v} is outside [{lo:g}, {hi:g}]", "give a value within that range")
-        return int(v) if integer else float(v)
-
-    if "total_duration_s" not in doc:
-        raise _err(path, "total_duration_s", "missing", "give the total log time in seconds (the bundled set: 7)")
-    req["total_duration_s"] = number("total_duration_s", None, 1e-3, 600.0)
-    req["experiments"] = number("experiments", 1, 1, 50, integer=True)
-    req["segments"] = number("segments", 2, 1, 50, integer=True)
-    req["sample_period_s"] = number("sample_period_s", 0.001, 1e-5, 0.1)
-    req["iterations"] = number("iterations", 20, 0, 10000, integer=True)
-    req["learning_rate"] = number("learning_rate", 0.1, 1e-6, 10.0)
-    req["rtol"] = number("rtol", 1e-8, 1e-13, 1e-3)
-    crit = doc.get("criterion", "D")
-    if crit not in ("D", "A", "E"):
-        raise _err(path, "criterion", f"{crit!r} is not a criterion", 'use "D", "A" or "E"')
-    req["criterion"] = crit
-    free = doc.get("free")
-    if free is not None and not (isinstance(free, list) and free and all(isinstance(n, str) for n in free)):
-        raise _err(path, "free", f"{free!r} is not a list of parameter names", 'e.g. ["sigma0", "F_S"]')
-    req["free"] = free
-    params = doc.get("params")
-    if params is not None and not isinstance(params, str):
-        raise _err(path, "params", f"{params!r} is not a file name", "give a parameter file or null")
-    req["params"] = None if params is None else os.path.join(here, params)
-    lim = doc.get("limits", {})
-    if not isinstance(lim, dict):
-        raise _err(path, "limits", "not an object", "give {" + ", ".join(LIMIT_KEYS) + "}")
-    bad = sorted(set(lim) - set(LIMIT_KEYS))
-    if bad:
-        raise _err(path, f"limits.{bad[0]}", "unknown limit", "use " + ", ".join(LIMIT_KEYS))
-    limits: dict[str, Any] = {}
-    limits["flywheel_speed_rpm"] = _range(
-        path, "flywheel_speed_rpm", lim.get("flywheel_speed_rpm", [3000, 6000]), 0, 30000
-    )
-    limits["voltage_V"] = _range(path, "voltage_V", lim.get("voltage_V", [100, 400]), 0, 2000)
-    limits["frequency_Hz"] = _range(path, "frequency_Hz", lim.get("frequency_Hz", [45000, 45000]), 1e3, 1e6)
-    ph = _range(
-        path, "phase_rad", lim.get("phase_rad", [-math.pi / 2, math.pi / 2]), -math.pi / 2 - 1e-12, math.pi / 2 + 1e-12
-    )
-    limits["phase_rad"] = ph
-    rate = lim.get("gimbal_rate_rad_s", 1.0)
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (0 < rate < 100):
-        raise _err(
-            path,
-            "limits.gimbal_rate_rad_s",
-            f"{rate!r} is not a rate in (0, 100) rad/s",
-            "give the rig's limit in rad/s",
-        )
-    limits["gimbal_rate_rad_s"] = float(rate)
-    req["limits"] = limits
-    meas = doc.get("measurement", {})
-    if not isinstance(meas, dict):
-        raise _err(path, "measurement", "not an object", "give a measurement block (docs/experiments.md)")
-    req["measurement"] = meas
-    base = doc.get("baseline")
-    if base is None:
-        req["baseline"] = []
-    else:
-        files = [base] if isinstance(base, str) else base
-        if not (isinstance(files, list) and all(isinstance(f, str) for f in files)):
-            raise _err(path, "baseline", f"{base!r} is not a folder or a list of files", "give one of those")
-        out = []
-        for f in files:
-            full = os.path.join(here, f)
-            if os.path.isdir(full):
-                out += sorted(os.path.join(full, n) for n in os.listdir(full) if n.endswith(".json"))
-            elif os.path.isfile(full):
-                out.append(full)
-            else:
-                raise _err(path, "baseline", f"{full} does not exist", "give an existing folder or file")
-        req["baseline"] = out
-    dur = req["total_duration_s"] / req["experiments"]
-    n = dur / req["sample_period_s"]
-    if abs(n - round(n)) > 1e-6 or round(n) % req["segments"]:
-        raise _err(
-            path,
-            "segments",
-            f"each log ({dur:g} s = {n:g} samples) does not split into {req['segments']} segments of whole samples",
-            "choose total_duration_s, experiments and segments so that it does",
-        )
-    req["duration_s"] = dur
-    return req
+        return sd.load_design_request(path)
+    except sd.DesignError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def schedule_figure(schedule, values, rates):
@@ -266,32 +137,25 @@ def cmd_design_experiment(a: argparse.Namespace) -> int:
     if a.iterations is not None:
         if a.iterations < 0:
             raise UsageError("--iterations must be >= 0")
-        req["iterations"] = a.iterations
-    params = sj.paper_params() if req["params"] is None else sj.load_params(req["params"])
-    lim = req["limits"]
+        req = dataclasses.replace(req, iterations=a.iterations)
+    params = sj.paper_params() if req.params is None else sj.load_params(req.params)
+    limits = req.limits
     fn, zeta = float(params.usm.f_n), float(params.usm.zeta)
-    f_lo, f_hi = lim["frequency_Hz"]
+    f_lo, f_hi = limits.frequency_Hz
     if f_lo <= fn * (1 + zeta) and f_hi >= fn * (1 - zeta):
         raise UsageError(
             f"{a.request}: limits.frequency_Hz [{f_lo:g}, {f_hi:g}] reaches the stator resonance band "
             f"{fn * (1 - zeta):.6g}-{fn * (1 + zeta):.6g} Hz, where the speed model (Eq. 29) breaks down. Fix: "
             f"keep the range above {fn * (1 + zeta):.6g} Hz"
         )
-    limits = sd.ScheduleLimits(
-        flywheel_speed_rpm=lim["flywheel_speed_rpm"],
-        voltage_V=lim["voltage_V"],
-        frequency_Hz=lim["frequency_Hz"],
-        phase_rad=lim["phase_rad"],
-        gimbal_rate_rad_s=lim["gimbal_rate_rad_s"],
-    )
     try:
         schedule = sd.Schedule(
-            req["experiments"],
-            req["segments"],
-            req["duration_s"],
+            req.experiments,
+            req.segments,
+            req.duration_s,
             limits,
-            sample_period_s=req["sample_period_s"],
-            measurement=req["measurement"],
+            sample_period_s=req.sample_period_s,
+            measurement=dict(req.measurement),
         )
         # every designed log must be a valid description (the measurement block above all)
         schedule.descriptions(schedule.start_values())
@@ -299,8 +163,8 @@ def cmd_design_experiment(a: argparse.Namespace) -> int:
         raise UsageError(f"{a.request}: {exc}") from None
     os.makedirs(os.path.join(a.out, "experiments"), exist_ok=True)
     t0 = time.perf_counter()
-    opts = idf.FitOptions(rtol=req["rtol"], atol=req["rtol"])
-    blocks, im = schedule.blocks(req["free"], params, options=opts)
+    opts = idf.FitOptions(rtol=req.rtol, atol=req.rtol)
+    blocks, im = schedule.blocks(None if req.free is None else list(req.free), params, options=opts)
     names = im.names
 
     def progress(it, obj, _vals):
@@ -309,9 +173,9 @@ def cmd_design_experiment(a: argparse.Namespace) -> int:
     res = sd.optimise_design(
         blocks,
         schedule.space,
-        criterion=req["criterion"],
-        iterations=req["iterations"],
-        learning_rate=req["learning_rate"],
+        criterion=req.criterion,
+        iterations=req.iterations,
+        learning_rate=req.learning_rate,
         callback=progress,
     )
     t_opt = time.perf_counter() - t0
@@ -326,35 +190,33 @@ def cmd_design_experiment(a: argparse.Namespace) -> int:
     designed = idf.information_matrix(descs, names, params)
     rates = schedule.predicted_rates(res.values, params)
     max_rate = [float(abs(r).max()) for r in rates]
-    doc = dict(
+    doc: dict[str, Any] = dict(
         format="sgcmg-experiment-design/1",
         request=os.path.abspath(a.request),
-        criterion=req["criterion"],
+        criterion=req.criterion,
         free=names,
         designed=_bounds_doc(designed),
         baseline=None,
-        baseline_files=req["baseline"],
+        baseline_files=list(req.baseline),
         baseline_skipped=[],
-        total_duration_s=dict(designed=req["total_duration_s"], baseline=None),
+        total_duration_s=dict(designed=req.total_duration_s, baseline=None),
         experiments=[os.path.relpath(f, a.out) for f in files],
         design_variables=res.values,
         max_gimbal_rate_rad_s=max_rate,
-        rate_limit_rad_s=lim["gimbal_rate_rad_s"],
+        rate_limit_rad_s=limits.gimbal_rate_rad_s,
         rate_penalty=res.penalty,
         history=res.history,
         start_criterion=res.start_criterion,
-        optimiser=dict(
-            method="optax.adam", iterations=res.iterations, learning_rate=req["learning_rate"], rtol=req["rtol"]
-        ),
+        optimiser=dict(method="optax.adam", iterations=res.iterations, learning_rate=req.learning_rate, rtol=req.rtol),
         wall_time_s=dict(optimise=t_opt, bounds=None),
     )
     out_json = os.path.join(a.out, "design.json")
     # written before the baseline's bounds too, so that a failure there keeps the design
     sj.atomic_write_json(out_json, doc)
     baseline = None
-    if req["baseline"]:
+    if req.baseline:
         base_descs = []
-        for f in req["baseline"]:
+        for f in req.baseline:
             d = idf.load_experiment(f)
             if d["measurement"]["mount_resonance_Hz"] is not None and d["measurement"]["mount_gain"] > 0:
                 doc["baseline_skipped"].append(f)  # the information through a mount is not modelled
@@ -368,7 +230,7 @@ def cmd_design_experiment(a: argparse.Namespace) -> int:
     print(f"wrote {out_json}")
     savefig(schedule_figure(schedule, res.values, rates), os.path.join(a.out, "schedule.png"))
     base_se = None if baseline is None else baseline.crlb_relative
-    info_fig = information_figure(names, base_se, designed.crlb_relative, res.history, req["criterion"])
+    info_fig = information_figure(names, base_se, designed.crlb_relative, res.history, req.criterion)
     savefig(info_fig, os.path.join(a.out, "information.png"))
     print(f"{'parameter':<18}{'value':>12}{'CRLB designed':>16}{'CRLB baseline':>16}")
     for i, n in enumerate(names):
@@ -378,10 +240,10 @@ def cmd_design_experiment(a: argparse.Namespace) -> int:
         f"max |correlation|: designed {doc['designed']['max_abs_correlation']:.3f}"
         + ("" if baseline is None else f", baseline {doc['baseline']['max_abs_correlation']:.3f}")
     )
-    over = [k + 1 for k, r in enumerate(max_rate) if r > lim["gimbal_rate_rad_s"] * 1.001]
+    over = [k + 1 for k, r in enumerate(max_rate) if r > limits.gimbal_rate_rad_s * 1.001]
     if over:
         print(
-            f"warning: logs {over} exceed the gimbal rate limit {lim['gimbal_rate_rad_s']} rad/s "
+            f"warning: logs {over} exceed the gimbal rate limit {limits.gimbal_rate_rad_s} rad/s "
             "(the penalty did not hold them): lower limits.voltage_V or raise iterations"
         )
     return 0

@@ -35,6 +35,7 @@ from ._experiment_design import (
     optimise_design,
 )
 from ._objective import AGGREGATES, METRICS, SMOOTH_AMPLITUDE_TEMPERATURE, DesignError, Objective
+from ._request import DesignRequest, load_design_request, parse_design_request
 from ._ruggedness import PATH_RESOLUTION, PATH_RUGGEDNESS_DEFINITION, path_ruggedness, slope_sign_changes
 from ._sensitivity import sensitivities
 from ._study import (
@@ -91,6 +92,9 @@ __all__: list[str] = [
     "slope_sign_changes",
     "sensitivities",
     "STUDY_FORMAT",
+    "DesignRequest",
+    "load_design_request",
+    "parse_design_request",
     "load_study",
     "parse_study",
     # calibration to the paper's figures

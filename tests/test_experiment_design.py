@@ -218,8 +218,8 @@ def test_the_example_request_is_valid():
     from sgcmg_cli.design_experiment import parse_request
 
     req = parse_request("data/design_request.json")
-    assert req["total_duration_s"] == 7.0 and req["duration_s"] == 1.75
-    assert len(req["baseline"]) == 8  # data/experiments (the mount log is skipped at run time)
+    assert req.total_duration_s == 7.0 and req.duration_s == 1.75
+    assert len(req.baseline) == 8  # data/experiments (the mount log is skipped at run time)
 
 
 @pytest.mark.slow
