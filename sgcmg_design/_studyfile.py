@@ -23,18 +23,20 @@ Layout (every key but ``variables`` and ``operating_points`` optional; SI units,
     }
 
 A relative ``params`` path is read relative to the study file.  ``load_study`` returns
-``(Study, optimiser options)``; every problem is a ``DesignError`` naming the key.
+``(Study, optimiser options)``; every problem is a ``DesignError`` naming the key.  The keys are
+tables of ``identification.SchemaKey`` checked by the one schema walker
+(``identification.check_keys``), worded in the study file's voice (``KEY = VALUE: problem``).
 """
 
 from __future__ import annotations
 
 import json
-import math
 import os
 import pathlib
 from collections.abc import Mapping
 from typing import Any
 
+import identification as idf
 import sgcmg_jax as sj
 
 from ._objective import DesignError, Objective
@@ -65,24 +67,121 @@ _SIM = ("duration", "dt", "t_stable", "rtol", "atol", "max_steps", "stiffness", 
 OPTIMISER_DEFAULTS: dict[str, Any] = {"max_iterations": 30, "rtol": 1e-5, "memory": 10, "max_step": 1.0}
 
 
-def _keys(where: str, d: Any, known) -> dict:
-    if not isinstance(d, Mapping):
-        raise DesignError(f"{where} must be a JSON object, got {type(d).__name__}")
-    bad = [k for k in d if k not in known]
-    if bad:
-        raise DesignError(f"{where}: unknown key(s) {', '.join(map(repr, bad))}; known keys are {', '.join(known)}")
-    return dict(d)
+class _StudyStyle(idf.SchemaStyle):
+    """The study file's voice: ``KEY = VALUE: problem`` (``load_study`` prefixes the file)."""
+
+    extensions = None
+    null = "error"
+
+    def error(self, key, problem, fix):
+        return DesignError(f"{problem}. Fix: {fix}" if fix else problem)
+
+    def unknown(self, where, names, allowed, key):
+        return DesignError(
+            f"{where or 'study'}: unknown key(s) {', '.join(map(repr, names))}; "
+            f"known keys are {', '.join(allowed if where else _TOP)}"
+        )
+
+    def missing(self, dotted, key):
+        if key.missing:
+            return DesignError(key.missing.format(parent=dotted.rpartition(".")[0]))
+        return DesignError(f"the study has no {dotted!r}. Fix: add it (see docs/design.md)")
+
+    def wrong(self, dotted, key, value, why):
+        if key.problem:
+            return DesignError(key.problem.format(name=dotted, value=value))
+        if key.type == "object":
+            return DesignError(f"{dotted} must be a JSON object, got {type(value).__name__}")
+        return DesignError(f"{dotted} = {value!r}: must be a finite number")
 
 
-def _number(where: str, x: Any) -> float:
-    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-        raise DesignError(f"{where} = {x!r}: must be a finite number")
-    return float(x)
+def _text(v, dotted, ctx) -> str:
+    return str(v)
+
+
+def _simulation(kw: dict[str, Any]) -> Simulation:
+    try:
+        sim = Simulation(**kw)
+        sim.model()
+    except ValueError as exc:
+        raise DesignError(f"simulation: {exc}") from None
+    return sim
+
+
+def _built(keys: dict[str, idf.SchemaKey], build) -> idf.SchemaKey:
+    """An object of ``keys``, checked, then ``build(checked)`` (what rejects a bad combination)."""
+    obj = idf.SchemaKey("object", keys=keys)
+    return idf.SchemaKey("any", default={}, parse=lambda v, dotted, ctx: build(_one(dotted, v, obj)))
+
+
+_NUMBER = idf.SchemaKey("number")
+_ANY = idf.SchemaKey("any")
+_REQUIRED = ("operating_points", "variables")
+# in the order of the file's layout, which is the order of the checks
+SCHEMA: dict[str, idf.SchemaKey] = {
+    "format": idf.SchemaKey(
+        "choice",
+        choices=(STUDY_FORMAT,),
+        default=STUDY_FORMAT,
+        problem="format {value!r}: this version reads " + repr(STUDY_FORMAT),
+    ),
+    "description": _ANY,
+    "params": idf.SchemaKey("any", null="keep", parse=lambda v, dotted, ctx: _params(v, ctx.source)),
+    "drive": _built({k: _NUMBER for k in _DRIVE}, lambda d: Drive(**d)),
+    "objective": _built(
+        {k: _NUMBER if k.endswith("_deg_s") else _ANY for k in _OBJECTIVE},
+        lambda d: Objective(**{_OBJECTIVE[k]: v for k, v in d.items()}),
+    ),
+    "operating_points": idf.SchemaKey("any", required=True),
+    "variables": idf.SchemaKey("any", required=True),
+    "simulation": _built(
+        {
+            k: idf.SchemaKey("any", parse=_text)
+            if k in ("stiffness", "torque", "gradient")
+            else idf.SchemaKey("integer", least=1, problem="{name} = {value!r}: must be a whole number >= 1")
+            if k == "max_steps"
+            else _NUMBER
+            for k in _SIM
+        },
+        _simulation,
+    ),
+    "optimiser": idf.SchemaKey(
+        "object",
+        default={},
+        keys={
+            "max_iterations": idf.SchemaKey(
+                "integer", least=0, default=30, problem="{name} = {value!r}: must be a whole number >= 0"
+            ),
+            **{k: idf.SchemaKey("any", default=v) for k, v in OPTIMISER_DEFAULTS.items() if k != "max_iterations"},
+        },
+    ),
+}
+_POINT = idf.SchemaKey(
+    "object",
+    keys={
+        "rpm": idf.SchemaKey("number", required=True, missing="{parent} needs 'rpm' (flywheel speed)"),
+        "gimbal_rate_deg_s": idf.SchemaKey("number", null="keep", default=8.0),
+        "weight": idf.SchemaKey("number", default=1.0),
+    },
+)
+_VARIABLE = idf.SchemaKey(
+    "object",
+    keys={
+        "bounds": idf.SchemaKey("any", null="keep", default=None),
+        "start": idf.SchemaKey("number", null="keep", default=None),
+        "integer": idf.SchemaKey("bool", default=False, problem="{name} must be true or false"),
+    },
+)
+
+
+def _one(name: str, v: Any, key: idf.SchemaKey) -> Any:
+    """``v`` checked as the object ``name`` of schema ``key`` (the study's voice)."""
+    return idf.check_keys({name: v}, {name: key}, _StudyStyle())[name]
 
 
 def _points(spec: Any) -> list[OperatingPoint]:
     if isinstance(spec, Mapping):
-        d = _keys("operating_points", spec, ("rpm", "gimbal_rate_deg_s", "weight"))
+        d = _one("operating_points", spec, idf.SchemaKey("object", keys=dict.fromkeys(_POINT.keys or {}, _ANY)))
         if not isinstance(d.get("rpm"), list) or not d["rpm"]:
             raise DesignError("operating_points.rpm must be a non-empty list of flywheel speeds (rpm)")
         spec = [{**d, "rpm": r} for r in d["rpm"]]
@@ -90,17 +189,8 @@ def _points(spec: Any) -> list[OperatingPoint]:
         raise DesignError("operating_points must be a non-empty list of {rpm, gimbal_rate_deg_s, weight}")
     out = []
     for i, p in enumerate(spec):
-        d = _keys(f"operating_points[{i}]", p, ("rpm", "gimbal_rate_deg_s", "weight"))
-        if "rpm" not in d:
-            raise DesignError(f"operating_points[{i}] needs 'rpm' (flywheel speed)")
-        rate = d.get("gimbal_rate_deg_s", 8.0)
-        out.append(
-            OperatingPoint(
-                _number(f"operating_points[{i}].rpm", d["rpm"]),
-                None if rate is None else _number(f"operating_points[{i}].gimbal_rate_deg_s", rate),
-                _number(f"operating_points[{i}].weight", d.get("weight", 1.0)),
-            )
-        )
+        d = _one(f"operating_points[{i}]", p, _POINT)
+        out.append(OperatingPoint(d["rpm"], d["gimbal_rate_deg_s"], d["weight"]))
     return out
 
 
@@ -110,20 +200,26 @@ def _variables(spec: Any) -> list[Variable]:
     out = []
     for name, v in spec.items():
         where = f"variables.{name}"
-        if isinstance(v, list):
-            v = {"bounds": v}
-        d = _keys(where, v, ("bounds", "start", "integer"))
-        b = d.get("bounds")
+        d = _one(where, {"bounds": v} if isinstance(v, list) else v, _VARIABLE)
+        b = d["bounds"]
         if not isinstance(b, list) or len(b) != 2:
             raise DesignError(f"{where}: bounds must be [lo, hi] (SI units), got {b!r}")
-        start = None if d.get("start") is None else _number(f"{where}.start", d["start"])
-        integer = d.get("integer", False)
-        if not isinstance(integer, bool):
-            raise DesignError(f"{where}.integer must be true or false")
-        out.append(
-            Variable(name, _number(f"{where}.bounds[0]", b[0]), _number(f"{where}.bounds[1]", b[1]), start, integer)
-        )
+        lo, hi = (float(_one(f"{where}.bounds[{k}]", b[k], _NUMBER)) for k in (0, 1))
+        out.append(Variable(name, lo, hi, d["start"], d["integer"]))
     return out
+
+
+def _params(p: Any, base_dir):
+    try:
+        if isinstance(p, str):
+            return sj.load_params(pathlib.Path(base_dir) / p)
+        if isinstance(p, Mapping):
+            return sj.check_params(sj.params_from_dict(p))
+    except (sj.ParameterError, KeyError) as exc:
+        raise DesignError(f"params: {exc.args[0] if exc.args else exc}") from None
+    if p is not None:
+        raise DesignError("params must be a file name or an object {name: value}")
+    return sj.paper_params()
 
 
 def parse_study(doc: Any, base_dir: str | os.PathLike = ".") -> tuple[Study, dict[str, Any]]:
@@ -141,60 +237,28 @@ def parse_study(doc: Any, base_dir: str | os.PathLike = ".") -> tuple[Study, dic
         DesignError: a wrong format, missing ``operating_points`` or ``variables``, bad parameters,
             simulation or optimiser settings, or what ``Study`` rejects.
     """
-    d = _keys("study", doc, _TOP)
-    fmt = d.get("format", STUDY_FORMAT)
-    if fmt != STUDY_FORMAT:
-        raise DesignError(f"format {fmt!r}: this version reads {STUDY_FORMAT!r}")
-    for key in ("operating_points", "variables"):
-        if key not in d:
-            raise DesignError(f"the study has no {key!r}. Fix: add it (see docs/design.md)")
-    params = sj.paper_params()
-    p = d.get("params")
-    try:
-        if isinstance(p, str):
-            params = sj.load_params(pathlib.Path(base_dir) / p)
-        elif isinstance(p, Mapping):
-            params = sj.check_params(sj.params_from_dict(p))
-        elif p is not None:
-            raise DesignError("params must be a file name or an object {name: value}")
-    except (sj.ParameterError, KeyError) as exc:
-        raise DesignError(f"params: {exc.args[0] if exc.args else exc}") from None
-    drive_d = _keys("drive", d.get("drive", {}), _DRIVE)
-    drive = Drive(**{k: _number(f"drive.{k}", v) for k, v in drive_d.items()})
-    obj_d = _keys("objective", d.get("objective", {}), tuple(_OBJECTIVE))
-    obj_kw: dict[str, Any] = {_OBJECTIVE[k]: v for k, v in obj_d.items()}
-    for kw, key in (("temperature", "temperature_deg_s"), ("amplitude_temperature", "amplitude_temperature_deg_s")):
-        if kw in obj_kw:
-            obj_kw[kw] = _number(f"objective.{key}", obj_kw[kw])
-    objective = Objective(**obj_kw)
-    sim_d = _keys("simulation", d.get("simulation", {}), _SIM)
-    sim_kw: dict[str, Any] = {}
-    for k, v in sim_d.items():
-        if k in ("stiffness", "torque", "gradient"):
-            sim_kw[k] = str(v)
-        elif k == "max_steps":
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise DesignError(f"simulation.max_steps = {v!r}: must be a whole number >= 1")
-            sim_kw[k] = v
-        else:
-            sim_kw[k] = _number(f"simulation.{k}", v)
-    try:
-        sim = Simulation(**sim_kw)
-        sim.model()
-    except ValueError as exc:
-        raise DesignError(f"simulation: {exc}") from None
-    opt = {**OPTIMISER_DEFAULTS, **_keys("optimiser", d.get("optimiser", {}), tuple(OPTIMISER_DEFAULTS))}
-    if not (isinstance(opt["max_iterations"], int) and opt["max_iterations"] >= 0):
-        raise DesignError(f"optimiser.max_iterations = {opt['max_iterations']!r}: must be a whole number >= 0")
+    if not isinstance(doc, Mapping):
+        raise DesignError(f"study must be a JSON object, got {type(doc).__name__}")
+    style = _StudyStyle()
+    # what the whole file is comes first: its keys, its format, the two keys it cannot do without
+    unknown = [k for k in doc if k not in SCHEMA]
+    if unknown:
+        raise style.unknown("", unknown, tuple(SCHEMA), None)
+    if "format" in doc:
+        idf.check_keys({"format": doc["format"]}, {"format": SCHEMA["format"]}, style)
+    for key in _REQUIRED:
+        if key not in doc:
+            raise style.missing(key, SCHEMA[key])
+    d = idf.check_keys(doc, SCHEMA, style, source=base_dir)
     study = Study(
-        objective,
+        d["objective"],
         _points(d["operating_points"]),
         _variables(d["variables"]),
-        params=params,
-        drive=drive,
-        simulation=sim,
+        params=sj.paper_params() if d.get("params") is None else d["params"],
+        drive=d["drive"],
+        simulation=d["simulation"],
     )
-    return study, opt
+    return study, d["optimiser"]
 
 
 def load_study(path: str | os.PathLike) -> tuple[Study, dict[str, Any]]:
@@ -212,7 +276,9 @@ def load_study(path: str | os.PathLike) -> tuple[Study, dict[str, Any]]:
     """
     path = pathlib.Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = idf.strict_loads(path.read_text(encoding="utf-8"), constants=True)
+    except idf.DuplicateKey as exc:
+        raise DesignError(f"{path}: the key {exc.args[0]!r} is given twice. Fix: keep one of the two entries") from None
     except json.JSONDecodeError as exc:
         raise DesignError(f"{path}: not valid JSON ({exc})") from None
     try:
