@@ -131,7 +131,7 @@ def experiment_style(source) -> Style:
 # --------------------------------------------------------------------------------------------------
 
 
-def _number(key: Key, v, dotted: str, style: Style) -> float:
+def _float_of(key: Key, v, dotted: str, style: Style) -> float:
     why = key.problem_of(v)
     if why is not None:
         raise style.wrong(dotted, key, v, why)
@@ -150,7 +150,7 @@ def signal_spec(v, dotted: str, value: Key, duration: float, style: Style) -> fl
         the ``style``'s error, naming the key (``dotted``, e.g. ``drive.voltage_V.steps[1]``).
     """
     if is_finite_number(v):
-        return _number(value, v, dotted, style)
+        return _float_of(value, v, dotted, style)
     if not isinstance(v, Mapping):
         raise style.error(
             dotted,
@@ -171,7 +171,7 @@ def signal_spec(v, dotted: str, value: Key, duration: float, style: Style) -> fl
         k = f"{dotted}.steps[{i}]"
         if not (isinstance(pair, list) and len(pair) == 2):
             raise style.error(k, f"must be a pair [time_s, value], not {pair!r}", f"write e.g. {example}")
-        out.append([_number(_STEP_TIME, pair[0], k + "[0]", style), _number(value, pair[1], k + "[1]", style)])
+        out.append([_float_of(_STEP_TIME, pair[0], k + "[0]", style), _float_of(value, pair[1], k + "[1]", style)])
     _check_step_times(out, dotted, duration, style)
     return {"steps": out}
 

@@ -267,10 +267,12 @@ def _file_names(model, path: str) -> list[str]:
 
 
 def _number(text: str, what: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise UsageError(f"{what}: {text!r} is not a number (SI units, e.g. 1.5e5)") from None
+    from identification import number_text  # the one number rule of every input (a finite plain decimal)
+
+    v = number_text(text)
+    if v is None:
+        raise UsageError(f"{what}: {text!r} is not a number (a finite plain decimal in SI units, e.g. 1.5e5)")
+    return v
 
 
 def _validate(res, model, paths):

@@ -106,7 +106,7 @@ class _RequestStyle(idf.SchemaStyle):
         return self.error(dotted, (key.problem or "is wrong").format(value=value), key.fix)
 
 
-def _number(lo: float, hi: float, *, integer: bool = False, default: Any = None, **kw) -> idf.SchemaKey:
+def _number_key(lo: float, hi: float, *, integer: bool = False, default: Any = None, **kw) -> idf.SchemaKey:
     """A number in [lo, hi]; with ``integer`` a whole number (3.0 counts), returned as int."""
 
     def parse(v, key: str, ctx):
@@ -174,15 +174,15 @@ def _baseline(v, key: str, ctx) -> tuple[str, ...]:
 
 _HALF_PI = math.pi / 2
 SCHEMA: dict[str, idf.SchemaKey] = {
-    "total_duration_s": _number(
+    "total_duration_s": _number_key(
         1e-3, 600.0, required=True, missing="give the total log time in seconds (the bundled set: 7)"
     ),
-    "experiments": _number(1, 50, integer=True, default=1),
-    "segments": _number(1, 50, integer=True, default=2),
-    "sample_period_s": _number(1e-5, 0.1, default=0.001),
-    "iterations": _number(0, 10000, integer=True, default=20),
-    "learning_rate": _number(1e-6, 10.0, default=0.1),
-    "rtol": _number(1e-13, 1e-3, default=1e-8),
+    "experiments": _number_key(1, 50, integer=True, default=1),
+    "segments": _number_key(1, 50, integer=True, default=2),
+    "sample_period_s": _number_key(1e-5, 0.1, default=0.001),
+    "iterations": _number_key(0, 10000, integer=True, default=20),
+    "learning_rate": _number_key(1e-6, 10.0, default=0.1),
+    "rtol": _number_key(1e-13, 1e-3, default=1e-8),
     "criterion": idf.SchemaKey(
         "choice", 'use "D", "A" or "E"', choices=("D", "A", "E"), default="D", problem="{value!r} is not a criterion"
     ),
