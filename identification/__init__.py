@@ -49,13 +49,14 @@ from ._experiment import (
 )
 from ._fit import fit, multistart
 from ._information import Information, InformationModel, crlb, information_matrix, measurement_sigma, planned_data
+from ._load import LOG_LOADERS, register_log_format
 from ._logs import GimbalLog, LogError, LogWarning, file_sha256, load_log, load_logs, write_log
 from ._mount import MountParams, mount_reading
 from ._options import FitOptions
 from ._problem import Problem
 from ._profile import Profile, profile
 from ._readers import emps_to_log, hsm150_to_log
-from ._result import FitResult, result_document, write_result
+from ._result import ChannelFit, FitResult, LogFit, result_document, write_result
 from ._schema import DuplicateKey, check_keys, nearest, number_problem, number_text, strict_loads
 from ._schema import Key as SchemaKey
 from ._schema import Style as SchemaStyle
@@ -66,6 +67,7 @@ from .models import (
     FitModel,
     IdimResult,
     IdimSettings,
+    ParameterSpace,
     SGCMGFitModel,
     idim_document,
     idim_ls,
@@ -81,6 +83,8 @@ __all__ = [
     "AXIS_LOG_FORMAT",
     "load_log",
     "load_logs",
+    "register_log_format",
+    "LOG_LOADERS",
     "load_axis_log",
     "is_axis_log",
     "write_log",
@@ -119,6 +123,8 @@ __all__ = [
     "Profile",
     "FitOptions",
     "FitResult",
+    "LogFit",
+    "ChannelFit",
     "result_document",
     "write_result",
     "validate_axis",
@@ -141,6 +147,7 @@ __all__ = [
     "planned_data",
     # model plug-ins and the layers a fit is made of
     "models",
+    "ParameterSpace",
     "FitModel",
     "SGCMGFitModel",
     "AxisFitModel",

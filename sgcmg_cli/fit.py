@@ -43,6 +43,29 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="axis logs only: held-out logs to simulate with the fitted parameters; their errors "
         "go to fit.json under 'validation'",
     )
+    # sgcmg_jax.VELOCITY_ESTIMATORS' names, written out so that --help needs no JAX import
+    f.add_argument(
+        "--loop",
+        choices=["continuous", "sampled"],
+        default=None,
+        help="closed-loop axis logs only: simulate the loop law continuously on the true state (default) or "
+        "as a digital controller sampled at the log's rate, its command held over the period (--velocity, "
+        "--delay-samples)",
+    )
+    f.add_argument(
+        "--velocity",
+        choices=["central2", "backward", "filtered", "true"],
+        default=None,
+        help="--loop sampled: the controller's velocity estimate, (q_k - q_{k-2})/2h (central2, default: the "
+        "EMPS bench's), (q_k - q_{k-1})/h (backward), backward through a first-order low-pass (filtered, "
+        "--velocity-cutoff) or the true velocity sampled (true)",
+    )
+    f.add_argument(
+        "--velocity-cutoff", type=float, default=None, metavar="HZ", help="--velocity filtered: cut-off (default 100)"
+    )
+    f.add_argument(
+        "--delay-samples", type=int, default=None, metavar="N", help="--loop sampled: computation delay (default 0)"
+    )
     f.add_argument(
         "--mount",
         nargs="?",
@@ -114,6 +137,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
     model = model_for_logs(logs, friction=a.friction)
     if a.mount is not None:
         model = _with_mount(model, a.mount)
+    model = _with_loop(model, a)
     if a.validate and not model.validates:
         raise UsageError(
             f"--validate is not offered for the {model.name} model's logs; compare fits on held-out logs by hand"
@@ -192,6 +216,38 @@ def cmd_fit(a: argparse.Namespace) -> int:
     if not a.no_plots:
         _plots(res, a.out)
     return 0
+
+
+def _with_loop(model, a: argparse.Namespace):
+    """The axis plug-in with ``--loop``/``--velocity``/``--delay-samples``/``--velocity-cutoff`` applied."""
+    from identification.models import AxisFitModel
+
+    sampled_only = {
+        "--velocity": a.velocity,
+        "--velocity-cutoff": a.velocity_cutoff,
+        "--delay-samples": a.delay_samples,
+    }
+    given = [k for k, v in sampled_only.items() if v is not None]
+    if a.loop is None and not given:
+        return model
+    if not isinstance(model, AxisFitModel) or not model.closed_loop:
+        raise UsageError("--loop, --velocity and --delay-samples apply to closed-loop axis logs (e.g. EMPS): drop them")
+    if a.loop != "sampled" and given:
+        raise UsageError(f"{', '.join(given)} set the sampled controller: add --loop sampled")
+    if a.velocity_cutoff is not None and a.velocity != "filtered":
+        raise UsageError("--velocity-cutoff is the filtered derivative's: add --velocity filtered")
+    if a.loop == "continuous":
+        return model
+    import sgcmg_jax as sj
+
+    try:
+        opts = {} if a.velocity_cutoff is None else {"cutoff_hz": a.velocity_cutoff}
+        velocity = sj.velocity_estimator(a.velocity or "central2", **opts)
+        return AxisFitModel(
+            model.friction, closed_loop=True, loop="sampled", velocity=velocity, delay_samples=a.delay_samples or 0
+        )
+    except ValueError as exc:
+        raise UsageError(f"{exc}") from None
 
 
 def _with_mount(model, start_hz: float):
@@ -278,7 +334,7 @@ def _number(text: str, what: str) -> float:
 def _validate(res, model, paths):
     from identification import load_logs
 
-    params = model.set_params(res.problem.base, dict(zip(res.names, res.values)))
+    params = model.set_params(res.base, dict(zip(res.names, res.values)))
     out = []
     for lg in load_logs(paths):
         v = model.validate(params, lg)
@@ -320,7 +376,7 @@ def _logs_figure(res):
     """One row per log and channel, three panels: the rate (sample-to-sample differences / dt) of
     the measured and fitted channel, the residual (fitted - measured) with +-1 noise floor (the
     diagnostics'), and its amplitude spectrum (2 |FFT| / n: a sinusoid's amplitude) with the lines
-    the diagnostics found.  Every axis in the channel's unit (``FitModel.channel_unit``), prefixed
+    the diagnostics found, from ``res.logs``.  Every axis in the channel's unit (``ChannelFit.unit``), prefixed
     where the values are small (urad); the residuals and their spectra of one channel share one
     unit and one scale over all the logs, so that the rows compare."""
     from matplotlib.ticker import NullFormatter
@@ -328,32 +384,29 @@ def _logs_figure(res):
     from ._common import FIG_WIDTH, axis_label, pyplot, unit_scale
 
     plt = pyplot()
-    pr = res.problem
     diag = {(e["log"], e["channel"]): e for e in (res.diagnostics or {}).get("logs", [])}
-    rows = [(d, c, ch[c]) for d, ch in zip(pr.datas, pr.channel_results(res.u)) for c in ch]
+    rows = [(lf, c, ch) for lf in res.logs for c, ch in lf.channels.items()]
     # one residual unit per channel: from every log's residual and noise floor
     pooled: dict[str, list] = {}
     for d, c, ch in rows:
-        pooled.setdefault(c, [pr.model.channel_unit(c, d)]).extend(
-            [ch["residual"], [diag.get((d.label, c), {}).get("noise_floor") or 0.0]]
-        )
+        pooled.setdefault(c, [ch.unit]).extend([ch.residual, [diag.get((d.label, c), {}).get("noise_floor") or 0.0]])
     res_unit = {c: unit_scale(np.concatenate(v[1:]), v[0]) for c, v in pooled.items()}
     shared: dict[str, list] = {}  # channel -> (residual, spectrum axes, lines marked) per row
     fig = plt.figure(figsize=(FIG_WIDTH, 0.5 + 2.9 * len(rows)), layout="constrained")
     subs = fig.subfigures(len(rows), 1, squeeze=False)[:, 0]
     for k, (sub, (d, c, ch)) in enumerate(zip(subs, rows)):
-        unit = pr.model.channel_unit(c, d)
-        name = os.path.splitext(os.path.basename(str(d.log.path)))[0]
-        title = name if d.label in (name, str(d.log.path)) else f"{name}: {d.label}"
+        unit = ch.unit
+        name = os.path.splitext(os.path.basename(d.path))[0]
+        title = name if d.label in (name, d.path) else f"{name}: {d.label}"
         sub.suptitle(f"{title}  [{c}]", fontsize=11, ha="left", x=0.01, fontweight="bold")
         ax = sub.subplots(1, 3, gridspec_kw=dict(width_ratios=[1.1, 1.1, 1]))
         t, dt = d.ts, np.diff(d.ts)
-        rates = np.diff(ch["measured"]) / dt, np.diff(ch["fitted"]) / dt
+        rates = np.diff(ch.measured) / dt, np.diff(ch.fitted) / dt
         f_rate, u_rate = unit_scale(np.concatenate(rates), f"{unit}/s" if unit else "")
         ax[0].plot(t[1:], f_rate * rates[0], lw=1.2, color="C0", label="measured")
         ax[0].plot(t[1:], f_rate * rates[1], lw=0.7, color="C1", label="fitted")
         ax[0].set_ylabel(axis_label(_RATE_NAMES.get(c, f"{c} rate"), u_rate))
-        ri = ch["residual"]
+        ri = ch.residual
         e = diag.get((d.label, c), {})
         floor = e.get("noise_floor")
         f_res, u_res = res_unit[c]

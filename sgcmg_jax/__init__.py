@@ -7,15 +7,19 @@ Tables 1-2, and the generic get/set/check of any parameter PyTree), ``_elliptic`
 ``_usm`` (stator wave speed, Eq. 29), ``_friction`` (LuGre, Eqs. 26-33), ``_inputs`` (signals),
 ``_model`` (coupled vector field), ``_simulate`` (diffrax), ``_campbell`` (Fig. 10-12 maps),
 ``_analysis`` (trajectory figures), ``_sweep`` (batched, chunked, sharded sweeps), ``_axis`` (a 1-DOF
-friction axis built from the same LuGre element, for measured drives such as EMPS and HSM150).  It
+friction axis built from the same LuGre element, for measured drives such as EMPS and HSM150),
+``_sampled`` (sampled-data control: velocity estimators, the sampled loop, the zero-order hold).  It
 knows nothing of logs or fitting (that is ``identification``).
 """
 
 import jax as _jax
 
+from ._devices import DeviceSettings, configure_cpu_devices
 from ._runtime import RuntimeSettings, configure_runtime, runtime_settings
 
-# Every solver loop compiled from here on is one kernel on a CPU (_runtime.py; SGCMG_FUSED_LOOP=0: off).
+# Before any array exists: every solver loop compiled from here on is one kernel on a CPU
+# (_runtime.py; SGCMG_FUSED_LOOP=0: off), and JAX gets one CPU device per core (_devices.py;
+# SGCMG_DEVICES=1: one device).
 runtime_settings()
 
 # Micro-vibrations are ~1e-6 rad: the physics needs float64.
@@ -76,6 +80,19 @@ from ._friction import (  # noqa: E402
     stribeck_curve,
     taylor_force,
 )
+from ._friction_laws import (  # noqa: E402
+    FRICTION_LAWS,
+    ContactCoefficients,
+    Coulomb,
+    FrictionLaw,
+    LuGre,
+    NoFriction,
+    QuasiStatic,
+    Stribeck,
+    Taylor,
+    contact_coefficients,
+    friction_law,
+)
 from ._inputs import InputError, Inputs, Signal, SpeedLoop, check_inputs, stackable_inputs  # noqa: E402
 from ._io import atomic_write_bytes, atomic_write_json, atomic_write_text  # noqa: E402
 from ._model import (  # noqa: E402
@@ -110,6 +127,18 @@ from ._params import (  # noqa: E402
     resolve_name,
     save_params,
     set_params,
+)
+from ._sampled import (  # noqa: E402
+    VELOCITY_ESTIMATORS,
+    AbstractVelocityEstimator,
+    BackwardDifference,
+    FilteredDerivative,
+    SampledPDLoop,
+    SampledVelocity,
+    TwoSampleDifference,
+    estimate_velocity,
+    simulate_sampled,
+    velocity_estimator,
 )
 from ._sensitivity import ErrorControlledForward  # noqa: E402
 from ._simulate import (  # noqa: E402
@@ -192,6 +221,18 @@ __all__ = [
     "quasistatic_force",
     "taylor_force",
     "steady_state_force",
+    # friction laws as types, one registry (the gimbal's and the axis's)
+    "FrictionLaw",
+    "NoFriction",
+    "Coulomb",
+    "Stribeck",
+    "QuasiStatic",
+    "Taylor",
+    "LuGre",
+    "FRICTION_LAWS",
+    "friction_law",
+    "ContactCoefficients",
+    "contact_coefficients",
     # inputs
     "Inputs",
     "Signal",
@@ -248,10 +289,23 @@ __all__ = [
     "AXIS_FRICTION",
     "AXIS_STATE_NAMES",
     "simulate_axis",
-    # runtime: the fused CPU loop set up at import (_runtime.py)
+    # sampled-data control: a discrete controller, zero-order hold, a continuous plant
+    "SampledPDLoop",
+    "AbstractVelocityEstimator",
+    "SampledVelocity",
+    "BackwardDifference",
+    "TwoSampleDifference",
+    "FilteredDerivative",
+    "VELOCITY_ESTIMATORS",
+    "velocity_estimator",
+    "estimate_velocity",
+    "simulate_sampled",
+    # runtime: the fused CPU loop and the CPU devices set up at import (_runtime.py, _devices.py)
     "runtime_settings",
     "configure_runtime",
     "RuntimeSettings",
+    "configure_cpu_devices",
+    "DeviceSettings",
     # I/O
     "atomic_write_text",
     "atomic_write_bytes",
