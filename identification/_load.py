@@ -5,7 +5,7 @@ A log is ``NAME.csv`` plus its JSON sidecar ``NAME.json``.  The loaders are a re
 ``AxisLog``), and a sidecar of no registered format with ``load_log`` (a ``GimbalLog``, whose checks
 then report a wrong or missing format).  A new format plugs in with :func:`register_log_format`.  A
 folder stands for every ``*.csv`` in it.  The formats are documented in docs/log_format.md.  This
-module sits above the format modules (they import only ``identification._logio``), so there is no
+module sits above the format modules (they import only the I/O core, ``_logio`` and ``_sidecar``), so there is no
 import circle.
 """
 
@@ -18,7 +18,8 @@ from pathlib import Path
 from ._axislog import AXIS_LOG_FORMAT, load_axis_log
 from ._gimbal_rules import LOG_FORMAT
 from ._gimballog import load_log
-from ._logio import LogError, sidecar_format
+from ._logio import LogError
+from ._sidecar import sidecar_format
 
 __all__ = ["load_logs", "register_log_format", "LOG_LOADERS"]
 
