@@ -36,8 +36,8 @@ from ._gimbal_rules import (
     SIDECAR_TEMPLATE,
     check_header,
     check_time,
-    check_units,
 )
+from ._gimbal_units import check_units
 from ._logio import (
     LogError,
     checked_before_writing,

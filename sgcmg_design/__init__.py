@@ -35,6 +35,7 @@ from ._experiment_design import (
     optimise_design,
 )
 from ._objective import AGGREGATES, METRICS, SMOOTH_AMPLITUDE_TEMPERATURE, DesignError, Objective
+from ._optimise import FunctionStudy, OptimResult, optimise, round_integers
 from ._request import DesignRequest, load_design_request, parse_design_request
 from ._ruggedness import PATH_RESOLUTION, PATH_RUGGEDNESS_DEFINITION, path_ruggedness, slope_sign_changes
 from ._sensitivity import sensitivities
@@ -42,14 +43,10 @@ from ._study import (
     DRIVE_VARIABLES,
     Drive,
     Evaluation,
-    FunctionStudy,
     OperatingPoint,
-    OptimResult,
     Simulation,
     Study,
     Variable,
-    optimise,
-    round_integers,
     variable_unit,
 )
 from ._studyfile import STUDY_FORMAT, load_study, parse_study
