@@ -52,6 +52,7 @@ from ._study import (
     variable_unit,
 )
 from ._studyfile import STUDY_FORMAT, load_study, parse_study
+from ._switching import DEFAULT_SWITCH_WIDTH_S, LBFGSResult, SwitchingSchedule, optimise_lbfgs
 from ._targets import (
     PAPER_TARGETS,
     SETUPS,
@@ -119,6 +120,10 @@ __all__: list[str] = [
     "DesignResult",
     "DesignSpace",
     "Schedule",
+    "SwitchingSchedule",
+    "optimise_lbfgs",
+    "LBFGSResult",
+    "DEFAULT_SWITCH_WIDTH_S",
     "ScheduleLimits",
     "criterion_value",
     "optimise_design",

@@ -1,9 +1,10 @@
 """Input signals of a simulation: flywheel speed and the USM drive (frequency, voltage, phase).
 
-Each input is a ``Signal``: a constant, a logged time series (linear interpolation) or a piecewise
-constant sequence of steps (zero-order hold, for the DSP's speed steps and reversals).  Signals are
-PyTrees of arrays, so they can be batched with ``vmap`` and differentiated; only the interpolation
-kind is static.
+Each input is a ``Signal``: a constant, a logged time series (linear interpolation), a piecewise
+constant sequence of steps (zero-order hold, for the DSP's speed steps and reversals) or a sequence
+of smooth steps (tanh transitions of a stated width, so that a design can differentiate with
+respect to the step times).  Signals are PyTrees of arrays, so they can be batched with ``vmap`` and
+differentiated; only the interpolation kind and a smooth step's width are static.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from jaxtyping import Array, Float, PyTree
 from ._fields import f64, is_concrete
 from ._params import ParameterError, SGCMGParams
 
-Interpolation = Literal["linear", "hold"]
+Interpolation = Literal["linear", "hold", "smooth"]
 
 PAD_SPACING_S = 1e9
 """Spacing (s) of the knots :meth:`Signal.padded` appends after a signal's last: beyond the end of any
@@ -37,12 +38,14 @@ class Signal(eqx.Module):
 
     ``interpolation="linear"``: piecewise linear between samples (a logged series).
     ``interpolation="hold"``: value ``values[i]`` on ``[ts[i], ts[i+1])`` (steps).
+    ``interpolation="smooth"``: smooth steps of time constant ``width`` (``Signal.smooth_steps``).
     Outside ``[ts[0], ts[-1]]`` the end values are held.  One sample is a constant.
     """
 
     ts: Float[Array, " n"]
     values: Float[Array, " n"]
     interpolation: Interpolation = eqx.field(static=True, default="linear")
+    width: float | None = eqx.field(static=True, default=None)
 
     @classmethod
     def constant(cls, value) -> Signal:
@@ -57,11 +60,41 @@ class Signal(eqx.Module):
         """``values[i]`` from ``ts[i]`` on (``ts[0]`` is where the first value starts)."""
         return cls(jnp.asarray(ts, jnp.float64), jnp.asarray(values, jnp.float64), "hold")
 
+    @classmethod
+    def smooth_steps(cls, ts, values, width: float) -> Signal:
+        """Steps from ``values[i - 1]`` to ``values[i]`` centred on ``ts[i]``, each a tanh of time
+        constant ``width`` (s):
+
+            s(t) = values[0] + sum_{i >= 1} (values[i] - values[i-1]) (1 + tanh((t - ts[i]) / width)) / 2.
+
+        A transition goes from 10 % to 90 % of its step in 2 atanh(0.8) width = 2.197 width; at
+        ``ts[i] +- 8 width`` it is within 1.2e-7 of its step.  ``ts[0]`` only marks where the first
+        value starts.  Unlike ``steps`` the signal is smooth in t and in the step times ``ts``, so
+        a simulation can be differentiated with respect to them (experiment design); the solver has
+        no jump to stop at and resolves each transition with its own step-size control.
+
+        Args:
+            ts: the step times (s), strictly increasing, shape (n,).
+            values: the level after each step, shape (n,).
+            width: the transitions' time constant (s), > 0 (static: one compiled program per width).
+
+        Raises:
+            ValueError: a width that is not a positive finite number.
+        """
+        w = float(width)
+        if not (math.isfinite(w) and w > 0):
+            raise ValueError(f"Signal.smooth_steps: width {width!r} s must be a positive number of seconds")
+        return cls(jnp.asarray(ts, jnp.float64), jnp.asarray(values, jnp.float64), "smooth", w)
+
     def __call__(self, t) -> Float[Array, ""]:
         if self.ts.shape[-1] == 1:
             return self.values[..., 0]
         if self.interpolation == "linear":
             return jnp.interp(t, self.ts, self.values)
+        if self.interpolation == "smooth":
+            jumps = jnp.diff(self.values, axis=-1)
+            rise = 0.5 * (1.0 + jnp.tanh((t - self.ts[..., 1:]) / self.width))
+            return self.values[..., 0] + jnp.sum(jumps * rise, axis=-1)
         i = jnp.clip(jnp.searchsorted(self.ts, t, side="right") - 1, 0, self.ts.shape[-1] - 1)
         return self.values[i]
 
@@ -86,6 +119,7 @@ class Signal(eqx.Module):
             jnp.concatenate([self.ts, extra], axis=-1),
             jnp.concatenate([self.values, last], axis=-1),
             self.interpolation,
+            self.width,
         )
 
     @property

@@ -258,3 +258,112 @@ def _monte_carlo(tmp_path, free, n):
     band = 3 / math.sqrt(2 * n)
     assert np.all(np.abs(rms / info.crlb_relative - 1) < band), (rms, info.crlb_relative)
     np.testing.assert_allclose(np.asarray(ses), np.broadcast_to(info.crlb_relative, (n, len(free))), rtol=0.2)
+
+
+# ------------------------------------------------------------------------------------------------
+# Switch times as design variables: smooth steps, L-BFGS-B, the switching schedule
+# ------------------------------------------------------------------------------------------------
+
+
+def test_smooth_steps_follow_the_stated_tanh_and_pad_without_change():
+    """Signal.smooth_steps against the closed form written with NumPy: value, 10-90 % rise time
+    2 atanh(0.8) w, and padding (stacking) leaves every value unchanged."""
+    w = 0.002
+    ts, vals = np.array([0.0, 0.1, 0.3]), np.array([1.0, -1.0, 0.5])
+    sig = sj.Signal.smooth_steps(ts, vals, w)
+    t = np.linspace(-0.05, 0.45, 1001)
+    ref = 1.0 + (-2.0) * 0.5 * (1 + np.tanh((t - 0.1) / w)) + 1.5 * 0.5 * (1 + np.tanh((t - 0.3) / w))
+    got = np.array([float(sig(x)) for x in t])
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
+    one = sj.Signal.smooth_steps([0.0, 0.0 + 1.0], [0.0, 1.0], w)
+    t10, t90 = 1.0 + w * np.arctanh(-0.8), 1.0 + w * np.arctanh(0.8)
+    assert float(one(t10)) == pytest.approx(0.1, abs=1e-12) and float(one(t90)) == pytest.approx(0.9, abs=1e-12)
+    assert t90 - t10 == pytest.approx(2.197 * w, rel=1e-3)
+    padded = sig.padded(6)
+    assert padded.width == w and padded.interpolation == "smooth"
+    np.testing.assert_array_equal(np.array([float(padded(x)) for x in t]), got)
+    assert sig.jump_times is None  # nothing for the solver to stop at
+    with pytest.raises(ValueError, match="width"):
+        sj.Signal.smooth_steps(ts, vals, 0.0)
+
+
+def test_gradient_of_the_simulated_angle_wrt_a_switch_time_matches_a_central_difference():
+    """The point of a smooth switch: d theta(T) / d t_switch by automatic differentiation (reverse
+    mode through the solve) against a central finite difference of two solves at a tight
+    tolerance.  The step is 10 us, a two-hundredth of the width: the angle is curved in the switch
+    time on a scale far below the width (the contact sticks and slips within the transition), and
+    steps of 0.1, 0.3 and 1 ms miss the derivative by 1.1 %, 1.9 % and 21 %."""
+    import jax
+
+    p = sj.SGCMGParams()
+    ts = jnp.linspace(0.0, 0.12, 13)
+
+    def final_angle(t_switch):
+        phase = sj.Signal.smooth_steps(jnp.stack([jnp.asarray(0.0), t_switch]), jnp.array([1.5, -1.5]), 0.002)
+        inputs = sj.Inputs(sj.Signal.constant(4500.0), sj.Signal.constant(45e3), sj.Signal.constant(400.0), phase)
+        tr = sj.simulate(p, inputs, ts, rtol=1e-11, atol=1e-11)
+        return tr.theta[-1]
+
+    t0 = 0.05
+    g = float(jax.grad(final_angle)(jnp.asarray(t0)))
+    h = 1e-5
+    fd = (float(final_angle(jnp.asarray(t0 + h))) - float(final_angle(jnp.asarray(t0 - h)))) / (2 * h)
+    # a later reversal leaves the gimbal driven forward longer: the final angle grows
+    assert g > 0
+    assert g == pytest.approx(fd, rel=5e-4)
+
+
+def test_lbfgs_finds_the_d_optimal_sampling_of_an_exponential_decay_and_says_it_converged():
+    """The closed form of Box and Lucas (1959), as for ``optimise_design``: t1 = a, t2 = a + tau;
+    L-BFGS-B from (2, 3.5) meets its gradient tolerance in a few tens of iterations."""
+    import sgcmg_design as sd
+
+    tau, amp, s = 0.8, 2.0, 0.01
+    a, b = 0.1, 4.0
+
+    def fn(v):
+        y = amp * jnp.exp(-v / tau)
+        jac = jnp.stack([y, y * v / tau], axis=1)
+        return jac.T @ jac / s**2, jnp.zeros(())
+
+    res = sd.optimise_lbfgs(
+        [sd.Block(fn, ["t1", "t2"])],
+        {"t1": (a, b), "t2": (a, b)},
+        {"t1": 2.0, "t2": 3.5},
+        gtol=1e-8,
+        ftol=0.0,
+        max_iterations=200,
+    )
+    assert res.converged, res.message
+    t1, t2 = sorted([res.values["t1"], res.values["t2"]])
+    assert t1 == pytest.approx(a, abs=1e-6)  # on its bound
+    assert t2 == pytest.approx(a + tau, abs=1e-5)
+    det = amp**4 * math.exp(-2 * (t1 + t2) / tau) * (t2 - t1) ** 2 / (tau**2 * s**4)
+    assert res.criterion == pytest.approx(math.log(det), rel=1e-9)
+    assert res.objective > res.start_objective and res.projected_gradient < 1e-6
+    with pytest.raises(ValueError, match="no start"):
+        sd.optimise_lbfgs([sd.Block(fn, ["t1", "t2"])], {"t1": (a, b), "t2": (a, b)}, {"t1": 2.0})
+
+
+def test_switching_schedule_bounds_and_its_staircase_description():
+    """Switch windows are disjoint (the times stay ordered); the description is a valid experiment
+    whose phase equals the smooth signal at each sample's midpoint and the levels away from the
+    switches."""
+    import sgcmg_design as sd
+
+    lim = sd.ScheduleLimits(frequency_Hz=(41000.0, 46000.0), gimbal_rate_rad_s=4.0)
+    sch = sd.SwitchingSchedule(2, 3, 0.4, lim, width_s=0.002)
+    lo2, hi1 = sch.bounds["e0.t2"][0], sch.bounds["e0.t1"][1]
+    assert hi1 < lo2
+    st = sch.start([3000, 6000], [41000, 45000], [400, 300], 1.2)
+    assert st["e1.phase0"] == pytest.approx(-1.2) and st["e0.t2"] == pytest.approx(0.2)
+    d = sch.description(st, 0)
+    assert d["experiment"] == "custom" and d["drive"]["frequency_Hz"] == 41000.0
+    times = idf.experiment_times(d)
+    inputs = idf.experiment_inputs(d)
+    smooth = sch.phase_signal(st, 0)
+    mids = times[:-1] + 0.0005
+    got = np.array([float(inputs.drive_phase_rad(t)) for t in mids])
+    ref = np.array([float(smooth(t)) for t in mids])
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    assert got[0] == pytest.approx(1.2) and got[150] == pytest.approx(-1.2)

@@ -1,0 +1,228 @@
+"""Experiment design with switch times as design variables (issue 31, item 3): L-BFGS-B from
+several starts, then the Cramer-Rao table of the bundled set, the issue-13 design and the new one.
+
+    python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15]
+    python benchmarks/experiment_design_switching.py table
+
+``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
+(``sgcmg_design.SwitchingSchedule``, tanh time constant 2 ms), per log the flywheel speed,
+frequency, voltage, seven phase levels and six switch times (64 variables), within the issue-13
+request's limits (3000-6000 rpm, 50-400 V, 41-46 kHz, |phase| <= pi/2, |gimbal rate| <= 4 rad/s);
+D-optimal for the six parameters at the truth ``data/params_true.json`` (the goal is stated
+there), solver rtol = atol = 1e-7 while optimising.  ``sgcmg_design.optimise_lbfgs``: gtol 1e-3,
+ftol 1e-6.  Each start's record ``benchmarks/results/experiment_design_switching/start_X.json`` is
+rewritten after every iteration (resumable: a finished start is skipped, an unfinished one
+restarts from its last iterate).
+
+``table``: the best finished start's descriptions (the smooth drive as a one-sample staircase) to
+``.../experiment_design_switching/experiments/designed_K.json``, and the CRLB and the F_C-omega_s
+correlation of the three sets at the truth and at the paper's values
+(``identification.information_matrix``, default tolerance) to
+``benchmarks/results/experiment_design_switching.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path[:0] = [str(REPO)]
+
+import numpy as np  # noqa: E402
+
+import identification as idf  # noqa: E402
+import sgcmg_jax as sj  # noqa: E402
+from sgcmg_design import ScheduleLimits, SwitchingSchedule, optimise_lbfgs  # noqa: E402
+
+DIR = HERE / "results" / "experiment_design_switching"
+OUT = HERE / "results" / "experiment_design_switching.json"
+FREE = ["friction.sigma0", "friction.sigma1", "friction.F_S", "friction.F_C", "friction.omega_s", "bearing.preload"]
+LIMITS = ScheduleLimits(
+    flywheel_speed_rpm=(3000.0, 6000.0),
+    voltage_V=(50.0, 400.0),
+    frequency_Hz=(41000.0, 46000.0),
+    phase_rad=(-math.pi / 2, math.pi / 2),
+    gimbal_rate_rad_s=4.0,
+)
+N_LOGS, N_SWITCHES, DURATION = 4, 6, 1.75
+# the starts: speeds (rpm), frequencies (Hz), voltages (V), phase amplitude (rad)
+STARTS = {
+    "A": ([3000, 4000, 5000, 6000], [41000, 41000, 41000, 45000], [400] * 4, 1.5),
+    "B": ([3500, 4200, 4800, 5500], [41500] * 4, [400] * 4, 1.2),
+    "C": ([6000, 5000, 4000, 3000], [42000, 44000, 42000, 44000], [350] * 4, 1.4),
+    "D": ([3300, 3900, 4700, 5500], [43500] * 4, [390] * 4, 1.4),
+}
+
+
+def _write(path: pathlib.Path, doc) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(doc, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def schedule() -> SwitchingSchedule:
+    return SwitchingSchedule(N_LOGS, N_SWITCHES, DURATION, LIMITS)
+
+
+def optimise(start: str, iterations: int) -> None:
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sch = schedule()
+    rec_path = DIR / f"start_{start}.json"
+    rec = json.loads(rec_path.read_text()) if rec_path.exists() else None
+    if rec and rec.get("finished"):
+        print(f"start {start}: finished already ({rec['result']['message']})")
+        return
+    x0 = sch.start(*STARTS[start])
+    previous = []
+    if rec and rec.get("iterations"):
+        x0 = rec["iterations"][-1]["values"]
+        previous = rec["iterations"]
+        print(f"start {start}: resuming from iteration {len(previous)}", flush=True)
+    rec = {"start": start, "start_values": sch.start(*STARTS[start]), "iterations": previous, "finished": False}
+    blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=1e-7, atol=1e-7))
+    t0 = time.perf_counter()
+
+    def cb(it, obj, vals):
+        rec["iterations"].append({"objective": obj, "wall_s": time.perf_counter() - t0, "values": vals})
+        _write(rec_path, rec)
+        print(
+            f"start {start} iteration {len(rec['iterations'])}: objective {obj:.4f} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
+
+    res = optimise_lbfgs(
+        blocks, sch.bounds, x0, criterion="D", max_iterations=iterations, gtol=1e-3, ftol=1e-6, callback=cb
+    )
+    rec["finished"] = True
+    rec["result"] = {
+        "objective": res.objective,
+        "criterion": res.criterion,
+        "penalty": res.penalty,
+        "start_objective": res.start_objective,
+        "iterations": res.iterations,
+        "evaluations": res.evaluations,
+        "converged": res.converged,
+        "message": res.message,
+        "projected_gradient": res.projected_gradient,
+        "wall_s": res.wall_s,
+        "values": res.values,
+        "resumed_after": len(previous),
+    }
+    _write(rec_path, rec)
+    print(
+        f"start {start}: {res.message}; objective {res.start_objective:.3f} -> {res.objective:.3f} "
+        f"in {res.iterations} iterations, {res.evaluations} evaluations, {res.wall_s:.0f} s",
+        flush=True,
+    )
+
+
+def _summary(info: idf.Information) -> dict:
+    c = info.correlation
+    i, j = info.names.index("friction.F_C"), info.names.index("friction.omega_s")
+    off = np.abs(c - np.eye(len(info.names)))
+    return {
+        "crlb_relative": dict(zip(info.names, info.crlb_relative.tolist())),
+        "corr_F_C_omega_s": float(c[i, j]),
+        "max_abs_correlation": float(off.max()),
+        "log_det_fisher": float(np.linalg.slogdet(info.fisher)[1]),
+    }
+
+
+def table() -> None:
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sch = schedule()
+    starts = {}
+    for p in sorted(glob.glob(str(DIR / "start_*.json"))):
+        r = json.loads(pathlib.Path(p).read_text())
+        starts[r["start"]] = r
+    # a finished start's end, or an unfinished start's best iterate so far (recorded as such)
+    ends = {}
+    for k, r in starts.items():
+        if r.get("finished"):
+            ends[k] = (r["result"]["objective"], r["result"]["values"])
+        elif r["iterations"]:
+            it = max(r["iterations"], key=lambda i: i["objective"])
+            ends[k] = (it["objective"], it["values"])
+    if not ends:
+        raise SystemExit("no start has an iterate: run 'optimise' first")
+    best = max(ends, key=lambda k: ends[k][0])
+    values = ends[best][1]
+    done = starts
+    for k, d in enumerate(sch.descriptions(values)):
+        _write(DIR / "experiments" / f"designed_{k + 1}.json", d)
+    sets = {
+        "bundled": [p for p in sorted(glob.glob(str(REPO / "data" / "experiments" / "*.json"))) if "mount" not in p],
+        "issue13": sorted(glob.glob(str(HERE / "results" / "experiment_design" / "experiments" / "*.json"))),
+        "switching": sorted(glob.glob(str(DIR / "experiments" / "*.json"))),
+        "switching_start": [d for d in sch.descriptions(done[best]["start_values"])],
+    }
+    out = {
+        "format": "sgcmg-experiment-design-switching/1",
+        "command": "python benchmarks/experiment_design_switching.py table",
+        "design": {
+            "logs": N_LOGS,
+            "switches_per_log": N_SWITCHES,
+            "duration_s": DURATION,
+            "switch_width_s": sch.width_s,
+            "limits": LIMITS.__dict__,
+            "planned_at": "data/params_true.json",
+            "criterion": "D",
+            "optimiser": "L-BFGS-B (scipy), gtol 1e-3, ftol 1e-6, solver rtol = atol = 1e-7",
+        },
+        "starts": {
+            k: (
+                r.get("result")
+                or {
+                    "finished": False,
+                    "iterations_done": len(r["iterations"]),
+                    "objectives": [i["objective"] for i in r["iterations"]],
+                    "wall_s": r["iterations"][-1]["wall_s"] if r["iterations"] else 0.0,
+                }
+            )
+            for k, r in starts.items()
+        },
+        "best_start": best,
+        "sets": {},
+    }
+    for name, descs in sets.items():
+        row = {}
+        for at, params in (("truth", truth), ("paper", None)):
+            t0 = time.perf_counter()
+            row[at] = _summary(idf.information_matrix(descs, FREE, params))
+            print(
+                f"{name} at {at}: {row[at]['corr_F_C_omega_s']:+.4f} "
+                + " ".join(f"{v * 100:.3g}%" for v in row[at]["crlb_relative"].values())
+                + f" ({time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
+        out["sets"][name] = row
+    _write(OUT, out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    o = sub.add_parser("optimise")
+    o.add_argument("--start", required=True, choices=sorted(STARTS))
+    o.add_argument("--iterations", type=int, default=15)
+    sub.add_parser("table")
+    a = ap.parse_args()
+    if a.cmd == "optimise":
+        optimise(a.start, a.iterations)
+    else:
+        table()
+
+
+if __name__ == "__main__":
+    main()
