@@ -3,6 +3,8 @@ several starts, then the Cramer-Rao table of the bundled set, the issue-13 desig
 
     python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15]
     python benchmarks/experiment_design_switching.py table
+    python benchmarks/experiment_design_switching.py physics
+    python benchmarks/experiment_design_switching.py mc [--seeds 10]
 
 ``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
 (``sgcmg_design.SwitchingSchedule``, tanh time constant 2 ms), per log the flywheel speed,
@@ -10,9 +12,14 @@ frequency, voltage, seven phase levels and six switch times (64 variables), with
 request's limits (3000-6000 rpm, 50-400 V, 41-46 kHz, |phase| <= pi/2, |gimbal rate| <= 4 rad/s);
 D-optimal for the six parameters at the truth ``data/params_true.json`` (the goal is stated
 there), solver rtol = atol = 1e-7 while optimising.  ``sgcmg_design.optimise_lbfgs``: gtol 1e-3,
-ftol 1e-6.  Each start's record ``benchmarks/results/experiment_design_switching/start_X.json`` is
+ftol 1e-3 (absolute, in log det), first step at most 5 % of each range.  Each start's record ``benchmarks/results/experiment_design_switching/start_X.json`` is
 rewritten after every iteration (resumable: a finished start is skipped, an unfinished one
 restarts from its last iterate).
+
+``mc``: a small Monte Carlo of the designed set (synthesize at the truth, fit from the paper's
+values), RMS error against the CRLB, to ``benchmarks/results/experiment_design_switching_mc.json``.
+
+``physics``: hard reversals at fixed frequencies, the correlation against the reachable slip.
 
 ``table``: the best finished start's descriptions (the smooth drive as a one-sample staircase) to
 ``.../experiment_design_switching/experiments/designed_K.json``, and the CRLB and the F_C-omega_s
@@ -90,6 +97,7 @@ def optimise(start: str, iterations: int) -> None:
         previous = rec["iterations"]
         print(f"start {start}: resuming from iteration {len(previous)}", flush=True)
     rec = {"start": start, "start_values": sch.start(*STARTS[start]), "iterations": previous, "finished": False}
+    _write(rec_path, rec)
     blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=1e-7, atol=1e-7))
     t0 = time.perf_counter()
 
@@ -102,7 +110,15 @@ def optimise(start: str, iterations: int) -> None:
         )
 
     res = optimise_lbfgs(
-        blocks, sch.bounds, x0, criterion="D", max_iterations=iterations, gtol=1e-3, ftol=1e-6, callback=cb
+        blocks,
+        sch.bounds,
+        x0,
+        criterion="D",
+        max_iterations=iterations,
+        gtol=1e-3,
+        ftol=1e-3,
+        first_step=0.05,
+        callback=cb,
     )
     rec["finished"] = True
     rec["result"] = {
@@ -154,10 +170,14 @@ def table() -> None:
         elif r["iterations"]:
             it = max(r["iterations"], key=lambda i: i["objective"])
             ends[k] = (it["objective"], it["values"])
-    if not ends:
-        raise SystemExit("no start has an iterate: run 'optimise' first")
-    best = max(ends, key=lambda k: ends[k][0])
-    values = ends[best][1]
+    if not starts:  # no start has recorded an iterate yet: start A's own design
+        starts = {"A": {"start": "A", "start_values": sch.start(*STARTS["A"]), "iterations": [], "finished": False}}
+    if ends:
+        best = max(ends, key=lambda k: ends[k][0])
+        values = ends[best][1]
+    else:  # no iterate yet: the first start's own design
+        best = sorted(starts)[0]
+        values = starts[best]["start_values"]
     done = starts
     for k, d in enumerate(sch.descriptions(values)):
         _write(DIR / "experiments" / f"designed_{k + 1}.json", d)
@@ -178,7 +198,7 @@ def table() -> None:
             "limits": LIMITS.__dict__,
             "planned_at": "data/params_true.json",
             "criterion": "D",
-            "optimiser": "L-BFGS-B (scipy), gtol 1e-3, ftol 1e-6, solver rtol = atol = 1e-7",
+            "optimiser": "L-BFGS-B (scipy), gtol 1e-3, ftol 1e-3 (absolute, log det), first step 5 % of each range, solver rtol = atol = 1e-7",
         },
         "starts": {
             k: (
@@ -210,6 +230,97 @@ def table() -> None:
     _write(OUT, out)
 
 
+def _reversals(speed, f, volts, switches, k, dur=DURATION, amp=math.pi / 2) -> dict:
+    steps, sign = [[0.0, amp]], 1
+    for t in switches:
+        sign = -sign
+        steps.append([t, sign * amp])
+    doc = {
+        "label": f"reversals {k}",
+        "experiment": "custom",
+        "duration_s": dur,
+        "sample_period_s": 0.001,
+        "flywheel_speed_rpm": speed,
+        "drive": {"frequency_Hz": f, "voltage_V": volts, "phase_rad": {"steps": steps}},
+        "initial": {"gimbal_rate_rad_s": 0.0, "xi_rad": 0.0, "spin_angle_rad": 0.0},
+        "measurement": {"seed": k},
+    }
+    return idf.parse_experiment(doc)
+
+
+def physics() -> None:
+    """Hard reversals every 0.25 s at +-pi/2, four logs of 1.75 s at 3000-6000 rpm, 400 V: the
+    F_C-omega_s correlation and the bounds at the truth against the drive frequencies (the stator
+    speed and so the largest slip, twice the stator speed after a reversal)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sw = [0.25 * i for i in range(1, 7)]
+    speeds = [3000, 4000, 5000, 6000]
+    for fs in ([41000] * 4, [45000] * 4, [41000, 41000, 41000, 45000], [41000, 45000, 41000, 45000]):
+        info = idf.information_matrix(
+            [_reversals(s, f, 400, sw, k) for k, (s, f) in enumerate(zip(speeds, fs))], FREE, truth
+        )
+        print(f"{fs}: {_summary(info)}", flush=True)
+
+
+MC_OUT = HERE / "results" / "experiment_design_switching_mc.json"
+
+
+def monte_carlo(seeds: int, max_iterations: int) -> None:
+    """Synthesize the designed set at the truth (measurement seed 1000 s + k: noise, quantisation,
+    the descriptions' 0.1 % speed ripple), fit the six from the paper's values (never the truth),
+    record each fit; resumable (``MC_OUT`` rewritten after every fit)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    tv = {n: float(sj.get_param(truth, n)) for n in FREE}
+    descs = [idf.load_experiment(f) for f in sorted(glob.glob(str(DIR / "experiments" / "*.json")))]
+    if not descs:
+        raise SystemExit("no designed experiments: run 'table' first")
+    rec = json.loads(MC_OUT.read_text()) if MC_OUT.exists() else {}
+    labels = [json.dumps(d["drive"], sort_keys=True) for d in descs]
+    if rec.get("drives") != labels:
+        info = idf.information_matrix(descs, FREE, truth)
+        rec = {"drives": labels, "crlb_relative_at_truth": dict(zip(FREE, info.crlb_relative.tolist())), "fits": {}}
+    for seed in range(seeds):
+        if str(seed) in rec["fits"]:
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            logs = []
+            for k, d in enumerate(descs):
+                stem = os.path.join(tmp, f"log{k}")
+                idf.synthesize(truth, d, stem, seed=1000 * seed + k)
+                logs.append(idf.load_log(stem + ".csv"))
+            t0 = time.perf_counter()
+            res = idf.fit(logs, FREE, base=sj.paper_params(), options=idf.FitOptions(max_iterations=max_iterations))
+            wall = time.perf_counter() - t0
+            doc = idf.result_document(res)
+        p = doc["parameters"]
+        rec["fits"][str(seed)] = {
+            "values": {n: p[n]["value"] for n in FREE},
+            "stderr": {n: p[n]["stderr"] for n in FREE},
+            "status": doc["status"],
+            "iterations": doc["iterations"],
+            "cost": doc["cost"],
+            "wall_s": wall,
+        }
+        fits = rec["fits"].values()
+        rec["summary"] = {
+            n: {
+                "rms_relative_error": float(np.sqrt(np.mean([(f["values"][n] / tv[n] - 1) ** 2 for f in fits]))),
+                "rms_over_crlb": float(
+                    np.sqrt(np.mean([(f["values"][n] / tv[n] - 1) ** 2 for f in fits]))
+                    / rec["crlb_relative_at_truth"][n]
+                ),
+                "median_stderr_over_crlb": float(
+                    np.median([f["stderr"][n] / tv[n] for f in fits]) / rec["crlb_relative_at_truth"][n]
+                ),
+            }
+            for n in FREE
+        }
+        rec["n_seeds"] = len(rec["fits"])
+        rec["load_average"] = [round(x, 2) for x in os.getloadavg()]
+        _write(MC_OUT, rec)
+        print(f"seed {seed}: {doc['status']}, {wall:.0f} s", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -217,9 +328,17 @@ def main() -> None:
     o.add_argument("--start", required=True, choices=sorted(STARTS))
     o.add_argument("--iterations", type=int, default=15)
     sub.add_parser("table")
+    sub.add_parser("physics")
+    m = sub.add_parser("mc")
+    m.add_argument("--seeds", type=int, default=10)
+    m.add_argument("--max-iterations", type=int, default=40)
     a = ap.parse_args()
     if a.cmd == "optimise":
         optimise(a.start, a.iterations)
+    elif a.cmd == "physics":
+        physics()
+    elif a.cmd == "mc":
+        monte_carlo(a.seeds, a.max_iterations)
     else:
         table()
 

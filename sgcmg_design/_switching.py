@@ -145,7 +145,8 @@ def optimise_lbfgs(
     criterion: str = "D",
     max_iterations: int = 30,
     gtol: float = 1e-3,
-    ftol: float = 1e-7,
+    ftol: float = 1e-4,
+    first_step: float = 0.05,
     callback: Callable[[int, float, dict[str, float]], None] | None = None,
 ) -> LBFGSResult:
     """Maximise ``criterion`` of F = sum_k F_k less the blocks' penalties with L-BFGS-B.
@@ -153,8 +154,9 @@ def optimise_lbfgs(
     The variables are scaled to x = (v - lo) / (hi - lo) in [0, 1]; a variable with lo == hi is held
     at its start value.  L-BFGS-B (SciPy; memory 10) stops when the largest projected gradient of
     the objective with respect to x is below ``gtol`` (a change of the objective per unit of a
-    variable's range), or when the objective's relative change in one iteration is below ``ftol``
-    (SciPy's ``ftol``: (f_k - f_k+1) / max(|f_k|, |f_k+1|, 1) <= ftol), or after ``max_iterations``.
+    variable's range, unscaled), or when the objective changes by less than about ``ftol`` in one
+    iteration (SciPy's relative test, (f_k - f_k+1) / max(|f_k|, |f_k+1|, 1), applied with its
+    tolerance set from ``ftol`` and the start's objective), or after ``max_iterations``.
 
     Args:
         blocks: the ``Block`` terms of F (one per log).
@@ -163,7 +165,12 @@ def optimise_lbfgs(
         criterion: "D", "A" or "E" (``criterion_value``).
         max_iterations: the iteration limit (default 30).
         gtol: the tolerance on the projected gradient (default 1e-3).
-        ftol: the tolerance on the relative change of the objective (default 1e-7).
+        ftol: the tolerance on the change of the objective in one iteration (default 1e-4; the
+            objective is a logarithm, so 1e-4 is a 0.01 % change of det F for "D").
+        first_step: the objective is divided by max|g_0| / first_step (g_0 its gradient at the
+            start, scaled units) before L-BFGS-B sees it, so that its first step (along the
+            gradient, unit initial Hessian) moves no variable by more than this fraction of its
+            range instead of onto the bounds; ``gtol`` is scaled with it (default 0.05).
         callback: ``callback(iteration, objective, values)`` after each iteration.
 
     Returns:
@@ -187,6 +194,7 @@ def optimise_lbfgs(
     ev.fixed = {n: float(start[n]) for n, (lo, hi) in bounds.items() if hi == lo}
     x0 = np.clip([(start[n] - bounds[n][0]) / (bounds[n][1] - bounds[n][0]) for n in free], 0.0, 1.0)
     cache: dict[bytes, tuple] = {}
+    scale = [1.0]
 
     def fg(x):
         key = np.asarray(x, np.float64).tobytes()
@@ -194,15 +202,19 @@ def optimise_lbfgs(
             cache.clear()
             cache[key] = ev(x)
         obj, g = cache[key][0], cache[key][1]
-        if not math.isfinite(obj):
+        if not (math.isfinite(obj) and np.all(np.isfinite(g))):
             return 1e10, np.zeros_like(g)  # the line search backs off
-        return -obj, -g
+        return -obj / scale[0], -g / scale[0]
 
     t0 = time.perf_counter()
     first = ev(x0)
     if not math.isfinite(first[0]):
         raise ValueError("the design criterion is not finite at the start: the start design has no information")
     cache[np.asarray(x0, np.float64).tobytes()] = first
+    g0 = float(np.max(np.abs(first[1]))) if first[1].size else 0.0
+    scale[0] = g0 / first_step if g0 > 0 else 1.0
+    # SciPy's test is (f_k - f_k+1) / max(|f_k|, |f_k+1|, 1) <= ftol on the scaled objective
+    ftol_scipy = ftol / max(abs(first[0]), scale[0])
     history: list[float] = []
     n_eval = [0]
 
@@ -211,7 +223,7 @@ def optimise_lbfgs(
         return fg(x)
 
     def cb(xk):
-        obj = -fg(xk)[0]
+        obj = -fg(xk)[0] * scale[0]
         history.append(obj)
         if callback is not None:
             callback(len(history), obj, ev.values(xk))
@@ -223,7 +235,7 @@ def optimise_lbfgs(
         method="L-BFGS-B",
         bounds=[(0.0, 1.0)] * len(free),
         callback=cb,
-        options=dict(maxiter=max_iterations, gtol=gtol, ftol=ftol, maxls=20),
+        options=dict(maxiter=max_iterations, gtol=gtol / scale[0], ftol=ftol_scipy, maxls=20),
     )
     obj, g, c, pen, fisher = (
         ev(res.x) if np.asarray(res.x).tobytes() not in cache else cache[np.asarray(res.x).tobytes()]
@@ -404,6 +416,7 @@ class SwitchingSchedule:
         sigma = idf.measurement_sigma(template[0])
         limit, dt, m = self.limits.gimbal_rate_rad_s, self.sample_period_s, self.n_switches
         names0 = self.block_names(0)
+        failed_level = 0.5 * im.problem.model.failed_residual * im.problem.scales["angle"]
 
         def fn(v):
             vals = dict(zip(names0, [v[i] for i in range(v.shape[0])]))
@@ -414,6 +427,10 @@ class SwitchingSchedule:
                 self.phase_signal(vals, 0),
             )
             fk, r = im.log_fisher_and_residual(inputs, ts, jnp.zeros(2), 0.0, sigma)
+            # a failed solve returns the fitter's constant failure residual, whose derivatives are
+            # no information: make the criterion NaN there, so that the line search backs off
+            failed = jnp.any(jnp.abs(r) >= failed_level)
+            fk = jnp.where(failed, jnp.nan, fk)
             rate = jnp.diff(r) / dt
             pen = rate_weight * jnp.mean(jax.nn.relu(jnp.abs(rate) / limit - 1.0) ** 2)
             return fk, pen
