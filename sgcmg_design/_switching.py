@@ -42,9 +42,12 @@ from ._experiment_design import CRITERIA, Block, ScheduleLimits, criterion_value
 DEFAULT_SWITCH_WIDTH_S = 0.002
 """Time constant (s) of a designed switch (``Signal.smooth_steps``): 10-90 % in 4.4 ms."""
 
-STAIRCASE_HALF_SPAN = 8.0
-"""A staircase samples each transition within this many widths of its centre (1.2e-7 of the step
-left beyond it)."""
+STAIRCASE_HALF_SPAN = 2.5
+"""A staircase samples each transition within this many widths of its centre; beyond, the tanh is
+within 0.67 % of its step, and the staircase closes that in one sample.  Few enough changed samples
+(10 per switch at w = 2 ms, 1 ms samples) that a log's phase column is still read back as steps
+(``identification.experiment_from_log`` reads a column that changes in more than 5 % of its
+sample intervals as a linear series, which is not the drive the rig ran)."""
 
 
 @dataclasses.dataclass
@@ -355,7 +358,12 @@ class SwitchingSchedule:
     def description(self, values: Mapping[str, float], k: int, *, seed: int | None = None) -> dict:
         """Log k of a design as an experiment description: the smooth phase as the staircase of a
         DSP updating it once per sample (the smooth value at each sample's midpoint, held for the
-        sample, within ``STAIRCASE_HALF_SPAN`` widths of each switch; the level elsewhere)."""
+        sample, within ``STAIRCASE_HALF_SPAN`` widths of each switch; the level elsewhere).
+
+        Raises:
+            ValueError: a staircase that changes in more than 5 % of the sample intervals (a
+                log of it would be read back as a linear series, not as the steps the rig ran):
+                fewer switches per log, a narrower width or a longer log."""
         dt = self.sample_period_s
         n = round(self.duration_s / dt)
         sig = self.phase_signal(values, k)
@@ -372,6 +380,12 @@ class SwitchingSchedule:
                 val = float(values[_v(k, "phase", j)])
             if val != steps[-1][1]:
                 steps.append([t, val])
+        if len(steps) - 1 > 0.05 * (n - 1):
+            raise ValueError(
+                f"log {k}: its phase staircase changes in {len(steps) - 1} of {n - 1} sample intervals (> 5 %), "
+                "and a log of it would be read back as a linear series. Fix: fewer switches, a narrower width "
+                "or a longer log"
+            )
         meas = dict(self.measurement)
         meas.setdefault("seed", 100 + k if seed is None else seed)
         doc = {

@@ -352,11 +352,11 @@ def test_switching_schedule_bounds_and_its_staircase_description():
     import sgcmg_design as sd
 
     lim = sd.ScheduleLimits(frequency_Hz=(41000.0, 46000.0), gimbal_rate_rad_s=4.0)
-    sch = sd.SwitchingSchedule(2, 3, 0.4, lim, width_s=0.002)
+    sch = sd.SwitchingSchedule(2, 3, 1.0, lim, width_s=0.002)
     lo2, hi1 = sch.bounds["e0.t2"][0], sch.bounds["e0.t1"][1]
     assert hi1 < lo2
     st = sch.start([3000, 6000], [41000, 45000], [400, 300], 1.2)
-    assert st["e1.phase0"] == pytest.approx(-1.2) and st["e0.t2"] == pytest.approx(0.2)
+    assert st["e1.phase0"] == pytest.approx(-1.2) and st["e0.t2"] == pytest.approx(0.5)
     d = sch.description(st, 0)
     assert d["experiment"] == "custom" and d["drive"]["frequency_Hz"] == 41000.0
     times = idf.experiment_times(d)
@@ -365,5 +365,14 @@ def test_switching_schedule_bounds_and_its_staircase_description():
     mids = times[:-1] + 0.0005
     got = np.array([float(inputs.drive_phase_rad(t)) for t in mids])
     ref = np.array([float(smooth(t)) for t in mids])
-    np.testing.assert_allclose(got, ref, atol=1e-6)
-    assert got[0] == pytest.approx(1.2) and got[150] == pytest.approx(-1.2)
+    near = np.array([min(abs(t - 0.25), abs(t - 0.5), abs(t - 0.75)) <= 2.5 * 0.002 for t in mids])
+    np.testing.assert_allclose(got[near], ref[near], atol=1e-12)  # the staircase: the smooth value
+    np.testing.assert_allclose(got, ref, atol=0.0068 * 2.4)  # beyond 2.5 w: within 0.67 % of the step
+    assert got[0] == pytest.approx(1.2) and got[300] == pytest.approx(-1.2)
+    # read back from a log, a column changing in <= 5 % of its intervals is steps, as the rig ran it
+    changes = len(d["drive"]["phase_rad"]["steps"]) - 1
+    assert changes <= 0.05 * (times.size - 2)
+    with pytest.raises(ValueError, match="linear series"):
+        sd.SwitchingSchedule(1, 12, 0.13, lim).description(
+            sd.SwitchingSchedule(1, 12, 0.13, lim).start([3000], [41000], [400], 1.2), 0
+        )
