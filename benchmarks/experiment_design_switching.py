@@ -4,7 +4,7 @@ several starts, then the Cramer-Rao table of the bundled set, the issue-13 desig
     python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15]
     python benchmarks/experiment_design_switching.py table
     python benchmarks/experiment_design_switching.py physics
-    python benchmarks/experiment_design_switching.py mc [--seeds 10]
+    python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR]
 
 ``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
 (``sgcmg_design.SwitchingSchedule``, tanh time constant 2 ms), per log the flywheel speed,
@@ -181,6 +181,8 @@ def table() -> None:
     done = starts
     for k, d in enumerate(sch.descriptions(values)):
         _write(DIR / "experiments" / f"designed_{k + 1}.json", d)
+    for k, d in enumerate(sch.descriptions(done[best]["start_values"])):
+        _write(DIR / "experiments_start" / f"start_{k + 1}.json", d)
     sets = {
         "bundled": [p for p in sorted(glob.glob(str(REPO / "data" / "experiments" / "*.json"))) if "mount" not in p],
         "issue13": sorted(glob.glob(str(HERE / "results" / "experiment_design" / "experiments" / "*.json"))),
@@ -248,6 +250,29 @@ def _reversals(speed, f, volts, switches, k, dur=DURATION, amp=math.pi / 2) -> d
     return idf.parse_experiment(doc)
 
 
+def slip_speeds(descs, params) -> dict:
+    """The USM contact's slip |w_st - omega| (rad/s) over a set's logs at ``params`` (nominal
+    inputs, 1 ms samples): its largest value, and the fraction of the log time it spends above
+    omega_s and above 2 omega_s (where exp(-(v/omega_s)^2) < 0.02: the Coulomb level alone)."""
+    ws = float(sj.get_param(params, "friction.omega_s"))
+    slips = []
+    for d in descs:
+        d = idf.parse_experiment({**d, "measurement": {**d["measurement"], "speed_ripple_fraction": 0.0}})
+        inputs = idf.experiment_inputs(d)
+        ts = idf.experiment_times(d)
+        tr = sj.simulate(params, inputs, ts, y0=idf.experiment_initial_state(d))
+        out = sj.trajectory_outputs(tr, params, inputs)
+        slips.append(np.abs(np.asarray(out["w_st"]) - np.asarray(tr.ys[:, 5])))
+    v = np.concatenate(slips)
+    return {
+        "omega_s": ws,
+        "max_slip_rad_s": float(v.max()),
+        "max_slip_per_log": [float(x.max()) for x in slips],
+        "fraction_above_omega_s": float(np.mean(v > ws)),
+        "fraction_above_2_omega_s": float(np.mean(v > 2 * ws)),
+    }
+
+
 def physics() -> None:
     """Hard reversals every 0.25 s at +-pi/2, four logs of 1.75 s at 3000-6000 rpm, 400 V: the
     F_C-omega_s correlation and the bounds at the truth against the drive frequencies (the stator
@@ -260,25 +285,49 @@ def physics() -> None:
             [_reversals(s, f, 400, sw, k) for k, (s, f) in enumerate(zip(speeds, fs))], FREE, truth
         )
         print(f"{fs}: {_summary(info)}", flush=True)
+    sets = {
+        "bundled": [
+            idf.load_experiment(p)
+            for p in sorted(glob.glob(str(REPO / "data" / "experiments" / "*.json")))
+            if "mount" not in p
+        ],
+        "issue13": [
+            idf.load_experiment(p)
+            for p in sorted(glob.glob(str(HERE / "results" / "experiment_design" / "experiments" / "*.json")))
+        ],
+        "switching": [idf.load_experiment(p) for p in sorted(glob.glob(str(DIR / "experiments" / "*.json")))],
+    }
+    slip = {k: slip_speeds(v, truth) for k, v in sets.items() if v}
+    for k, v in slip.items():
+        print(f"slip, {k}: {v}", flush=True)
+    if OUT.exists():
+        doc = json.loads(OUT.read_text())
+        doc["slip_at_truth"] = slip
+        _write(OUT, doc)
 
 
 MC_OUT = HERE / "results" / "experiment_design_switching_mc.json"
 
 
-def monte_carlo(seeds: int, max_iterations: int) -> None:
+def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
     """Synthesize the designed set at the truth (measurement seed 1000 s + k: noise, quantisation,
     the descriptions' 0.1 % speed ripple), fit the six from the paper's values (never the truth),
     record each fit; resumable (``MC_OUT`` rewritten after every fit)."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     tv = {n: float(sj.get_param(truth, n)) for n in FREE}
-    descs = [idf.load_experiment(f) for f in sorted(glob.glob(str(DIR / "experiments" / "*.json")))]
+    descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
     if not descs:
         raise SystemExit("no designed experiments: run 'table' first")
     rec = json.loads(MC_OUT.read_text()) if MC_OUT.exists() else {}
     labels = [json.dumps(d["drive"], sort_keys=True) for d in descs]
     if rec.get("drives") != labels:
         info = idf.information_matrix(descs, FREE, truth)
-        rec = {"drives": labels, "crlb_relative_at_truth": dict(zip(FREE, info.crlb_relative.tolist())), "fits": {}}
+        rec = {
+            "experiments": os.path.relpath(folder, REPO),
+            "drives": labels,
+            "crlb_relative_at_truth": dict(zip(FREE, info.crlb_relative.tolist())),
+            "fits": {},
+        }
     for seed in range(seeds):
         if str(seed) in rec["fits"]:
             continue
@@ -332,13 +381,14 @@ def main() -> None:
     m = sub.add_parser("mc")
     m.add_argument("--seeds", type=int, default=10)
     m.add_argument("--max-iterations", type=int, default=40)
+    m.add_argument("--experiments", default=str(DIR / "experiments"), help="folder of the set's descriptions")
     a = ap.parse_args()
     if a.cmd == "optimise":
         optimise(a.start, a.iterations)
     elif a.cmd == "physics":
         physics()
     elif a.cmd == "mc":
-        monte_carlo(a.seeds, a.max_iterations)
+        monte_carlo(a.seeds, a.max_iterations, a.experiments)
     else:
         table()
 
