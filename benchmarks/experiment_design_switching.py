@@ -1,0 +1,397 @@
+"""Experiment design with switch times as design variables (issue 31, item 3): L-BFGS-B from
+several starts, then the Cramer-Rao table of the bundled set, the issue-13 design and the new one.
+
+    python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15]
+    python benchmarks/experiment_design_switching.py table
+    python benchmarks/experiment_design_switching.py physics
+    python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR]
+
+``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
+(``sgcmg_design.SwitchingSchedule``, tanh time constant 2 ms), per log the flywheel speed,
+frequency, voltage, seven phase levels and six switch times (64 variables), within the issue-13
+request's limits (3000-6000 rpm, 50-400 V, 41-46 kHz, |phase| <= pi/2, |gimbal rate| <= 4 rad/s);
+D-optimal for the six parameters at the truth ``data/params_true.json`` (the goal is stated
+there), solver rtol = atol = 1e-7 while optimising.  ``sgcmg_design.optimise_lbfgs``: gtol 1e-3,
+ftol 1e-3 (absolute, in log det), first step at most 5 % of each range.  Each start's record ``benchmarks/results/experiment_design_switching/start_X.json`` is
+rewritten after every iteration (resumable: a finished start is skipped, an unfinished one
+restarts from its last iterate).
+
+``mc``: a small Monte Carlo of the designed set (synthesize at the truth, fit from the paper's
+values), RMS error against the CRLB, to ``benchmarks/results/experiment_design_switching_mc.json``.
+
+``physics``: hard reversals at fixed frequencies, the correlation against the reachable slip.
+
+``table``: the best finished start's descriptions (the smooth drive as a one-sample staircase) to
+``.../experiment_design_switching/experiments/designed_K.json``, and the CRLB and the F_C-omega_s
+correlation of the three sets at the truth and at the paper's values
+(``identification.information_matrix``, default tolerance) to
+``benchmarks/results/experiment_design_switching.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+HERE = pathlib.Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path[:0] = [str(REPO)]
+
+import numpy as np  # noqa: E402
+
+import identification as idf  # noqa: E402
+import sgcmg_jax as sj  # noqa: E402
+from sgcmg_design import ScheduleLimits, SwitchingSchedule, optimise_lbfgs  # noqa: E402
+
+DIR = HERE / "results" / "experiment_design_switching"
+OUT = HERE / "results" / "experiment_design_switching.json"
+FREE = ["friction.sigma0", "friction.sigma1", "friction.F_S", "friction.F_C", "friction.omega_s", "bearing.preload"]
+LIMITS = ScheduleLimits(
+    flywheel_speed_rpm=(3000.0, 6000.0),
+    voltage_V=(50.0, 400.0),
+    frequency_Hz=(41000.0, 46000.0),
+    phase_rad=(-math.pi / 2, math.pi / 2),
+    gimbal_rate_rad_s=4.0,
+)
+N_LOGS, N_SWITCHES, DURATION = 4, 6, 1.75
+# the starts: speeds (rpm), frequencies (Hz), voltages (V), phase amplitude (rad)
+STARTS = {
+    "A": ([3000, 4000, 5000, 6000], [41000, 41000, 41000, 45000], [400] * 4, 1.5),
+    "B": ([3500, 4200, 4800, 5500], [41500] * 4, [400] * 4, 1.2),
+    "C": ([6000, 5000, 4000, 3000], [42000, 44000, 42000, 44000], [350] * 4, 1.4),
+    "D": ([3300, 3900, 4700, 5500], [43500] * 4, [390] * 4, 1.4),
+}
+
+
+def _write(path: pathlib.Path, doc) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(doc, fh, indent=1)
+    os.replace(tmp, path)
+
+
+def schedule() -> SwitchingSchedule:
+    return SwitchingSchedule(N_LOGS, N_SWITCHES, DURATION, LIMITS)
+
+
+def optimise(start: str, iterations: int) -> None:
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sch = schedule()
+    rec_path = DIR / f"start_{start}.json"
+    rec = json.loads(rec_path.read_text()) if rec_path.exists() else None
+    if rec and rec.get("finished"):
+        print(f"start {start}: finished already ({rec['result']['message']})")
+        return
+    x0 = sch.start(*STARTS[start])
+    previous = []
+    if rec and rec.get("iterations"):
+        x0 = rec["iterations"][-1]["values"]
+        previous = rec["iterations"]
+        print(f"start {start}: resuming from iteration {len(previous)}", flush=True)
+    rec = {"start": start, "start_values": sch.start(*STARTS[start]), "iterations": previous, "finished": False}
+    _write(rec_path, rec)
+    blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=1e-7, atol=1e-7))
+    t0 = time.perf_counter()
+
+    def cb(it, obj, vals):
+        rec["iterations"].append({"objective": obj, "wall_s": time.perf_counter() - t0, "values": vals})
+        _write(rec_path, rec)
+        print(
+            f"start {start} iteration {len(rec['iterations'])}: objective {obj:.4f} ({time.perf_counter() - t0:.0f} s)",
+            flush=True,
+        )
+
+    res = optimise_lbfgs(
+        blocks,
+        sch.bounds,
+        x0,
+        criterion="D",
+        max_iterations=iterations,
+        gtol=1e-3,
+        ftol=1e-3,
+        first_step=0.05,
+        callback=cb,
+    )
+    rec["finished"] = True
+    rec["result"] = {
+        "objective": res.objective,
+        "criterion": res.criterion,
+        "penalty": res.penalty,
+        "start_objective": res.start_objective,
+        "iterations": res.iterations,
+        "evaluations": res.evaluations,
+        "converged": res.converged,
+        "message": res.message,
+        "projected_gradient": res.projected_gradient,
+        "wall_s": res.wall_s,
+        "values": res.values,
+        "resumed_after": len(previous),
+    }
+    _write(rec_path, rec)
+    print(
+        f"start {start}: {res.message}; objective {res.start_objective:.3f} -> {res.objective:.3f} "
+        f"in {res.iterations} iterations, {res.evaluations} evaluations, {res.wall_s:.0f} s",
+        flush=True,
+    )
+
+
+def _summary(info: idf.Information) -> dict:
+    c = info.correlation
+    i, j = info.names.index("friction.F_C"), info.names.index("friction.omega_s")
+    off = np.abs(c - np.eye(len(info.names)))
+    return {
+        "crlb_relative": dict(zip(info.names, info.crlb_relative.tolist())),
+        "corr_F_C_omega_s": float(c[i, j]),
+        "max_abs_correlation": float(off.max()),
+        "log_det_fisher": float(np.linalg.slogdet(info.fisher)[1]),
+    }
+
+
+def table() -> None:
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sch = schedule()
+    starts = {}
+    for p in sorted(glob.glob(str(DIR / "start_*.json"))):
+        r = json.loads(pathlib.Path(p).read_text())
+        starts[r["start"]] = r
+    # a finished start's end, or an unfinished start's best iterate so far (recorded as such)
+    ends = {}
+    for k, r in starts.items():
+        if r.get("finished"):
+            ends[k] = (r["result"]["objective"], r["result"]["values"])
+        elif r["iterations"]:
+            it = max(r["iterations"], key=lambda i: i["objective"])
+            ends[k] = (it["objective"], it["values"])
+    if not starts:  # no start has recorded an iterate yet: start A's own design
+        starts = {"A": {"start": "A", "start_values": sch.start(*STARTS["A"]), "iterations": [], "finished": False}}
+    if ends:
+        best = max(ends, key=lambda k: ends[k][0])
+        values = ends[best][1]
+    else:  # no iterate yet: the first start's own design
+        best = sorted(starts)[0]
+        values = starts[best]["start_values"]
+    done = starts
+    for k, d in enumerate(sch.descriptions(values)):
+        _write(DIR / "experiments" / f"designed_{k + 1}.json", d)
+    for k, d in enumerate(sch.descriptions(done[best]["start_values"])):
+        _write(DIR / "experiments_start" / f"start_{k + 1}.json", d)
+    sets = {
+        "bundled": [p for p in sorted(glob.glob(str(REPO / "data" / "experiments" / "*.json"))) if "mount" not in p],
+        "issue13": sorted(glob.glob(str(HERE / "results" / "experiment_design" / "experiments" / "*.json"))),
+        "switching": sorted(glob.glob(str(DIR / "experiments" / "*.json"))),
+        "switching_start": [d for d in sch.descriptions(done[best]["start_values"])],
+    }
+    out = {
+        "format": "sgcmg-experiment-design-switching/1",
+        "command": "python benchmarks/experiment_design_switching.py table",
+        "design": {
+            "logs": N_LOGS,
+            "switches_per_log": N_SWITCHES,
+            "duration_s": DURATION,
+            "switch_width_s": sch.width_s,
+            "limits": LIMITS.__dict__,
+            "planned_at": "data/params_true.json",
+            "criterion": "D",
+            "optimiser": "L-BFGS-B (scipy), gtol 1e-3, ftol 1e-3 (absolute, log det), first step 5 % of each range, solver rtol = atol = 1e-7",
+        },
+        "starts": {
+            k: (
+                r.get("result")
+                or {
+                    "finished": False,
+                    "iterations_done": len(r["iterations"]),
+                    "objectives": [i["objective"] for i in r["iterations"]],
+                    "wall_s": r["iterations"][-1]["wall_s"] if r["iterations"] else 0.0,
+                }
+            )
+            for k, r in starts.items()
+        },
+        "best_start": best,
+        "sets": {},
+    }
+    for name, descs in sets.items():
+        row = {}
+        for at, params in (("truth", truth), ("paper", None)):
+            t0 = time.perf_counter()
+            row[at] = _summary(idf.information_matrix(descs, FREE, params))
+            print(
+                f"{name} at {at}: {row[at]['corr_F_C_omega_s']:+.4f} "
+                + " ".join(f"{v * 100:.3g}%" for v in row[at]["crlb_relative"].values())
+                + f" ({time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
+        out["sets"][name] = row
+    _write(OUT, out)
+
+
+def _reversals(speed, f, volts, switches, k, dur=DURATION, amp=math.pi / 2) -> dict:
+    steps, sign = [[0.0, amp]], 1
+    for t in switches:
+        sign = -sign
+        steps.append([t, sign * amp])
+    doc = {
+        "label": f"reversals {k}",
+        "experiment": "custom",
+        "duration_s": dur,
+        "sample_period_s": 0.001,
+        "flywheel_speed_rpm": speed,
+        "drive": {"frequency_Hz": f, "voltage_V": volts, "phase_rad": {"steps": steps}},
+        "initial": {"gimbal_rate_rad_s": 0.0, "xi_rad": 0.0, "spin_angle_rad": 0.0},
+        "measurement": {"seed": k},
+    }
+    return idf.parse_experiment(doc)
+
+
+def slip_speeds(descs, params) -> dict:
+    """The USM contact's slip |w_st - omega| (rad/s) over a set's logs at ``params`` (nominal
+    inputs, 1 ms samples): its largest value, and the fraction of the log time it spends above
+    omega_s and above 2 omega_s (where exp(-(v/omega_s)^2) < 0.02: the Coulomb level alone)."""
+    ws = float(sj.get_param(params, "friction.omega_s"))
+    slips = []
+    for d in descs:
+        d = idf.parse_experiment({**d, "measurement": {**d["measurement"], "speed_ripple_fraction": 0.0}})
+        inputs = idf.experiment_inputs(d)
+        ts = idf.experiment_times(d)
+        tr = sj.simulate(params, inputs, ts, y0=idf.experiment_initial_state(d))
+        out = sj.trajectory_outputs(tr, params, inputs)
+        slips.append(np.abs(np.asarray(out["w_st"]) - np.asarray(tr.ys[:, 5])))
+    v = np.concatenate(slips)
+    return {
+        "omega_s": ws,
+        "max_slip_rad_s": float(v.max()),
+        "max_slip_per_log": [float(x.max()) for x in slips],
+        "fraction_above_omega_s": float(np.mean(v > ws)),
+        "fraction_above_2_omega_s": float(np.mean(v > 2 * ws)),
+    }
+
+
+def physics() -> None:
+    """Hard reversals every 0.25 s at +-pi/2, four logs of 1.75 s at 3000-6000 rpm, 400 V: the
+    F_C-omega_s correlation and the bounds at the truth against the drive frequencies (the stator
+    speed and so the largest slip, twice the stator speed after a reversal)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sw = [0.25 * i for i in range(1, 7)]
+    speeds = [3000, 4000, 5000, 6000]
+    for fs in ([41000] * 4, [45000] * 4, [41000, 41000, 41000, 45000], [41000, 45000, 41000, 45000]):
+        info = idf.information_matrix(
+            [_reversals(s, f, 400, sw, k) for k, (s, f) in enumerate(zip(speeds, fs))], FREE, truth
+        )
+        print(f"{fs}: {_summary(info)}", flush=True)
+    sets = {
+        "bundled": [
+            idf.load_experiment(p)
+            for p in sorted(glob.glob(str(REPO / "data" / "experiments" / "*.json")))
+            if "mount" not in p
+        ],
+        "issue13": [
+            idf.load_experiment(p)
+            for p in sorted(glob.glob(str(HERE / "results" / "experiment_design" / "experiments" / "*.json")))
+        ],
+        "switching": [idf.load_experiment(p) for p in sorted(glob.glob(str(DIR / "experiments" / "*.json")))],
+    }
+    slip = {k: slip_speeds(v, truth) for k, v in sets.items() if v}
+    for k, v in slip.items():
+        print(f"slip, {k}: {v}", flush=True)
+    if OUT.exists():
+        doc = json.loads(OUT.read_text())
+        doc["slip_at_truth"] = slip
+        _write(OUT, doc)
+
+
+MC_OUT = HERE / "results" / "experiment_design_switching_mc.json"
+
+
+def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
+    """Synthesize the designed set at the truth (measurement seed 1000 s + k: noise, quantisation,
+    the descriptions' 0.1 % speed ripple), fit the six from the paper's values (never the truth),
+    record each fit; resumable (``MC_OUT`` rewritten after every fit)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    tv = {n: float(sj.get_param(truth, n)) for n in FREE}
+    descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
+    if not descs:
+        raise SystemExit("no designed experiments: run 'table' first")
+    rec = json.loads(MC_OUT.read_text()) if MC_OUT.exists() else {}
+    labels = [json.dumps(d["drive"], sort_keys=True) for d in descs]
+    if rec.get("drives") != labels:
+        info = idf.information_matrix(descs, FREE, truth)
+        rec = {
+            "experiments": os.path.relpath(folder, REPO),
+            "drives": labels,
+            "crlb_relative_at_truth": dict(zip(FREE, info.crlb_relative.tolist())),
+            "fits": {},
+        }
+    for seed in range(seeds):
+        if str(seed) in rec["fits"]:
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            logs = []
+            for k, d in enumerate(descs):
+                stem = os.path.join(tmp, f"log{k}")
+                idf.synthesize(truth, d, stem, seed=1000 * seed + k)
+                logs.append(idf.load_log(stem + ".csv"))
+            t0 = time.perf_counter()
+            res = idf.fit(logs, FREE, base=sj.paper_params(), options=idf.FitOptions(max_iterations=max_iterations))
+            wall = time.perf_counter() - t0
+            doc = idf.result_document(res)
+        p = doc["parameters"]
+        rec["fits"][str(seed)] = {
+            "values": {n: p[n]["value"] for n in FREE},
+            "stderr": {n: p[n]["stderr"] for n in FREE},
+            "status": doc["status"],
+            "iterations": doc["iterations"],
+            "cost": doc["cost"],
+            "wall_s": wall,
+        }
+        fits = rec["fits"].values()
+        rec["summary"] = {
+            n: {
+                "rms_relative_error": float(np.sqrt(np.mean([(f["values"][n] / tv[n] - 1) ** 2 for f in fits]))),
+                "rms_over_crlb": float(
+                    np.sqrt(np.mean([(f["values"][n] / tv[n] - 1) ** 2 for f in fits]))
+                    / rec["crlb_relative_at_truth"][n]
+                ),
+                "median_stderr_over_crlb": float(
+                    np.median([f["stderr"][n] / tv[n] for f in fits]) / rec["crlb_relative_at_truth"][n]
+                ),
+            }
+            for n in FREE
+        }
+        rec["n_seeds"] = len(rec["fits"])
+        rec["load_average"] = [round(x, 2) for x in os.getloadavg()]
+        _write(MC_OUT, rec)
+        print(f"seed {seed}: {doc['status']}, {wall:.0f} s", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    o = sub.add_parser("optimise")
+    o.add_argument("--start", required=True, choices=sorted(STARTS))
+    o.add_argument("--iterations", type=int, default=15)
+    sub.add_parser("table")
+    sub.add_parser("physics")
+    m = sub.add_parser("mc")
+    m.add_argument("--seeds", type=int, default=10)
+    m.add_argument("--max-iterations", type=int, default=40)
+    m.add_argument("--experiments", default=str(DIR / "experiments"), help="folder of the set's descriptions")
+    a = ap.parse_args()
+    if a.cmd == "optimise":
+        optimise(a.start, a.iterations)
+    elif a.cmd == "physics":
+        physics()
+    elif a.cmd == "mc":
+        monte_carlo(a.seeds, a.max_iterations, a.experiments)
+    else:
+        table()
+
+
+if __name__ == "__main__":
+    main()
