@@ -155,11 +155,10 @@ def optimise_lbfgs(
     """Maximise ``criterion`` of F = sum_k F_k less the blocks' penalties with L-BFGS-B.
 
     The variables are scaled to x = (v - lo) / (hi - lo) in [0, 1]; a variable with lo == hi is held
-    at its start value.  L-BFGS-B (SciPy; memory 10) stops when the largest projected gradient of
-    the objective with respect to x is below ``gtol`` (a change of the objective per unit of a
-    variable's range, unscaled), or when the objective changes by less than about ``ftol`` in one
-    iteration (SciPy's relative test, (f_k - f_k+1) / max(|f_k|, |f_k+1|, 1), applied with its
-    tolerance set from ``ftol`` and the start's objective), or after ``max_iterations``.
+    at its start value.  L-BFGS-B (SciPy; memory 10) stops when the largest projected gradient in x
+    is below ``gtol`` (objective per unit of a variable's range, unscaled), when the objective
+    changes by less than about ``ftol`` in one iteration (SciPy's relative test with its tolerance
+    set from ``ftol`` and the start's objective), or after ``max_iterations``.
 
     Args:
         blocks: the ``Block`` terms of F (one per log).
