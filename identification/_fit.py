@@ -23,6 +23,7 @@ import numpy as np
 
 import sgcmg_jax as sj
 
+from ._curvature import curvature_check
 from ._diagnostics import residual_diagnostics
 from ._errors import FitSpecError
 from ._information import fit_crlb
@@ -309,6 +310,8 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
     identifiability.update(problem.model.report_entries(math.sqrt(unc["s2"]), problem.scales))
     # the Cramer-Rao bound of these logs at the fitted values, with the noise they were planned with
     identifiability["crlb"] = fit_crlb(problem, unc)
+    if problem.options.curvature_check:  # does the information change within the intervals? (_curvature)
+        identifiability["curvature"] = curvature_check(problem, u, unc["s2"] * unc["inflation"])
     # Wald in the transformed space beside the symmetric one, and which is reported (_intervals)
     identifiability["intervals"] = interval_report(identifiability, names, transformed_wald(problem, vals, se))
     return FitResult(

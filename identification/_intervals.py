@@ -103,10 +103,18 @@ def transformed_wald(problem, x: np.ndarray, se: np.ndarray, level_z: float = _T
     return out
 
 
+def curvature_flagged(identifiability: dict) -> list[str]:
+    """The parameters the curvature check (``_curvature.curvature_check``) flagged: their standard
+    error changes by more than its factor within +-1 SE (empty where the check did not run)."""
+    cur = (identifiability.get("curvature") or {}).get("parameters") or {}
+    return [n for n, c in cur.items() if c.get("flagged")]
+
+
 def flagged(identifiability: dict, names) -> list[str]:
     """The free parameters the identifiability report flags: poorly determined, in a correlated
-    pair, or a leading member of a weakly determined combination (in the fit's order)."""
-    out = set(identifiability.get("poorly", []))
+    pair, a leading member of a weakly determined combination, or curved (their information changes
+    within their interval: ``curvature_flagged``), in the fit's order."""
+    out = set(identifiability.get("poorly", [])) | set(curvature_flagged(identifiability))
     for c in identifiability.get("correlated", []):
         out.update(c["pair"])
     for w in identifiability.get("weak", []):
@@ -118,6 +126,7 @@ def interval_report(identifiability: dict, names, wald: dict[str, dict]) -> dict
     """The ``identifiability["intervals"]`` entry before any profile: per parameter the Wald
     intervals, the reported one and why."""
     weak = set(flagged(identifiability, names))
+    curved = (identifiability.get("curvature") or {}).get("parameters") or {}
     out = {}
     for n in names:
         w = dict(wald[n])
@@ -127,7 +136,11 @@ def interval_report(identifiability: dict, names, wald: dict[str, dict]) -> dict
             space = "log" if w["coordinate"] == "log" else "logit of the ratio"
             why = f"transformed Wald (in {space} space, mapped back: inside the physical range)"
             if n in weak:
-                why += "; flagged weak/correlated/poorly: the linearisation may mislead, run a profile"
+                why += "; flagged weak/correlated/poorly/curved: the linearisation may mislead, run a profile"
+        c = curved.get(n) or {}
+        if c.get("flagged"):
+            # a signed parameter's symmetric interval is a linearisation too: the same advice
+            why += f"{'' if w['coordinate'] != 'linear' else '; run a profile'} (curvature: {c['note']})"
         w.update(reported="transformed_wald", ci95_reported=list(w["transformed_wald"]), why=why)
         out[n] = w
     return out
@@ -161,6 +174,16 @@ def interval_table_lines(identifiability: dict) -> list[str]:
     for n, iv in ivs.items():
         if iv["reported"] == "profile" and iv.get("profile_status") == NOT_IDENTIFIABLE:
             lines.append(f"{n}: {NOT_IDENTIFIABLE} ({iv['why']})")
+    cur = (identifiability.get("curvature") or {}).get("parameters") or {}
+    for n in curvature_flagged(identifiability):
+        c, iv = cur[n], ivs.get(n, {})
+        size = f"by a factor {c['ratio']:.3g}" if c.get("ratio") is not None else "(not evaluable there)"
+        factor = identifiability["curvature"]["factor"]
+        head = f"curvature: {n}'s standard error changes {size} within +-1 SE (flagged above {factor:g})"
+        if iv.get("reported") == "profile":
+            lines.append(f"{head}: its profile interval is reported")
+        else:
+            lines.append(f"{head}: its Wald interval may not cover 95 %; profile it (sgcmg fit --profile-flagged)")
     weak = [n for n, iv in ivs.items() if iv["reported"] != "profile" and "run a profile" in iv["why"]]
     if weak:
         lines.append(
@@ -177,8 +200,14 @@ def bound_text(v) -> str:
 
 def interval_entries(identifiability: dict, name: str) -> dict:
     """The interval entries of one parameter in fit.json's "parameters" (beside the symmetric
-    ``ci95``): ``ci95_transformed``, ``ci95_reported`` and ``interval`` (which one)."""
+    ``ci95``): ``ci95_transformed``, ``ci95_reported`` and ``interval`` (which one); where the
+    curvature check ran, ``curvature_ratio`` (its ratio, None where not evaluable) and
+    ``curvature_flagged``."""
     iv = (identifiability.get("intervals") or {}).get(name)
     if iv is None:
         return {}
-    return dict(ci95_transformed=iv["transformed_wald"], ci95_reported=iv["ci95_reported"], interval=iv["reported"])
+    out = dict(ci95_transformed=iv["transformed_wald"], ci95_reported=iv["ci95_reported"], interval=iv["reported"])
+    c = ((identifiability.get("curvature") or {}).get("parameters") or {}).get(name)
+    if c is not None:
+        out.update(curvature_ratio=c["ratio"], curvature_flagged=bool(c["flagged"]))
+    return out

@@ -74,6 +74,9 @@ class FitOptions:
         progress: a tqdm progress bar on stderr (default True).
         coloured_residuals: widen the error bars by the residuals' autocorrelation time
             (``identification._uncertainty``; default True).
+        curvature_check: after the fit, evaluate each parameter's standard error at +-1 SE (2 Jacobians
+            per free parameter) and flag those whose information changes by more than a factor 1.5
+            within their interval (``identification._curvature``; default True).  False skips it.
 
     Raises:
         FitSpecError: an unknown method, or a setting out of its range (the error names it).
@@ -99,6 +102,7 @@ class FitOptions:
     devices: int | None = None
     progress: bool = True
     coloured_residuals: bool = True
+    curvature_check: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:

@@ -153,9 +153,11 @@ def test_transformed_wald_stays_in_the_physical_range():
     )
     # flagged (std. error > 50 %): the report says so and recommends a profile
     assert "k" in res.identifiability["poorly"] and "run a profile" in iv["why"]
-    assert "flagged, interval from a linearisation: k" in res.table()
-    # names=None profiles exactly the flagged ones
+    line = next(ln for ln in res.table().splitlines() if ln.startswith("flagged, interval from a linearisation:"))
+    assert "k" in line.split(":")[1].replace(" ", "").split(",")
+    # names=None profiles exactly the flagged ones (the curvature check's too: identification._curvature)
     flagged = {"k"} | {n for c in res.identifiability["correlated"] for n in c["pair"]}
+    flagged |= {n for n, c in res.identifiability["curvature"]["parameters"].items() if c["flagged"]}
     assert set(idn.profile(res, max_points=2)) == flagged
 
 

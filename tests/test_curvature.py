@@ -1,0 +1,166 @@
+"""The curvature warning (``identification._curvature``; issue 31, item 2).
+
+References independent of the code: closed-form Jacobians whose standard error is constant (a
+linear model) or changes by a known factor per standard error (se(u) = se_0 e^(c (u - u_0)), ratio
+e^(c se_0) exactly), the conditional mean of a Gaussian for where the other parameters go, and fits
+through ``identification.fit`` on the closed-form plug-ins of tests/profile_models.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from profile_models import LinearModel, RiseModel, toy_log
+
+import identification as idn
+from identification._curvature import CURVATURE_FACTOR, curvature_ratios
+
+OPTS = idn.FitOptions(progress=False, coloured_residuals=False, converged_se=0)
+
+
+def test_linear_model_has_ratio_one():
+    """r = y - A u: the Jacobian is constant, so the standard error is the same everywhere."""
+    a = np.linspace(1.0, 2.0, 50)[:, None] * np.array([[1.0, 0.3]]) + np.array([[0.0, 1.0]])
+    rows = curvature_ratios(lambda u: -a, np.array([0.2, -0.1]), lambda u: u, 0.01)
+    for r in rows:
+        assert r["ratio"] == pytest.approx(1.0, abs=1e-12)
+        assert r["se_t_plus"] == pytest.approx(r["se_t"], rel=1e-12)
+
+
+@pytest.mark.parametrize("c", [0.5, 3.0, 20.0])
+def test_exponential_information_gives_its_closed_form_ratio(c):
+    """J(u) = -e^(-c u) (n samples): se(u) = sqrt(var / n) e^(c u), so at u_hat +- se_0 the ratio
+    is e^(c se_0) on both sides (one parameter: the step is exactly one standard error)."""
+    n, var, u0 = 40, 0.04, 0.3
+
+    def jac(u):
+        return -np.exp(-c * u[0]) * np.ones((n, 1))
+
+    (row,) = curvature_ratios(jac, np.array([u0]), lambda u: u, var)
+    se0 = math.sqrt(var / n) * math.exp(c * u0)
+    assert row["se_t"] == pytest.approx(se0, rel=1e-12)
+    assert row["ratio"] == pytest.approx(math.exp(c * se0), rel=1e-12)
+    assert row["se_t_plus"] == pytest.approx(se0 * math.exp(c * se0), rel=1e-12)
+    assert row["se_t_minus"] == pytest.approx(se0 * math.exp(-c * se0), rel=1e-12)
+
+
+def test_the_others_move_to_their_conditional_optimum():
+    """Two correlated parameters; the information of u_1 depends on u_2 only (J's first column
+    scales with e^(-u_2)).  Held, u_2 would not move and the ratio of u_1 would be 1; the check
+    moves u_2 to its conditional mean given u_1 = u_hat_1 + se_1 (Gaussian: C_21 / C_11 se_1),
+    where the closed-form ratio is e^(|C_21| / se_1)."""
+    n, var = 60, 0.01
+    base = np.stack([np.linspace(1, 2, n), np.linspace(1, 2, n) ** 2], axis=1)
+
+    def jac(u):
+        return -base * np.array([math.exp(-u[1]), 1.0])
+
+    u0 = np.array([0.0, 0.0])
+    cov = var * np.linalg.inv(jac(u0).T @ jac(u0))
+    se1 = math.sqrt(cov[0, 0])
+    shift = cov[1, 0] / se1  # u_2's move at u_1 = u_hat_1 + se_1
+    # the standard error of u_1 with J's first column scaled by e^(-shift): C_11 scales by e^(2 shift)
+    expected = math.exp(abs(shift))
+    row = curvature_ratios(jac, u0, lambda u: u, var)[0]
+    assert abs(shift) > 0.01  # the parameters are correlated enough for the move to matter
+    assert row["ratio"] == pytest.approx(expected, rel=1e-10)
+
+
+def test_a_jacobian_that_cannot_be_evaluated_is_not_a_silent_number():
+    def jac(u):
+        return np.full((10, 1), np.nan) if u[0] > 0.5 else -np.ones((10, 1))
+
+    (row,) = curvature_ratios(jac, np.array([0.45]), lambda u: u, 1.0)
+    assert row["ratio"] is None
+
+
+def test_quiet_on_the_linear_plugin():
+    """A model linear in its parameters (fitted in log, logit and linear coordinates): every ratio
+    below the factor, the signed offset's exactly 1 (its coordinate is linear, the model linear in
+    it), nothing flagged, and fit.json carries the ratios."""
+    m = LinearModel()
+    lg = toy_log(m, dict(F_S=2.0, F_C=1.0, offset=0.5), np.linspace(0.0, 3.0, 200), 0.05, seed=1)
+    res = idn.fit([lg], model=m, start=dict(F_S=3.0, F_C=0.6, offset=0.1), options=OPTS)
+    cur = res.identifiability["curvature"]
+    assert cur["factor"] == CURVATURE_FACTOR and cur["jacobians"] == 2 * len(res.names)
+    for n, c in cur["parameters"].items():
+        assert not c["flagged"] and c["ratio"] < 1.05, (n, c)
+    assert cur["parameters"]["offset"]["ratio"] == pytest.approx(1.0, abs=1e-8)
+    doc = idn.result_document(res)
+    for n in res.names:
+        assert doc["parameters"][n]["curvature_ratio"] == cur["parameters"][n]["ratio"]
+        assert doc["parameters"][n]["curvature_flagged"] is False
+    assert "curvature:" not in res.table()
+    json.dumps(doc)  # JSON-ready
+
+
+@pytest.fixture(scope="module")
+def curved_fit():
+    """y = A (1 - e^(-k t)), 40 samples on [0.05, 1] s, noise 0.3: A and k barely determined and
+    their information changes by a factor ~1.6 within one standard error."""
+    m = RiseModel()
+    lg = toy_log(m, dict(A=1.0, k=3.0), np.linspace(0.05, 1.0, 40), 0.3, seed=1000)
+    return idn.fit([lg], model=m, start=dict(A=0.7, k=4.8), options=OPTS)
+
+
+def test_fires_on_a_curved_model_and_the_profile_is_reported(curved_fit):
+    res = curved_fit
+    cur = res.identifiability["curvature"]["parameters"]
+    assert cur["A"]["flagged"] and cur["A"]["ratio"] > CURVATURE_FACTOR
+    assert "curvature" in res.identifiability["intervals"]["A"]["why"]
+    assert idn.result_document(res)["parameters"]["A"]["curvature_flagged"] is True
+    table = res.table()
+    assert "curvature: A's standard error changes by a factor" in table and "profile it" in table
+    # the default profile (names=None) takes the flagged ones: the report then names the profile
+    prof = idn.profile(res)
+    assert "A" in prof
+    assert res.identifiability["intervals"]["A"]["reported"] == "profile"
+    assert "its profile interval is reported" in res.table()
+
+
+def test_the_check_is_an_option(curved_fit):
+    res = idn.fit(
+        [curved_fit.problem.datas[0].log],
+        model=RiseModel(),
+        start=dict(A=0.7, k=4.8),
+        options=OPTS.replace(curvature_check=False),
+    )
+    assert "curvature" not in res.identifiability
+    assert "curvature_ratio" not in idn.result_document(res)["parameters"]["A"]
+    np.testing.assert_allclose(res.values, curved_fit.values, rtol=1e-10)
+
+
+def test_the_ratio_follows_the_closed_form_profile_information(curved_fit):
+    """The ratio of k against an independent computation: the Gauss-Newton standard error of ln k
+    of y = A (1 - e^(-k t)) (A free too) from the analytic Jacobian, at the points the check moves
+    to (t_k = ln k_hat +- se, A at its conditional mean under the fit's covariance)."""
+    res = curved_fit
+    t = np.asarray(res.problem.datas[0].ts)
+    s2 = res.identifiability["residual_std"] ** 2
+
+    def jac_log(a, k):  # d y / d (ln A, ln k)
+        e = np.exp(-k * t)
+        return np.stack([a * (1 - e), a * k * t * e], axis=1)
+
+    a0, k0 = res.values
+    j0 = jac_log(a0, k0)
+    cov = s2 * np.linalg.inv(j0.T @ j0)
+    se = math.sqrt(cov[1, 1])
+    ratios = []
+    for sign in (-1, 1):
+        d = sign * cov[:, 1] / se  # (ln A, ln k) moves
+        j = jac_log(a0 * math.exp(d[0]), k0 * math.exp(d[1]))
+        ratios.append(math.sqrt(s2 * np.linalg.inv(j.T @ j)[1, 1]) / se)
+    expected = max(max(r, 1 / r) for r in ratios)
+    # the fit's u is the log inside its search box (a logistic map): the same point to first order
+    assert res.identifiability["curvature"]["parameters"]["k"]["ratio"] == pytest.approx(expected, rel=0.03)
+
+
+def test_jnp_coordinates_are_used():
+    """t_of_u may be any traceable map: the check differentiates it (here t = 2 u)."""
+    rows = curvature_ratios(lambda u: -np.ones((5, 1)), np.array([0.0]), lambda u: 2.0 * jnp.asarray(u), 1.0)
+    assert rows[0]["se_t"] == pytest.approx(2.0 / math.sqrt(5.0))
