@@ -76,7 +76,9 @@ class FitOptions:
             (``identification._uncertainty``; default True).
         curvature_check: after the fit, evaluate each parameter's standard error at +-1 SE (2 Jacobians
             per free parameter) and flag those whose information changes by more than a factor 1.5
-            within their interval (``identification._curvature``; default True).  False skips it.
+            within their interval (``identification._curvature``).  Default False: on the bundled
+            main job its 12 Jacobians cost about as much again as the fit's own ~20 iterations
+            (docs/identification.md, "Curvature warning").
 
     Raises:
         FitSpecError: an unknown method, or a setting out of its range (the error names it).
@@ -102,7 +104,7 @@ class FitOptions:
     devices: int | None = None
     progress: bool = True
     coloured_residuals: bool = True
-    curvature_check: bool = True
+    curvature_check: bool = False
 
     def __post_init__(self):
         if self.method not in METHODS:

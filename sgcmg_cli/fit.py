@@ -84,6 +84,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         action="store_true",
         help="profile only the parameters the identifiability report flags (weak, correlated, poorly)",
     )
+    f.add_argument(
+        "--curvature-check",
+        action="store_true",
+        help="check each parameter's standard error at +-1 SE against the estimate's (2 Jacobians per free "
+        "parameter, about the fit's own cost again on the main job); those that change by more than 1.5x are "
+        "flagged, and --profile-flagged profiles them",
+    )
     f.add_argument("--no-plots", action="store_true")
     f.set_defaults(func=cmd_fit)
     return f
@@ -109,7 +116,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
 
         return cmd_fit_idim(a)
     # every input is checked before anything is written: OUT is made only once the fit can start
-    options = FitOptions(method=a.method, max_iterations=a.max_iterations)
+    options = FitOptions(method=a.method, max_iterations=a.max_iterations, curvature_check=a.curvature_check)
     logs = load_logs(a.logs)  # files, stems or folders (every log in them)
     model = model_for_logs(logs, friction=a.friction)
     if a.mount is not None:

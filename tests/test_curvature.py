@@ -19,7 +19,7 @@ from profile_models import LinearModel, RiseModel, toy_log
 import identification as idn
 from identification._curvature import CURVATURE_FACTOR, curvature_ratios
 
-OPTS = idn.FitOptions(progress=False, coloured_residuals=False, converged_se=0)
+OPTS = idn.FitOptions(progress=False, coloured_residuals=False, converged_se=0, curvature_check=True)
 
 
 def test_linear_model_has_ratio_one():
@@ -123,6 +123,7 @@ def test_fires_on_a_curved_model_and_the_profile_is_reported(curved_fit):
 
 
 def test_the_check_is_an_option(curved_fit):
+    assert idn.FitOptions().curvature_check is False  # opt-in: its cost (docs/identification.md)
     res = idn.fit(
         [curved_fit.problem.datas[0].log],
         model=RiseModel(),
@@ -164,3 +165,25 @@ def test_jnp_coordinates_are_used():
     """t_of_u may be any traceable map: the check differentiates it (here t = 2 u)."""
     rows = curvature_ratios(lambda u: -np.ones((5, 1)), np.array([0.0]), lambda u: 2.0 * jnp.asarray(u), 1.0)
     assert rows[0]["se_t"] == pytest.approx(2.0 / math.sqrt(5.0))
+
+
+def test_small_profile_coverage_monte_carlo():
+    """A Monte Carlo small enough for every run (the large ones: benchmarks/profile_coverage.py,
+    marked slow in tests/test_profile.py, and benchmarks/interval_coverage.py for the gimbal): 12
+    realisations of the curved early-rise model (y = A (1 - e^(-k t)), 30 samples on [0.02, 0.35]
+    s), fitted away from the truth and k profiled.  The profile's coverage must be consistent with
+    95 % (0.95 inside the 99.9 % Clopper-Pearson interval of hits / 12, from scipy), and the
+    curvature check must have run on every fit."""
+    from scipy import stats
+
+    m = RiseModel()
+    t = np.linspace(0.02, 0.35, 30)
+    hits = 0
+    for seed in range(2000, 2012):
+        lg = toy_log(m, dict(A=1.0, k=3.0), t, 0.05, seed)
+        res = idn.fit([lg], model=m, start=dict(A=0.7, k=4.8), options=OPTS)
+        assert res.identifiability["curvature"]["parameters"]["k"]["ratio"] >= 1.0
+        lo, hi = idn.profile(res, "k")["k"].interval
+        hits += (lo is None or lo <= 3.0) and (hi is None or 3.0 <= hi)
+    ci = stats.binomtest(hits, 12).proportion_ci(confidence_level=0.999, method="exact")
+    assert ci.low <= 0.95 <= ci.high, hits

@@ -157,7 +157,7 @@ def test_transformed_wald_stays_in_the_physical_range():
     assert "k" in line.split(":")[1].replace(" ", "").split(",")
     # names=None profiles exactly the flagged ones (the curvature check's too: identification._curvature)
     flagged = {"k"} | {n for c in res.identifiability["correlated"] for n in c["pair"]}
-    flagged |= {n for n, c in res.identifiability["curvature"]["parameters"].items() if c["flagged"]}
+    flagged |= {n for n, c in res.identifiability.get("curvature", {}).get("parameters", {}).items() if c["flagged"]}
     assert set(idn.profile(res, max_points=2)) == flagged
 
 
@@ -208,7 +208,8 @@ def test_cli_profile_reports_profile_intervals_and_plots_them(tmp_path, capsys):
     out = tmp_path / "out"
     args = ["fit", str(lg.path), "--friction", "coulomb", "--free", "viscous,F_C", "--fix", "eps_v=1e-3"]
     fixed = ["--fix", "offset=0.3", "--fix", "inertia=2.0"]
-    assert main([*args, *fixed, "--max-iterations", "20", "--profile", "--out", str(out)]) == 0
+    opt = ["--max-iterations", "20", "--profile", "--curvature-check"]
+    assert main([*args, *fixed, *opt, "--out", str(out)]) == 0
     text = capsys.readouterr().out
     doc = json.loads((out / "fit.json").read_text())
     for n, t in truth.items():
@@ -222,6 +223,8 @@ def test_cli_profile_reports_profile_intervals_and_plots_them(tmp_path, capsys):
         w = p["ci95"]
         assert abs(lo - w[0]) < 0.05 * (w[1] - w[0]) and abs(hi - w[1]) < 0.05 * (w[1] - w[0])
         assert doc["identifiability"]["profiles"][n]["lm_iterations"] > 0
+        # --curvature-check: well determined, so its ratio is near 1 and nothing is flagged
+        assert 1.0 <= p["curvature_ratio"] < 1.5 and p["curvature_flagged"] is False
     assert text.count(" profile\n") == 2
     assert (out / "fit_profiles.png").stat().st_size > 10_000
 
