@@ -187,3 +187,24 @@ def test_small_profile_coverage_monte_carlo():
         hits += (lo is None or lo <= 3.0) and (hi is None or 3.0 <= hi)
     ci = stats.binomtest(hits, 12).proportion_ci(confidence_level=0.999, method="exact")
     assert ci.low <= 0.95 <= ci.high, hits
+
+
+@pytest.mark.slow  # one gimbal fit with the curvature check: 1-5 minutes on 2 shared cores
+def test_gimbal_coverage_record_reproduces():
+    """benchmarks/interval_coverage.py (numbers in docs/identification.md): the first seed of its
+    recorded study rerun here gives the recorded estimates, intervals, flags and coverage."""
+    import pathlib
+    import sys
+
+    bench = pathlib.Path(__file__).resolve().parents[1] / "benchmarks"
+    sys.path.insert(0, str(bench))
+    import interval_coverage as ic
+
+    old = ic.read_runs(ic.RUNS)[0]
+    new = ic.one_seed(old["set"], old["seed"], old["settings"])
+    for n, p in old["parameters"].items():
+        q = new["parameters"][n]
+        np.testing.assert_allclose(q["value"], p["value"], rtol=1e-5)
+        np.testing.assert_allclose(q["transformed_wald"], p["transformed_wald"], rtol=1e-4)
+        assert q["covered"] == p["covered"] and q["curvature_flagged"] == p["curvature_flagged"]
+        np.testing.assert_allclose(q["curvature_ratio"], p["curvature_ratio"], rtol=1e-3)
