@@ -189,7 +189,7 @@ def test_small_profile_coverage_monte_carlo():
     assert ci.low <= 0.95 <= ci.high, hits
 
 
-@pytest.mark.slow  # one gimbal fit with the curvature check: 1-5 minutes on 2 shared cores
+@pytest.mark.slow  # one gimbal fit (0.6 s logs) with the curvature check: ~35 s at load 3, minutes when busy
 def test_gimbal_coverage_record_reproduces():
     """benchmarks/interval_coverage.py (numbers in docs/identification.md): the first seed of its
     recorded study rerun here gives the recorded estimates, intervals, flags and coverage."""
