@@ -8,35 +8,39 @@ error bars; ``information_matrix`` and ``crlb`` bound what a planned experiment 
 ``csv_to_log`` imports a DAQ's CSV export (through a ``CsvMapping`` of columns and units) as a
 gimbal log, with a report of what it assumed.
 
-The private modules, by concept:
+Three rooms (subpackages, private modules inside), the plug-ins, and what they share:
 
-- inputs: ``_schema`` (the one schema layer of every JSON input: strict JSON, what a number is,
-  ``SchemaKey`` tables checked by ``check_keys`` in each input's voice, a ``SchemaStyle``);
-- logs: ``_logio`` (the I/O core both formats share: errors, files, CSV cells), ``_sidecar``
-  (the JSON sidecar: strict JSON and its schema),
-  ``_gimbal_rules`` and ``_gimballog`` (the gimbal format's rules, its loader and writer),
-  ``_axislog`` (the axis format), ``_load`` (``load_logs``: either format, by the sidecar),
-  ``_logs`` (the gimbal format's names, re-exported in one place), ``_readers`` (the EMPS and
-  HSM150 data sets to axis logs), ``_csvimport`` (a DAQ's CSV export to a gimbal log);
-- experiments: ``_description`` (experiment descriptions: schema, validation, loading),
-  ``_experiment`` (descriptions to ``sgcmg_jax.Inputs``), ``_synthesize``
-  (simulate and measure like the bench), ``_mount`` (the test stand's flexible mount as a
-  measurement model), ``_information`` (Fisher information and Cramer-Rao bounds);
-- the fitter: ``_options`` (``FitOptions``), ``_transform`` (the one constraint layer),
-  ``_problem`` (residuals), ``_optimisers`` (LM, L-BFGS, Adam, chunk by chunk), ``_fit``
-  (stages, checkpoints, resume), ``_uncertainty`` (covariance, identifiability), ``_intervals``
-  (Wald intervals, which one is reported), ``_profile`` (profile likelihood), ``_diagnostics``
-  (residual diagnostics), ``_result`` (``FitResult``, fit.json), ``_errors`` (``FitSpecError``);
-- ``models/``: the plug-ins (``_base``: the interface; ``_sgcmg``: the gimbal; ``_axis``: a
-  friction axis) and ``_idim`` (the EMPS benchmark's IDIM-LS estimator).
+- ``logs/``: ``_logio`` (the I/O core both formats share: errors, files, CSV cells), ``_sidecar``
+  (the JSON sidecar), ``_gimbal_rules``, ``_gimbal_units`` and ``_gimballog`` (the gimbal format:
+  columns and schema, plausibility checks, loader and writer), ``_axislog`` (the axis format),
+  ``_load`` (``load_logs`` through the format registry ``LOG_LOADERS``), ``_readers`` (EMPS and
+  HSM150 to axis logs), ``_csv*`` (a DAQ's CSV export to a gimbal log);
+- ``experiments/``: ``_description`` (experiment descriptions: schema, validation, loading),
+  ``_experiment`` (descriptions to ``sgcmg_jax.Inputs``), ``_synthesize`` (simulate and measure
+  like the bench), ``_mount`` (the test stand's flexible mount as a measurement model);
+- ``fitting/``: ``_transform`` (the one constraint layer), ``_problem`` (residuals),
+  ``_optimisers`` (``AbstractRunner``: LM, L-BFGS, Adam, chunk by chunk), ``_fit`` (stages,
+  checkpoints, resume), ``_uncertainty`` (covariance, identifiability), ``_intervals`` (Wald
+  intervals, which one is reported), ``_curvature`` (does the information change within an
+  interval), ``_profile`` (profile likelihood), ``_diagnostics`` (residual diagnostics),
+  ``_result`` (``FitResult``, fit.json), ``_information`` (Fisher information, Cramer-Rao bounds);
+- ``models/``: the plug-ins (``_base``: ``ParameterSpace`` and ``FitModel``; ``_sgcmg``: the
+  gimbal; ``_axis``: a friction axis);
+- shared: ``_schema`` (the one schema layer of every JSON input), ``_options`` (``FitOptions``),
+  ``_errors`` (``FitSpecError``); ``_idim`` (the EMPS benchmark's IDIM-LS estimator, on the logs).
+
+Which room may import which is guarded by ``tests/test_architecture.py``: logs know no experiment,
+model or fit; experiments read logs; the plug-ins build on both; the fitter drives the plug-ins.
 """
 
 from . import models
-from ._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
-from ._csvimport import CsvImport, CsvMapping, csv_to_log, load_csv_mapping
-from ._diagnostics import diagnostic_lines, residual_diagnostics
 from ._errors import FitSpecError
-from ._experiment import (
+from ._idim import IdimResult, IdimSettings, idim_document, idim_ls, write_idim_result
+from ._options import FitOptions
+from ._schema import DuplicateKey, check_keys, nearest, number_problem, number_text, strict_loads
+from ._schema import Key as SchemaKey
+from ._schema import Style as SchemaStyle
+from .experiments._experiment import (
     ExperimentError,
     experiment_from_log,
     experiment_initial_state,
@@ -47,33 +51,35 @@ from ._experiment import (
     parse_experiment,
     true_flywheel_speed,
 )
-from ._fit import fit, multistart
-from ._information import Information, InformationModel, crlb, information_matrix, measurement_sigma, planned_data
-from ._load import LOG_LOADERS, register_log_format
-from ._logs import GimbalLog, LogError, LogWarning, file_sha256, load_log, load_logs, write_log
-from ._mount import MountParams, mount_reading
-from ._options import FitOptions
-from ._problem import Problem
-from ._profile import Profile, profile
-from ._readers import emps_to_log, hsm150_to_log
-from ._result import ChannelFit, FitResult, LogFit, result_document, write_result
-from ._schema import DuplicateKey, check_keys, nearest, number_problem, number_text, strict_loads
-from ._schema import Key as SchemaKey
-from ._schema import Style as SchemaStyle
-from ._synthesize import mount_response, synthesize
-from ._transform import ParameterTransform
+from .experiments._mount import MountParams, mount_reading
+from .experiments._synthesize import mount_response, synthesize
+from .fitting._diagnostics import diagnostic_lines, residual_diagnostics
+from .fitting._fit import fit, multistart
+from .fitting._information import (
+    Information,
+    InformationModel,
+    crlb,
+    information_matrix,
+    measurement_sigma,
+    planned_data,
+)
+from .fitting._problem import Problem
+from .fitting._profile import Profile, profile
+from .fitting._result import ChannelFit, FitResult, LogFit, result_document, write_result
+from .fitting._transform import ParameterTransform
+from .logs._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
+from .logs._csvimport import CsvImport, CsvMapping, csv_to_log, load_csv_mapping
+from .logs._gimballog import GimbalLog, load_log, write_log
+from .logs._load import LOG_LOADERS, load_logs, register_log_format
+from .logs._logio import LogError, LogWarning, file_sha256
+from .logs._readers import emps_to_log, hsm150_to_log
 from .models import (
     AxisFitModel,
     FitModel,
-    IdimResult,
-    IdimSettings,
     ParameterSpace,
     SGCMGFitModel,
-    idim_document,
-    idim_ls,
     model_for_logs,
     validate_axis,
-    write_idim_result,
 )
 
 __all__ = [
@@ -128,7 +134,7 @@ __all__ = [
     "result_document",
     "write_result",
     "validate_axis",
-    # the EMPS benchmark's inverse-model least squares (identification/models/_idim.py)
+    # the EMPS benchmark's inverse-model least squares (identification/_idim.py)
     "idim_ls",
     "IdimSettings",
     "IdimResult",

@@ -17,7 +17,7 @@ class FitOptions:
     Args:
         method: "lm" (optimistix Levenberg-Marquardt, forward-mode Jacobian through diffrax; the
             default), "lbfgs" (optax L-BFGS with its zoom line search, reverse-mode gradient; see
-            ``identification._optimisers.LBFGSRunner``) or "adam" (optax, reverse-mode gradient: for
+            ``identification.fitting._optimisers.LBFGSRunner``) or "adam" (optax, reverse-mode gradient: for
             stochastic or mini-batched use; on a deterministic fit it is far slower than either).
         max_iterations: optimiser iterations over all stages together (default 60).
         checkpoint_every: iterations per chunk (default 5); a checkpoint is written after each chunk,
@@ -73,10 +73,10 @@ class FitOptions:
             and the error bars); the answers equal the one-device ones to the solver's tolerance.
         progress: a tqdm progress bar on stderr (default True).
         coloured_residuals: widen the error bars by the residuals' autocorrelation time
-            (``identification._uncertainty``; default True).
+            (``identification.fitting._uncertainty``; default True).
         curvature_check: after the fit, evaluate each parameter's standard error at +-1 SE (2 Jacobians
             per free parameter) and flag those whose information changes by more than a factor 1.5
-            within their interval (``identification._curvature``).  Default False: on the bundled
+            within their interval (``identification.fitting._curvature``).  Default False: on the bundled
             main job its 12 Jacobians cost about as much again as the fit's own ~20 iterations
             (docs/identification.md, "Curvature warning").
 

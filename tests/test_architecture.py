@@ -201,6 +201,74 @@ def test_no_hasattr_probing_of_a_plugin_or_runner():
 
 
 def test_the_runners_share_one_abstract_base():
-    from identification._optimisers import RUNNERS, AbstractRunner
+    from identification.fitting._optimisers import RUNNERS, AbstractRunner
 
     assert all(issubclass(r, AbstractRunner) for r in RUNNERS.values())
+
+
+# identification's rooms (issue 29): which room may import which.  The logs know no experiment,
+# model or fit; experiments read logs; the plug-ins build on both; the fitter drives plug-ins.
+# _schema (the JSON inputs' one schema layer), _errors and _options are shared by the rooms;
+# _idim is an estimator on the logs.
+ROOMS = ("logs", "experiments", "models", "fitting")
+ROOM_ALLOWED = {
+    "_schema": set(),
+    "_errors": set(),
+    "_options": {"_errors"},
+    "logs": {"_schema"},
+    "experiments": {"logs", "_schema"},
+    "_idim": {"logs", "_errors"},
+    "models": {"logs", "experiments", "_idim", "_errors", "_options", "_schema"},
+    "fitting": {"logs", "experiments", "models", "_errors", "_options", "_schema"},
+}
+
+
+def _room(module: str) -> str | None:
+    parts = module.split(".")
+    if parts[0] != "identification" or len(parts) < 2:
+        return None
+    return parts[1]
+
+
+def test_identifications_rooms_import_only_downwards():
+    bad = []
+    for m, p in MODULES.items():
+        room = _room(m)
+        if room is None or room not in ROOM_ALLOWED:
+            continue
+        for i in _imports(m, p):
+            other = _room(i)
+            if other is None or other == room or i == "identification":
+                continue
+            if other not in ROOM_ALLOWED[room]:
+                bad.append(f"{m} ({room}) imports {i} ({other})")
+    assert not bad, "\n".join(bad)
+
+
+def test_identification_has_few_top_level_modules_and_its_rooms():
+    pkg = REPO / "identification"
+    top = sorted(p.name for p in pkg.glob("*.py") if p.name != "__init__.py")
+    assert len(top) <= 10, top
+    for room in ROOMS:
+        assert (pkg / room / "__init__.py").is_file(), f"identification/{room}/ is missing"
+    assert not (pkg / "_logs.py").exists(), "the _logs shim is back"
+    assert not (pkg / "models" / "_idim.py").exists(), "IDIM-LS is an estimator, not a plug-in"
+
+
+def _functions(tree):
+    return [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
+
+
+def test_library_modules_and_functions_stay_small():
+    """No library module over 600 lines, no function over 120 (issue 29's measures)."""
+    long_modules, long_functions = [], []
+    for p in MODULES.values():
+        text = p.read_text(encoding="utf-8")
+        n = text.count("\n")
+        if n > 600:
+            long_modules.append(f"{p.relative_to(REPO)}: {n} lines")
+        for fn in _functions(ast.parse(text)):
+            length = (fn.end_lineno or fn.lineno) - fn.lineno + 1
+            if length > 120:
+                long_functions.append(f"{p.relative_to(REPO)}:{fn.lineno} {fn.name}: {length} lines")
+    assert not long_modules and not long_functions, "\n".join(long_modules + long_functions)

@@ -1,4 +1,4 @@
-"""The curvature warning (``identification._curvature``; issue 31, item 2).
+"""The curvature warning (``identification.fitting._curvature``; issue 31, item 2).
 
 References independent of the code: closed-form Jacobians whose standard error is constant (a
 linear model) or changes by a known factor per standard error (se(u) = se_0 e^(c (u - u_0)), ratio
@@ -17,7 +17,7 @@ import pytest
 from profile_models import LinearModel, RiseModel, toy_log
 
 import identification as idn
-from identification._curvature import CURVATURE_FACTOR, curvature_ratios
+from identification.fitting._curvature import CURVATURE_FACTOR, curvature_ratios
 
 OPTS = idn.FitOptions(progress=False, coloured_residuals=False, converged_se=0, curvature_check=True)
 
@@ -125,7 +125,7 @@ def test_fires_on_a_curved_model_and_the_profile_is_reported(curved_fit):
 def test_the_check_is_an_option(curved_fit):
     assert idn.FitOptions().curvature_check is False  # opt-in: its cost (docs/identification.md)
     res = idn.fit(
-        [curved_fit.problem.datas[0].log],
+        [curved_fit.rebuild_problem().datas[0].log],
         model=RiseModel(),
         start=dict(A=0.7, k=4.8),
         options=OPTS.replace(curvature_check=False),
@@ -140,7 +140,7 @@ def test_the_ratio_follows_the_closed_form_profile_information(curved_fit):
     of y = A (1 - e^(-k t)) (A free too) from the analytic Jacobian, at the points the check moves
     to (t_k = ln k_hat +- se, A at its conditional mean under the fit's covariance)."""
     res = curved_fit
-    t = np.asarray(res.problem.datas[0].ts)
+    t = np.asarray(res.rebuild_problem().datas[0].ts)
     s2 = res.identifiability["residual_std"] ** 2
 
     def jac_log(a, k):  # d y / d (ln A, ln k)

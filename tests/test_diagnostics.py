@@ -1,4 +1,4 @@
-"""Residual diagnostics (identification._diagnostics): references are the textbook Welch estimate by
+"""Residual diagnostics (identification.fitting._diagnostics): references are the textbook Welch estimate by
 hand, closed forms (the chi-square(2) tail and median, the AR(1) autocorrelation time, white-noise
 spectra) and the known truth of the synthetic logs (their residual at the true parameters is the
 measurement noise, or the mount)."""
@@ -15,7 +15,7 @@ import pytest
 
 import sgcmg_jax as sj
 from identification import load_log
-from identification._diagnostics import (
+from identification.fitting._diagnostics import (
     _median_bias,
     autocorrelation_time,
     diagnose_residual,
@@ -27,7 +27,7 @@ from identification._diagnostics import (
     spectral_peaks,
     welch,
 )
-from identification._problem import Problem
+from identification.fitting._problem import Problem
 from identification.models import SGCMGFitModel
 
 REPO = pathlib.Path(__file__).resolve().parents[1]

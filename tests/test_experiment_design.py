@@ -90,8 +90,8 @@ def test_information_is_jtj_over_s2_of_the_fitters_residuals_and_matches_finite_
     assert table["friction.F_S"]["crlb"] == pytest.approx(info.crlb[1])
     # the bound fit.json reports beside each stderr (fit_crlb: the fit's covariance with the
     # planned noise in place of the residual variance) is the planned one of the first log
-    from identification._information import fit_crlb
-    from identification._uncertainty import uncertainty
+    from identification.fitting._information import fit_crlb
+    from identification.fitting._uncertainty import uncertainty
 
     bound = fit_crlb(pr, uncertainty(pr, u0))
     assert bound is not None

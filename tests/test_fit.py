@@ -11,7 +11,7 @@ import pytest
 from helpers import assert_close
 
 import identification as idn
-import identification._optimisers as fitmod
+import identification.fitting._optimisers as fitmod
 import sgcmg_jax as sj
 
 TRUTH = {"sigma0": 1.6e5, "sigma1": 25.0, "F_S": 15.0, "F_C": 9.2, "omega_s": 2.2, "preload": 6.0}
@@ -245,7 +245,7 @@ def test_cli_fit_writes_fit_json_and_plots_and_rejects_a_bad_log(tmp_path, capsy
 def test_the_stagnation_stop_ends_a_stage_that_cannot_improve(tmp_path, monkeypatch):
     """An optimiser that makes no progress: each stage ends after its first chunk (not at its
     iteration budget), and the last stage's result is reported as stopped there."""
-    import identification._optimisers as opt
+    import identification.fitting._optimisers as opt
 
     logs = _make_logs(tmp_path, 0.25, scenarios=[("c4000", 4000.0, 45e3, None, 0.3)])
     calls = []

@@ -1,7 +1,7 @@
 """A fit's programs are compiled once per process, and the answers do not depend on it.
 
 The residuals, the Levenberg-Marquardt step (with the forward-mode Jacobian inside) and the error
-bars' Jacobian are module-level programs of the problem's traced data (``identification._problem``):
+bars' Jacobian are module-level programs of the problem's traced data (``identification.fitting._problem``):
 a second fit of logs of the same shapes, with other values and from another start, compiles
 nothing; the error bars reuse the optimiser's last Jacobian, which equals a fresh one.
 """
@@ -15,9 +15,9 @@ from helpers import assert_close
 from test_fit import TRUTH, _make_logs
 
 import identification as idn
-import identification._optimisers as O
-import identification._problem as P
-from identification._problem import Problem, _value_and_jac
+import identification.fitting._optimisers as O
+import identification.fitting._problem as P
+from identification.fitting._problem import Problem, _value_and_jac
 
 SCENARIO = [("c6000", 6000.0, 45e3, None, 1.3)]
 FREE = ["sigma0", "F_S", "preload"]

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import identification as idn
-from identification._problem import _plan
+from identification.fitting._problem import _plan
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 

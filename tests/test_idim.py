@@ -1,4 +1,4 @@
-"""IDIM-LS, the EMPS benchmark's estimator (identification/models/_idim.py), against known truth, the
+"""IDIM-LS, the EMPS benchmark's estimator (identification/_idim.py), against known truth, the
 published values and the errors-in-variables closed form; and ``sgcmg fit --method idim``."""
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import identification as idn
-import identification._optimisers as optmod
+import identification.fitting._optimisers as optmod
 import sgcmg_jax as sj
 
 TRUTH = dict(inertia=2.0, viscous=3.0, F_C=1.5, offset=0.3)

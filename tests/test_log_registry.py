@@ -8,7 +8,7 @@ import pathlib
 import pytest
 
 import identification as idn
-from identification import _load
+from identification.logs import _load
 
 
 def test_a_registered_format_is_loaded_by_its_loader_and_others_are_untouched(tmp_path, monkeypatch):

@@ -11,16 +11,10 @@ import numpy as np
 import pytest
 from helpers import assert_close
 
-from identification._logs import (
-    LOG_FORMAT,
-    GimbalLog,
-    LogError,
-    LogWarning,
-    file_sha256,
-    load_log,
-    load_logs,
-    write_log,
-)
+from identification.logs._gimbal_rules import LOG_FORMAT
+from identification.logs._gimballog import GimbalLog, load_log, write_log
+from identification.logs._load import load_logs
+from identification.logs._logio import LogError, LogWarning, file_sha256
 
 N = 300
 DT = 1e-3
@@ -695,7 +689,7 @@ def test_a_folder_in_a_list_stands_for_its_logs(tmp_path):
 # ------------------------------------------------------------------------------------------- module layout
 
 
-LOG_MODULES = ("_logio", "_gimbal_rules", "_gimballog", "_axislog", "_load", "_logs", "_readers")
+LOG_MODULES = ("_logio", "_gimbal_rules", "_gimballog", "_axislog", "_load", "_readers")
 
 
 def _log_imports():
@@ -705,7 +699,7 @@ def _log_imports():
 
     import identification
 
-    root = pathlib.Path(identification.__file__).parent
+    root = pathlib.Path(identification.__file__).parent / "logs"
     graph = {}
     for mod in LOG_MODULES:
         tree = ast.parse((root / f"{mod}.py").read_text())

@@ -1,4 +1,4 @@
-"""The stand's mount as a measurement model (identification._mount, SGCMGFitModel(mount=True)):
+"""The stand's mount as a measurement model (identification.experiments._mount, SGCMGFitModel(mount=True)):
 derivatives against finite differences, the plug-in's names and errors, the CLI's --mount, and the
 fit's prediction against the synthetic mount log's truth."""
 
@@ -15,8 +15,8 @@ from test_diagnostics import at_truth
 
 import sgcmg_jax as sj
 from identification import FitSpecError
-from identification._diagnostics import diagnostic_lines, residual_diagnostics
-from identification._mount import MountParams, mount_reading, mount_response, oversampled_times
+from identification.experiments._mount import MountParams, mount_reading, mount_response, oversampled_times
+from identification.fitting._diagnostics import diagnostic_lines, residual_diagnostics
 from identification.models import SGCMGFitModel
 from sgcmg_cli.main import main
 

@@ -155,7 +155,7 @@ def test_transformed_wald_stays_in_the_physical_range():
     assert "k" in res.identifiability["poorly"] and "run a profile" in iv["why"]
     line = next(ln for ln in res.table().splitlines() if ln.startswith("flagged, interval from a linearisation:"))
     assert "k" in line.split(":")[1].replace(" ", "").split(",")
-    # names=None profiles exactly the flagged ones (the curvature check's too: identification._curvature)
+    # names=None profiles exactly the flagged ones (the curvature check's too: identification.fitting._curvature)
     flagged = {"k"} | {n for c in res.identifiability["correlated"] for n in c["pair"]}
     flagged |= {n for n, c in res.identifiability.get("curvature", {}).get("parameters", {}).items() if c["flagged"]}
     assert set(idn.profile(res, max_points=2)) == flagged
@@ -267,7 +267,7 @@ def test_coverage_study_reproduces_its_record_and_stays_physical():
 def test_crossing_refinement_is_not_trapped_by_a_steep_wall():
     """A bracket whose outer point lies far above the threshold (F_C pushed against F_S on the
     gimbal: LR ~ 6e6) must still converge on the crossing, not crawl from the inner point."""
-    from identification._profile import _refine
+    from identification.fitting._profile import _refine
 
     calls = []
 

@@ -16,7 +16,7 @@ from helpers import assert_close
 
 import sgcmg_jax as sj
 from identification import load_log
-from identification._experiment import (
+from identification.experiments._experiment import (
     ExperimentError,
     experiment_from_log,
     experiment_initial_state,
@@ -26,7 +26,7 @@ from identification._experiment import (
     load_experiment,
     parse_experiment,
 )
-from identification._synthesize import mount_response, synthesize
+from identification.experiments._synthesize import mount_response, synthesize
 from sgcmg_cli import synthesize as cli
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
@@ -185,7 +185,7 @@ def test_log_inputs_with_ripple_and_speed_loop(tmp_path, params):
 
 
 def test_experiment_from_log_constant_column_and_linear_column():
-    from identification._experiment import _column_signal
+    from identification.experiments._experiment import _column_signal
 
     t = np.arange(100) * 1e-3
     s = _column_signal(t, np.full(100, 45e3))

@@ -6,11 +6,10 @@ the plug-in interface that extends it (``_base``); ``SGCMGFitModel`` fits the co
 ``model_for_logs`` picks the plug-in a set of logs calls for.
 """
 
-from .._axislog import AxisLog
 from .._errors import FitSpecError
+from ..logs._axislog import AxisLog
 from ._axis import AxisFitModel, reconstructed_disturbance, validate_axis
 from ._base import FitModel, LogData, ParameterSpace
-from ._idim import IdimResult, IdimSettings, idim_document, idim_ls, write_idim_result
 from ._sgcmg import SGCMGFitModel
 
 
@@ -47,15 +46,10 @@ def model_for_logs(logs, *, friction: str | None = None) -> FitModel:
 __all__ = [
     "AxisFitModel",
     "FitModel",
-    "IdimResult",
-    "IdimSettings",
     "LogData",
     "ParameterSpace",
     "SGCMGFitModel",
-    "idim_document",
-    "idim_ls",
     "model_for_logs",
     "reconstructed_disturbance",
     "validate_axis",
-    "write_idim_result",
 ]

@@ -30,11 +30,11 @@ import numpy as np
 
 import sgcmg_jax as sj
 
-from .._axislog import AxisLog
 from .._errors import FitSpecError
+from .._idim import IdimSettings, idim_force, idim_ls
 from .._options import FitOptions
+from ..logs._axislog import AxisLog
 from ._base import FitModel, LogData
-from ._idim import IdimSettings, idim_force, idim_ls
 
 FREE = {
     "none": ("inertia", "offset"),
@@ -145,7 +145,7 @@ class AxisFitModel(FitModel):
         return self.initial_guess([self.prepare(lg, options) for lg in logs])
 
     def initial_guess(self, datas) -> sj.AxisParams:
-        """A start from the EMPS benchmark's own estimator, IDIM-LS (``identification.models._idim``:
+        """A start from the EMPS benchmark's own estimator, IDIM-LS (``identification._idim``:
         F = M a + F_v v + F_C sgn(v) + F_0 by least squares on Butterworth-filtered, differentiated,
         decimated data); logs too short for its filters fall back to unfiltered central differences.
         Only the start: the fit proper is output error, which needs no derivative of noisy data."""

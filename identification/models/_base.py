@@ -1,6 +1,6 @@
 """What the fitter needs from a model: the plug-in interface.
 
-The fitter (``identification._problem``, ``_fit``, ``_optimisers``) knows nothing of gimbals or
+The fitter (``identification.fitting._problem``, ``_fit``, ``_optimisers``) knows nothing of gimbals or
 axes.  Two interfaces, one inside the other:
 
 - ``ParameterSpace``: a named parameter space, all that the constraint layer

@@ -13,9 +13,9 @@ import numpy as np
 import sgcmg_jax as sj
 
 from .._errors import FitSpecError
-from .._experiment import _as_desc, experiment_from_log, initial_state_from_log
-from .._logs import GimbalLog
-from .._mount import MOUNT_OVERSAMPLE, MountParams, check_uniform, mount_reading, oversampled_times
+from ..experiments._experiment import _as_desc, experiment_from_log, initial_state_from_log
+from ..experiments._mount import MOUNT_OVERSAMPLE, MountParams, check_uniform, mount_reading, oversampled_times
+from ..logs._gimballog import GimbalLog
 from ._base import FitModel, LogData
 
 # the mount's parameters as the fit names them (SI units: Hz, 1, 1); also accepted: the experiment
@@ -40,7 +40,7 @@ class SGCMGFitModel(FitModel):
     sidecar's ``x_experiment.initial`` says (at rest with the contact relaxed otherwise).
 
     With ``mount=True`` the encoder reads the gimbal through the stand's flexible mount
-    (``identification._mount``: reading = theta + g m, m'' + 2 zeta w m' + w^2 m = theta''), the
+    (``identification.experiments._mount``: reading = theta + g m, m'' + 2 zeta w m' + w^2 m = theta''), the
     synthesizer's measurement model, simulated on a grid ``mount_oversample`` times finer than the
     samples.  Its parameters ``mount.resonance_Hz``, ``mount.damping_ratio``, ``mount.gain`` (the
     attribute ``mount_names``; ``()`` without the mount) are shared by all logs, freed by default

@@ -25,6 +25,7 @@ from scipy.integrate import cumulative_trapezoid
 
 import sgcmg_jax as sj
 
+from .._schema import Key, is_finite_number
 from ._description import (
     DEFAULT_DRIVE,
     DEFAULT_INITIAL,
@@ -38,7 +39,6 @@ from ._description import (
     parse_experiment,
     signal_spec,
 )
-from ._schema import Key, is_finite_number
 
 __all__ = [
     "EXPERIMENT_KINDS",

@@ -41,7 +41,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy import stats
 
-from ._errors import FitSpecError
+from .._errors import FitSpecError
 from ._intervals import NOT_IDENTIFIABLE, coordinate, flagged
 from ._optimisers import LMRunner
 

@@ -5,7 +5,7 @@ Columns (CSV header names carry the unit): ``time_s`` (s), ``gimbal_angle_rad`` 
 ``drive_frequency_Hz`` (Hz), ``drive_voltage_V`` (V), ``drive_phase_rad`` (rad) (each a column or a
 number in the sidecar's ``constant_inputs``), and the optional ``gimbal_rate_rad_s`` and
 ``reference_rate_rad_s`` (rad/s).  The sidecar schema is the table ``SIDECAR_SCHEMA``, checked by
-``identification._logio.check_sidecar``.  The checks of a header (allowed and required columns,
+``identification.logs._logio.check_sidecar``.  The checks of a header (allowed and required columns,
 with unit hints for a known quantity in another unit), of the time stamps (strictly increasing,
 uniform, matching ``sample_period_s``) are here, those of physical plausibility (the angle's rate,
 the inputs' ranges) in ``_gimbal_units``; all are documented, in the order they run, in
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._schema import Key
 from ._logio import LogError, first, fmt, nearest
-from ._schema import Key
 from ._sidecar import format_key
 
 LOG_FORMAT = "sgcmg-log/1"

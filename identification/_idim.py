@@ -42,15 +42,17 @@ from collections.abc import Sequence
 from typing import cast
 
 import numpy as np
-from scipy import signal
+from scipy import signal, stats
 
 import sgcmg_jax as sj
 
-from .._axislog import AxisLog
-from .._errors import FitSpecError
-from .._intervals import _T95
+from ._errors import FitSpecError
+from .logs._axislog import AxisLog
 
 # the benchmark's choices, from the dynamics' bandwidth it assumes (20 Hz)
+# the 95 % normal quantile of the Wald intervals (the fitter's _intervals has the same; an estimator
+# on the logs does not import the fitter)
+_T95 = float(stats.norm.ppf(0.975))
 BANDWIDTH_HZ = 20.0
 CUTOFF_HZ = 5 * BANDWIDTH_HZ
 ORDER = 4

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from .._schema import DuplicateKey, Key, Style, check_keys, nearest, shown, strict_loads
 from ._logio import LogError, _decode, resolve
-from ._schema import DuplicateKey, Key, Style, check_keys, nearest, shown, strict_loads
 
 __all__ = ["parse_sidecar", "sidecar_format", "sidecar_text", "format_key", "check_sidecar"]
 

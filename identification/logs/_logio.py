@@ -27,7 +27,7 @@ from typing import Any, NamedTuple, overload
 
 import numpy as np
 
-from ._schema import NUMBER, is_finite_number, is_number, nearest
+from .._schema import NUMBER, is_finite_number, is_number, nearest
 
 __all__ = [
     "LogError",

@@ -19,7 +19,7 @@ import numpy as np
 import optax
 import optimistix as optx
 
-from ._errors import FitSpecError
+from .._errors import FitSpecError
 from ._problem import Problem
 
 

@@ -15,8 +15,8 @@ import optimistix as optx
 
 import sgcmg_jax as sj
 
+from .._errors import FitSpecError
 from ._diagnostics import diagnostic_lines, fit_status
-from ._errors import FitSpecError
 from ._intervals import bound_text, interval_entries, interval_table_lines, reported_interval
 from ._problem import Problem
 
@@ -154,7 +154,7 @@ class FitResult:
     u: np.ndarray
     wall_time_s: float
     compile_time_s: float
-    diagnostics: dict | None = None  # identification._diagnostics.residual_diagnostics
+    diagnostics: dict | None = None  # identification.fitting._diagnostics.residual_diagnostics
     evaluations: int = 0  # Jacobians (LM) or value-and-gradients (L-BFGS, Adam) the optimiser made
     history_iterations: list[int] = dataclasses.field(default_factory=list)  # iterations at each history entry
     history_stages: list[str] = dataclasses.field(default_factory=list)  # the stage's kind at each entry
@@ -267,7 +267,7 @@ def result_document(res: FitResult, *, command: str | None = None) -> dict:
             # the reported interval (transformed Wald or profile) and how it was made (_intervals)
             **interval_entries(res.identifiability, n),
             stderr_white=float(res.identifiability["stderr_white"][n]),
-            # the Cramer-Rao bound of the logs given (identification._information.fit_crlb)
+            # the Cramer-Rao bound of the logs given (identification.fitting._information.fit_crlb)
             crlb=(res.identifiability.get("crlb") or {}).get(n),
             unit=res.units[n],
             start=res.start[n],

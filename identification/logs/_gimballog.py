@@ -6,9 +6,9 @@ A log is ``NAME.csv`` (a header row of unit-carrying column names: ``time_s`` in
 JSON sidecar ``NAME.json`` next to it (``sample_period_s`` in s, ``constant_inputs`` in the columns'
 units, ...).  The format and every check made here are documented in ``docs/log_format.md``.
 This module holds the log type, the loader and the writer; the format's rules (columns, sidecar
-schema, header, time and physical checks) are in ``identification._gimbal_rules``, and what both
+schema, header, time and physical checks) are in ``identification.logs._gimbal_rules``, and what both
 log formats share (errors, files, the CSV table, strict JSON, the sidecar checker) in
-``identification._logio``.  Reading uses only NumPy and the standard library.
+``identification.logs._logio``.  Reading uses only NumPy and the standard library.
 
 Every problem with a log is reported as a ``LogError`` whose message starts with the file's path,
 then ``line N`` / ``column NAME`` where that applies, then what is wrong, then ``Fix: ...``.

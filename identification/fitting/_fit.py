@@ -22,17 +22,17 @@ import numpy as np
 
 import sgcmg_jax as sj
 
+from .._errors import FitSpecError
+from .._options import FitOptions
+from ..models import FitModel, model_for_logs
 from ._curvature import curvature_check
 from ._diagnostics import residual_diagnostics
-from ._errors import FitSpecError
 from ._information import fit_crlb
 from ._intervals import _T95, interval_report, transformed_wald
 from ._optimisers import RUNNERS
-from ._options import FitOptions
 from ._problem import Problem
 from ._result import FitResult, log_fits
 from ._uncertainty import uncertainty
-from .models import FitModel, model_for_logs
 
 # Default search box: a factor DEFAULT_RANGE either side of the start (a ratio parameter such as
 # F_C / F_S and a signed one need none).  It keeps a wild Gauss-Newton step from producing a

@@ -31,10 +31,10 @@ import numpy as np
 
 import sgcmg_jax as sj
 
-from ._errors import FitSpecError
-from ._options import FitOptions
+from .._errors import FitSpecError
+from .._options import FitOptions
+from ..models import FitModel, LogData, model_for_logs
 from ._transform import ParameterTransform
-from .models import FitModel, LogData, model_for_logs
 
 KINDS = ("levels", "increments")
 
@@ -376,7 +376,7 @@ class Problem:
         self.model.check_options(self.options)
         self.transform = ParameterTransform(free, bounds, space=self.model, scales=scales)
         self.base = self.model.check_params(base)
-        # a LogData is taken as prepared (a planned experiment: identification._information)
+        # a LogData is taken as prepared (a planned experiment: identification.fitting._information)
         self.datas = [lg if isinstance(lg, LogData) else self.model.prepare(lg, self.options) for lg in logs]
         for d in self.datas:
             self.model.check_data(d, base)

@@ -17,8 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import FitSpecError
-from .models import ParameterSpace
+from .._errors import FitSpecError
+from ..models import ParameterSpace
 
 __all__ = ["ParameterTransform"]
 

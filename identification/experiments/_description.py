@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ._schema import Context, DuplicateKey, Key, Style, check_keys, is_finite_number, nearest, strict_loads
+from .._schema import Context, DuplicateKey, Key, Style, check_keys, is_finite_number, nearest, strict_loads
 
 __all__ = [
     "EXPERIMENT_KINDS",

@@ -35,12 +35,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import FitSpecError
-from ._experiment import _as_desc, _inputs, experiment_initial_state, experiment_times
-from ._options import FitOptions
+from .._errors import FitSpecError
+from .._options import FitOptions
+from ..experiments._experiment import _as_desc, _inputs, experiment_initial_state, experiment_times
+from ..models import LogData, SGCMGFitModel
+from ..models._sgcmg import measurement_sigma  # the gimbal's noise model, public here
 from ._problem import Problem
-from .models import LogData, SGCMGFitModel
-from .models._sgcmg import measurement_sigma  # the gimbal's noise model, public here
 
 __all__ = [
     "Information",

@@ -11,7 +11,7 @@ gimbal relative to it.  Modelled as a second-order filter driven by the gimbal a
 (f_m in Hz, zeta and g dimensionless; m in rad).  ``mount_response`` computes m exactly for a
 cubic-Hermite theta between the samples (see its docstring); it is pure JAX, so the fit
 differentiates it (forward and reverse mode) with respect to f_m, zeta, theta and omega, and
-``identification._synthesize`` calls the same function on NumPy arrays.
+``identification.experiments._synthesize`` calls the same function on NumPy arrays.
 """
 
 from __future__ import annotations

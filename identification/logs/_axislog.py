@@ -5,8 +5,8 @@ Same container as "sgcmg-log/1" (``NAME.csv`` with unit-carrying column names + 
 ``velocity_m_s`` / ``velocity_rad_s``, ``force_N`` / ``torque_Nm`` (open loop), ``reference_m`` /
 ``reference_rad`` and ``command_V`` (closed loop), and ``x_...`` extras.  The format and every
 check are documented in docs/log_format.md ("Axis logs"); what both formats share (errors, files,
-the strict CSV table, strict JSON, the sidecar checker) is ``identification._logio``.  Real data
-sets are converted into it by ``identification._readers``.  Every problem raises ``LogError`` naming
+the strict CSV table, strict JSON, the sidecar checker) is ``identification.logs._logio``.  Real data
+sets are converted into it by ``identification.logs._readers``.  Every problem raises ``LogError`` naming
 the file, line and column, what is wrong and ``Fix: ...``; a log file is never modified.
 """
 
@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .._schema import Key
 from ._logio import (
     LogError,
     checked_before_writing,
@@ -34,7 +35,6 @@ from ._logio import (
     sha256_hex,
     write_pair,
 )
-from ._schema import Key
 from ._sidecar import check_sidecar, format_key, parse_sidecar, sidecar_format, sidecar_text
 
 AXIS_LOG_FORMAT = "axis-log/1"

@@ -1,7 +1,7 @@
 """Synthetic encoder logs: simulate an experiment with ``sgcmg_jax`` and measure it like the bench does.
 
 ``synthesize(params, experiment, out_stem)`` simulates the experiment description
-(``identification._experiment``) with ``sgcmg_jax.simulate`` at the sample times and writes a
+(``identification.experiments._experiment``) with ``sgcmg_jax.simulate`` at the sample times and writes a
 "sgcmg-log/1" log (``write_log``) whose sidecar says ``"synthetic": true`` and carries the true
 parameters, the full description (``x_experiment``) and the seed.  The measurement model:
 
@@ -26,6 +26,7 @@ import numpy as np
 
 import sgcmg_jax as sj
 
+from ..logs._gimballog import GimbalLog, write_log
 from ._experiment import (
     _as_desc,
     _inputs,
@@ -35,7 +36,6 @@ from ._experiment import (
     parse_experiment,
     true_flywheel_speed,
 )
-from ._logs import GimbalLog, write_log
 from ._mount import MOUNT_OVERSAMPLE, MountParams, check_uniform, mount_reading, oversampled_times
 from ._mount import mount_response as _mount_response_jax
 
@@ -50,7 +50,7 @@ def mount_response(t, theta, omega, resonance_Hz: float, damping_ratio: float) -
     """Response m(t_k) (rad) of the flexible mount to the gimbal motion, exact for a cubic-Hermite theta.
 
     m'' + 2 zeta w m' + w^2 m = theta'', w = 2 pi ``resonance_Hz``, zeta = ``damping_ratio``,
-    m(t_0) = 0: ``identification._mount.mount_response`` (the fit's mount model) on NumPy arrays, with
+    m(t_0) = 0: ``identification.experiments._mount.mount_response`` (the fit's mount model) on NumPy arrays, with
     the time stamps checked to be uniform.
 
     Args:
