@@ -1,6 +1,8 @@
 """Calibrate the paper's unstated parameters to its figures, once per structural choice.
 
     nice -n 10 python benchmarks/calibrate_paper.py [--structures reaction,paper+mount,...] [--max-steps N]
+    nice -n 10 python benchmarks/calibrate_paper.py --continue --structures reaction --max-steps 40 \
+        --out benchmarks/results/calibration_converged.json   # on from the record's calibrated values
 
 Writes ``benchmarks/results/calibration.json`` atomically after every LM step (the choice in
 progress under "partial") and after every finished choice; a rerun skips the finished choices
@@ -51,8 +53,8 @@ def _commit() -> str:
         return "unknown"
 
 
-def _save(doc: dict) -> None:
-    sj.atomic_write_text(OUT, json.dumps(doc, indent=1, sort_keys=False) + "\n")
+def _save(doc: dict, out: pathlib.Path = OUT) -> None:
+    sj.atomic_write_text(out, json.dumps(doc, indent=1, sort_keys=False) + "\n")
 
 
 def main() -> None:
@@ -61,6 +63,13 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=10)
     ap.add_argument("--markdown", action="store_true", help="only write benchmarks/results/calibration.md")
     ap.add_argument("--ship", action="store_true", help="only write the package's calibrated sets from the record")
+    ap.add_argument("--out", type=pathlib.Path, default=OUT, help=f"the record to write (default {OUT.name})")
+    ap.add_argument(
+        "--continue",
+        dest="cont",
+        action="store_true",
+        help=f"start each choice from its calibrated values in {OUT.name} (LM restarted there: on to convergence)",
+    )
     a = ap.parse_args()
     if a.ship:
         ship()
@@ -71,8 +80,10 @@ def main() -> None:
     # shortest faithful runs: 0.3 s steady runs (stable window 0.15 s = 10 revolutions at 4000 rpm),
     # 0.7 s from rest (the 0.41 s transient ends before the last 20 %)
     settings = sd.CalibrationSettings(duration=0.3, rest_duration=0.7)
-    doc = json.loads(OUT.read_text()) if OUT.exists() else {}
+    out = a.out
+    doc = json.loads(out.read_text()) if out.exists() else {}
     doc.setdefault("results", {})
+    record = json.loads(OUT.read_text())["results"] if a.cont else {}
     doc["settings"] = dataclasses.asdict(settings)
     doc["machine"] = dict(node=platform.node(), cpus=os.cpu_count(), python=platform.python_version())
     doc["targets"] = [
@@ -94,6 +105,8 @@ def main() -> None:
             continue
         structure = sd.Structure.from_label(label)
         partial = doc.get("partial", {}).get(label)
+        if partial is None and a.cont:
+            partial = dict(step=0, values=record[label]["values"], cost=record[label]["cost"], from_record=OUT.name)
         start = sd.apply_values(partial["values"]) if partial else informed_start()
         t0 = time.perf_counter()
         load0 = os.getloadavg()
@@ -102,7 +115,7 @@ def main() -> None:
             doc.setdefault("partial", {})[label] = dict(
                 step=step, values=values, cost=cost, elapsed_s=time.perf_counter() - t0
             )
-            _save(doc)
+            _save(doc, out)
             print(f"{label} step {step}: cost {cost:.4g}  {values}", flush=True)
 
         res = sd.calibrate(structure, start=start, settings=settings, max_steps=a.max_steps, progress=progress)
@@ -116,7 +129,7 @@ def main() -> None:
         )
         doc["results"][label] = rec
         doc.get("partial", {}).pop(label, None)
-        _save(doc)
+        _save(doc, out)
         print(f"{label}: cost {res.cost_start:.4g} -> {res.cost:.4g} in {res.steps} steps, {res.seconds:.0f} s")
 
 
