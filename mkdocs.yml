@@ -107,6 +107,7 @@ nav:
       - Real measured data: real_data.md
       - Design studies: design.md
       - Experiment design: experiment_design.md
+      - Extending (friction laws, log formats, fit models): extending.md
   - Physics:
       - The equations: physics.md
       - Model notes (every equation, every deviation): model.md
