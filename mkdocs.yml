@@ -1,5 +1,5 @@
 # The documentation site (issue 16): `mkdocs build --strict` in .ci/run, `mkdocs serve` locally
-# (README, "Documentation site"). The pages are the Markdown files under docs/ (the existing ones
+# (README, "Documentation"). The pages are the Markdown files under docs/ (the existing ones
 # stay where they are), the notebooks (added by the hook from notebooks/ or, with their outputs,
 # from $SGCMG_EXECUTED_NOTEBOOKS), and an API reference generated from each package's __all__.
 site_name: sgcmg-jax
