@@ -141,6 +141,7 @@ from ._sampled import (  # noqa: E402
     simulate_sampled,
     velocity_estimator,
 )
+from ._sampled_gimbal import SampledSpeedLoop, simulate_sampled_speed_loop  # noqa: E402
 from ._sensitivity import ErrorControlledForward  # noqa: E402
 from ._settings import DEFAULT_ATOL, DEFAULT_MAX_STEPS, DEFAULT_RTOL, SolverOptions, SolverSettings  # noqa: E402
 from ._simulate import (  # noqa: E402
@@ -302,6 +303,8 @@ __all__ = [
     "velocity_estimator",
     "estimate_velocity",
     "simulate_sampled",
+    "SampledSpeedLoop",
+    "simulate_sampled_speed_loop",
     # runtime: the fused CPU loop and the CPU devices set up at import (_runtime.py, _devices.py)
     "runtime_settings",
     "configure_runtime",
