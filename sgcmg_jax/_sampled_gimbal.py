@@ -86,8 +86,11 @@ def simulate_sampled_speed_loop(
         y0: the initial state (default at rest); the estimator starts as if the gimbal had turned at
             the initial rate before t_0.
         model: structural choices, as for ``simulate``.
-        solver, rtol, atol, max_steps, adjoint: each interval's adaptive solve, on the state scaled
-            by ``STATE_SCALE`` (``max_steps`` per interval).
+        solver: the diffrax solver of each interval (default ``default_solver()``, Tsit5).
+        rtol: each interval's relative tolerance, on the state scaled by ``STATE_SCALE``.
+        atol: each interval's absolute tolerance on the scaled state.
+        max_steps: the step budget of each interval.
+        adjoint: the adjoint of each interval's solve (default reverse mode, checkpointed).
 
     Returns:
         ``Trajectory`` at ``ts``; its ``num_steps`` is 0 (the intervals' steps are not counted) and
