@@ -22,7 +22,7 @@ from ._params import SGCMGParams, check_params, params_ok
 from ._sensitivity import ErrorControlledForward, make_error_controlled_solve, result_of
 from ._settings import DEFAULT_MAX_STEPS, SolverOptions, SolverSettings
 
-REVERSE_CHECKPOINTS = 16_384
+REVERSE_CHECKPOINTS = 65_536
 """Checkpoints of the default reverse-mode adjoint (``reverse_adjoint``): every step of a solve
 of up to this many steps is kept for the backward pass."""
 
@@ -37,7 +37,7 @@ def reverse_adjoint(max_steps: int | None = DEFAULT_MAX_STEPS) -> diffrax.Recurs
     the backward pass linearised around a trajectory that was not the one computed; with every
     step checkpointed it linearises around the computed one (docs/model.md, "Reverse mode").  This
     is for correctness, not speed (the costs: docs/performance.md).  A checkpoint is one step's loop state (a few
-    hundred bytes here), so 16 384 of them cost a few MB; longer solves recompute only between
+    hundred bytes here), so 65 536 of them cost tens of MB; longer solves recompute only between
     checkpoints.
 
     Args:
