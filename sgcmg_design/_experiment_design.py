@@ -317,6 +317,13 @@ class ScheduleLimits:
     gimbal_rate_rad_s: float = 1.0
 
 
+def rate_penalty(angle, dt: float, limit: float, weight: float):
+    """weight * mean((|rate| / limit - 1)_+^2), rate the sample-to-sample gimbal rate of ``angle``
+    (rad, sampled every ``dt`` s) against the rig's limit (rad/s): zero inside the limit."""
+    rate = jnp.diff(angle) / dt
+    return weight * jnp.mean(jax.nn.relu(jnp.abs(rate) / limit - 1.0) ** 2)
+
+
 def _var(k: int, what: str, j: int | None = None) -> str:
     return f"e{k}.{what}" if j is None else f"e{k}.s{j}.{what}"
 
@@ -467,9 +474,7 @@ class Schedule:
                 sj.Signal.steps(times, seg[:, 0]),
             )
             fk, r = im.log_fisher_and_residual(inputs, ts, init, 0.0, sigma)
-            rate = jnp.diff(r) / dt
-            pen = rate_weight * jnp.mean(jax.nn.relu(jnp.abs(rate) / limit - 1.0) ** 2)
-            return fk, pen
+            return fk, rate_penalty(r, dt, limit, rate_weight)
 
         return [Block(fn, self.block_names(k)) for k in range(self.n_experiments)], im
 

@@ -37,7 +37,7 @@ import scipy.optimize
 import identification as idf
 import sgcmg_jax as sj
 
-from ._experiment_design import CRITERIA, Block, ScheduleLimits, criterion_value
+from ._experiment_design import CRITERIA, Block, ScheduleLimits, criterion_value, rate_penalty
 
 DEFAULT_SWITCH_WIDTH_S = 0.002
 """Time constant (s) of a designed switch (``Signal.smooth_steps``): 10-90 % in 4.4 ms."""
@@ -427,7 +427,7 @@ class SwitchingSchedule:
         im = idf.InformationModel(template, free, params, options=options)
         ts = jnp.asarray(idf.experiment_times(template[0]))
         sigma = idf.measurement_sigma(template[0])
-        limit, dt, m = self.limits.gimbal_rate_rad_s, self.sample_period_s, self.n_switches
+        limit, dt = self.limits.gimbal_rate_rad_s, self.sample_period_s
         names0 = self.block_names(0)
         failed_level = 0.5 * im.problem.model.failed_residual * im.problem.scales["angle"]
 
@@ -444,11 +444,8 @@ class SwitchingSchedule:
             # no information: make the criterion NaN there, so that the line search backs off
             failed = jnp.any(jnp.abs(r) >= failed_level)
             fk = jnp.where(failed, jnp.nan, fk)
-            rate = jnp.diff(r) / dt
-            pen = rate_weight * jnp.mean(jax.nn.relu(jnp.abs(rate) / limit - 1.0) ** 2)
-            return fk, pen
+            return fk, rate_penalty(r, dt, limit, rate_weight)
 
-        del m
         return [Block(fn, self.block_names(k)) for k in range(self.n_experiments)], im
 
 

@@ -110,7 +110,6 @@ def load_logs(paths, **kwargs) -> list:
     """
     out = []
     for p in _expand(paths):
-        fmt = sidecar_format(p)
-        loader = LOG_LOADERS.get(fmt, load_log) if isinstance(fmt, str) else load_log
+        loader = LOG_LOADERS.get(sidecar_format(p) or "", load_log)
         out.append(loader(p, **kwargs) if loader is load_log else loader(p))
     return out
