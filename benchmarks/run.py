@@ -310,6 +310,7 @@ def worker(name: str, cfg: dict) -> dict:
                 ts=ts,
                 t_stable=cfg["duration"] / 2,
                 chunk_size=cfg["chunk"],
+                vectorise=cfg.get("vectorise"),
                 progress=False,
             )
 
@@ -324,11 +325,15 @@ def worker(name: str, cfg: dict) -> dict:
             steps_max=int(np.max(res.table["num_steps"])),
             steps_min=int(np.min(res.table["num_steps"])),
         )
-        # lockstep cost in vmap: each chunk runs as many steps as its slowest point
-        ch = cfg["chunk"]
-        steps = res.table["num_steps"] + res.table["num_rejected_steps"]
-        lock = sum(int(np.max(steps[i : i + ch])) * min(ch, steps.size - i) for i in range(0, steps.size, ch))
-        rec["lockstep_efficiency"] = float(np.sum(steps) / lock)
+        # lockstep cost in vmap: each chunk runs as many steps as its slowest point; solved point
+        # after point (a CPU's default) nothing waits, and the figure does not apply
+        rec["vectorised"] = bool(res.info.get("vectorise"))
+        rec["lockstep_efficiency"] = None
+        if rec["vectorised"]:
+            ch = cfg["chunk"]
+            steps = res.table["num_steps"] + res.table["num_rejected_steps"]
+            lock = sum(int(np.max(steps[i : i + ch])) * min(ch, steps.size - i) for i in range(0, steps.size, ch))
+            rec["lockstep_efficiency"] = float(np.sum(steps) / lock)
         # accuracy on the check subset: the same per-point solve (sj.simulate, vmap)
         sub = np.asarray(cfg["subset"])
 
@@ -453,10 +458,10 @@ def case_sweep(a) -> dict:
     ours_err = ours["gimbal_rate_err_rad_s_max_on_subset"]
     if not a.quick:
         # profile: the same sweep in chunks of 1024 (all points in one vmap): per-op overhead vs lockstep
-        cfg2 = dict(cfg, chunk=1024, repeats=1, ys_path=f"{tmp}/ours1024.npy")
+        cfg2 = dict(cfg, chunk=1024, vectorise=True, repeats=1, ys_path=f"{tmp}/ours1024.npy")
         big = run_worker("sweep_ours", cfg2)
         out["profile_chunk_1024"] = dict(
-            label="ours: sj.sweep chunk_size=1024",
+            label="ours: sj.sweep chunk_size=1024, vectorise=True",
             run_s=big["run_s"],
             compile_s=big["compile_s"],
             peak_rss_MiB=big["peak_rss_MiB"],
@@ -1109,8 +1114,12 @@ def table(record: dict) -> list[list[str]]:
                 f"{o['label']}, {c['points']} x {c['duration_s']:g} s",
                 f"{_f(o['run_s']['median'])} s = {_f(o['points_per_s'])} points/s",
                 _f(o["compile_s"], ".1f") + " s",
-                f"peak RSS {o['peak_rss_MiB']:.0f} MiB; err {_f(o['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}; "
-                f"lockstep eff. {o['lockstep_efficiency']:.2f}",
+                f"peak RSS {o['peak_rss_MiB']:.0f} MiB; err {_f(o['gimbal_rate_err_rad_s_max_on_subset'], '.2e')}"
+                + (
+                    f"; lockstep eff. {o['lockstep_efficiency']:.2f}"
+                    if o.get("lockstep_efficiency") is not None
+                    else ""
+                ),
                 "1",
             ]
         )
