@@ -78,19 +78,21 @@ SOLVERS = {"Tsit5": diffrax.Tsit5, "Dopri8": diffrax.Dopri8}
 RESULT = C.RESULTS / "solver_choice.json"
 
 # Run first in a child process: the solver and the fit plug-in's tolerance switched for the
-# measurement only (SOLVER_CHOICE=<diffrax solver class>, SOLVER_CHOICE_RTOL=<rtol = atol>).
+# measurement only (SOLVER_CHOICE=<diffrax solver class>, SOLVER_CHOICE_RTOL=<rtol = atol>).  The
+# package offers no solver option for the fit, so this reaches into sgcmg_jax's private modules on
+# purpose (a measurement, not a use of the API).
 _SWITCH = """
 import os, types
 os.environ.setdefault("EQX_ON_ERROR", "nan")  # as sgcmg_cli.main does before equinox is imported
 import diffrax
 import sgcmg_jax._sampled_gimbal as _g
 import sgcmg_jax._simulate as _s
-import identification.models._sgcmg as _m
+import identification as _idn
 _cls = getattr(diffrax, os.environ["SOLVER_CHOICE"])
 _rtol = float(os.environ["SOLVER_CHOICE_RTOL"])
 _s.default_solver = _g.default_solver = lambda: _cls()
-_m.SGCMGFitModel.solver_defaults = types.MappingProxyType(
-    dict(_m.SGCMGFitModel.solver_defaults, rtol=_rtol, atol=_rtol))
+_idn.SGCMGFitModel.solver_defaults = types.MappingProxyType(
+    dict(_idn.SGCMGFitModel.solver_defaults, rtol=_rtol, atol=_rtol))
 """
 
 _FIT_CHILD = (
@@ -110,17 +112,18 @@ import numpy as np
 import jax.numpy as jnp
 import sgcmg_jax as sj
 import identification as idn
-from identification.fitting._problem import Problem
 cfg = json.loads(sys.argv[1])
 adjoint = sj.ErrorControlledForward() if cfg["error_controlled"] else None
 model = idn.SGCMGFitModel(forward_adjoint=adjoint)
 logs = idn.load_logs(cfg["logs"])
 base = sj.set_params(sj.paper_params(), cfg["values"])
-pr = Problem(logs, list(cfg["values"]), base, options=idn.FitOptions(progress=False), model=model, kind="levels")
+pr = idn.Problem(logs, list(cfg["values"]), base, options=idn.FitOptions(progress=False), model=model, kind="levels")
 x = np.array([cfg["values"][n] for n in pr.transform.names])
 u_phys = np.asarray(pr.transform.to_unconstrained({n: float(v) for n, v in zip(pr.transform.names, x)}, base))
 nu = cfg["nuisances"] or [0.0] * (pr.n_logs * pr.n_nuis)
 u = jnp.asarray(np.concatenate([u_phys, nu]))
+# the program behind Problem.value_and_jac_u, called directly: that method returns the Jacobian it
+# remembered for an equal u, and each repeat must solve
 from identification.fitting._problem import _value_and_jac
 import jax
 def once():
