@@ -33,12 +33,14 @@ from ._experiment_design import (
     ScheduleLimits,
     criterion_value,
     optimise_design,
+    predicted_rates,
 )
 from ._objective import AGGREGATES, METRICS, SMOOTH_AMPLITUDE_TEMPERATURE, DesignError, Objective
 from ._optimise import FunctionStudy, OptimResult, optimise, round_integers
 from ._request import DesignRequest, load_design_request, parse_design_request
 from ._ruggedness import PATH_RESOLUTION, PATH_RUGGEDNESS_DEFINITION, path_ruggedness, slope_sign_changes
 from ._sensitivity import sensitivities
+from ._speed_noise import DEFAULT_SPEED_RESOLUTION_RPM, SpeedNoiseCovariance, speed_noise_covariance
 from ._study import (
     DRIVE_VARIABLES,
     Drive,
@@ -122,9 +124,13 @@ __all__: list[str] = [
     "DesignSpace",
     "Schedule",
     "SwitchingSchedule",
+    "predicted_rates",
     "optimise_lbfgs",
     "LBFGSResult",
     "DEFAULT_SWITCH_WIDTH_S",
+    "speed_noise_covariance",
+    "SpeedNoiseCovariance",
+    "DEFAULT_SPEED_RESOLUTION_RPM",
     "ScheduleLimits",
     "criterion_value",
     "optimise_design",

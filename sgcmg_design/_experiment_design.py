@@ -24,9 +24,12 @@ variables (jacfwd over jacfwd through diffrax), chained through dcriterion/dF_k.
 seen is returned (the criterion of an adaptive solve is not smooth to better than ~1e-3, so the
 last iterate need not be the best).
 
-Step times are not design variables: the derivative of a zero-order-hold input with respect to
-its step time is zero almost everywhere under automatic differentiation, so the segment
-boundaries are a fixed grid (``n_segments`` sets its resolution).
+In this ``Schedule`` the step times are not design variables: the derivative of a
+zero-order-hold input with respect to its step time is zero almost everywhere under automatic
+differentiation, so its segment boundaries are a fixed grid (``n_segments`` sets its
+resolution).  ``sgcmg_design.SwitchingSchedule`` (``_switching``) makes the switch times design
+variables: each switch of its phase is a smooth step (``sgcmg_jax.Signal.smooth_steps``, a tanh
+of stated time constant), whose simulation is differentiable with respect to the switch time.
 """
 
 from __future__ import annotations
@@ -479,17 +482,33 @@ class Schedule:
         return [Block(fn, self.block_names(k)) for k in range(self.n_experiments)], im
 
     def predicted_rates(self, values: Mapping[str, float], params) -> list[np.ndarray]:
-        """The gimbal rate (rad/s) of each log of a design, simulated at ``params`` from the
-        steady rocking orbit (the rate from the angle's increments per sample, as the penalty sees
-        it; the descriptions' speed ripple included)."""
-        out = []
-        for d in self.descriptions(values):
-            inputs = idf.experiment_inputs(d)
-            # the rocking on its steady orbit, as the synthesizer and the fit start it
-            y0 = sj.steady_initial_state(params, inputs)
-            tr = sj.simulate(params, inputs, idf.experiment_times(d), y0=y0)
-            out.append(np.diff(np.asarray(tr.theta, dtype=np.float64)) / self.sample_period_s)
-        return out
+        """``predicted_rates`` of this design's descriptions."""
+        return predicted_rates(self.descriptions(values), params)
+
+
+def predicted_rates(descriptions: Sequence[Mapping[str, Any]], params) -> list[np.ndarray]:
+    """The gimbal rate (rad/s) of each experiment description, simulated at ``params`` from the
+    steady rocking orbit: the angle's increments per sample over the sample period, as the rate
+    penalty sees it (the descriptions' speed ripple included).
+
+    Args:
+        descriptions: experiment descriptions (``docs/experiments.md``, parsed).
+        params: the ``SGCMGParams`` (SI).
+
+    Returns:
+        Per description, the rate between successive samples, shape (n_samples - 1,).
+
+    Raises:
+        sgcmg_jax.SimulationError: a description that cannot be simulated.
+    """
+    out = []
+    for d in descriptions:
+        inputs = idf.experiment_inputs(d)
+        # the rocking on its steady orbit, as the synthesizer and the fit start it
+        y0 = sj.steady_initial_state(params, inputs)
+        tr = sj.simulate(params, inputs, idf.experiment_times(d), y0=y0)
+        out.append(np.diff(np.asarray(tr.theta, dtype=np.float64)) / float(d["sample_period_s"]))
+    return out
 
 
 def _inside(v: float, lim: tuple[float, float]) -> float:
