@@ -1,7 +1,11 @@
 """The design request (JSON) of ``sgcmg design-experiment`` and its validation (docs/experiment_design.md).
 
 The request fixes the free parameters, the values they are planned at, the number of logs, their
-total duration, the drive segments per log, the physical limits and the criterion.  Its keys are a
+total duration, the schedule's ``kind`` and its shape, the physical limits and the criterion.  Two
+kinds: "segments" (``Schedule``: equal drive segments per log, a step at each boundary, Adam) and
+"switching" (``SwitchingSchedule``: one speed, frequency and voltage per log, the phase switching
+smoothly between levels at switch times that are design variables, L-BFGS-B).  A key of the other
+kind is an error, not ignored.  Its keys are a
 table of ``identification.SchemaKey`` checked by the one schema walker
 (``identification.check_keys``); every problem is a :class:`DesignError` in the request's voice:
 ``FILE: key: problem. Fix: ...``.  ``load_design_request`` returns a typed, frozen
@@ -22,18 +26,37 @@ import identification as idf
 from ._experiment_design import ScheduleLimits
 from ._objective import DesignError
 
-__all__ = ["DesignRequest", "REQUEST_KEYS", "LIMIT_KEYS", "load_design_request", "parse_design_request"]
+__all__ = [
+    "DesignRequest",
+    "REQUEST_KEYS",
+    "LIMIT_KEYS",
+    "KINDS",
+    "KIND_KEYS",
+    "START_KEYS",
+    "load_design_request",
+    "parse_design_request",
+]
 
 REQUEST_KEYS = {
     "free": "free parameters (default: the gimbal model's six)",
     "params": "parameter file (JSON, SI) the design is planned at, relative to the request; null: the paper's",
     "total_duration_s": "total log time (s), split equally over the experiments",
     "experiments": "number of logs",
-    "segments": "drive segments per log (equal lengths; a step at each boundary)",
+    "kind": '"segments" (default: drive segments per log, Adam) or "switching" (smooth switches at designed times)',
+    "segments": "drive segments per log (equal lengths; a step at each boundary); kind segments",
     "sample_period_s": "sample period (s), default 0.001",
     "criterion": '"D" (default), "A" or "E"',
     "iterations": "optimiser iterations (default 20)",
-    "learning_rate": "Adam step in the unconstrained variables (default 0.1)",
+    "learning_rate": "Adam step in the unconstrained variables (default 0.1); kind segments",
+    "switches": "phase switches per log (default 2); kind switching",
+    "switch_width_s": "time constant of a switch's tanh (s), default 0.002; kind switching",
+    "switch_window": "a switch time's window half-width, a fraction of the spacing (default 0.4); kind switching",
+    "gtol": "L-BFGS-B's tolerance on the projected gradient (default 1e-3); kind switching",
+    "ftol": "L-BFGS-B's tolerance on the criterion's change per iteration (default 1e-3); kind switching",
+    "first_step": "the largest first step of L-BFGS-B, as a fraction of each range (default 0.05); kind switching",
+    "start": "start {flywheel_speed_rpm, frequency_Hz, voltage_V: one per log, phase_rad}; kind switching",
+    "speed_resolution_rpm": "the logged flywheel speed's resolution (rpm) for the designed set's SDs beside its bounds "
+    "(default 0.1, the synthesizer's; 0: none)",
     "rtol": "solver tolerance while optimising (default 1e-8; the reported bounds always use the default)",
     "limits": "physical limits: flywheel_speed_rpm, voltage_V, frequency_Hz, phase_rad ([lo, hi]), gimbal_rate_rad_s",
     "measurement": "measurement block of every designed log (docs/experiments.md)",
@@ -43,6 +66,15 @@ REQUEST_KEYS = {
 """Every key a design request may give, with what it means (the CLI's reference)."""
 LIMIT_KEYS = ("flywheel_speed_rpm", "voltage_V", "frequency_Hz", "phase_rad", "gimbal_rate_rad_s")
 """The keys of a request's ``limits`` block."""
+KINDS = ("segments", "switching")
+"""The schedule kinds of a request: ``Schedule`` and ``SwitchingSchedule``."""
+KIND_KEYS = {
+    "segments": ("segments", "learning_rate"),
+    "switching": ("switches", "switch_width_s", "switch_window", "gtol", "ftol", "first_step", "start"),
+}
+"""The keys that belong to one kind only."""
+START_KEYS = ("flywheel_speed_rpm", "frequency_Hz", "voltage_V", "phase_rad")
+"""The keys of a switching request's ``start`` block."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +96,19 @@ class DesignRequest:
         measurement: the measurement block of every designed log.
         baseline: the baseline's experiment files (absolute paths).
         duration_s: each log's duration (s): ``total_duration_s / experiments``.
+        kind: "segments" or "switching".
+        switches: phase switches per log (kind switching).
+        switch_width_s: a switch's tanh time constant (s) (kind switching).
+        switch_window: a switch time's window half-width, a fraction of the spacing (kind switching).
+        gtol: L-BFGS-B's projected-gradient tolerance (kind switching).
+        ftol: L-BFGS-B's tolerance on the criterion's change (kind switching).
+        first_step: L-BFGS-B's largest first step, a fraction of each range (kind switching).
+        start: the start design {flywheel_speed_rpm, frequency_Hz, voltage_V: tuples of one value
+            per log, phase_rad: a float}, or None: speeds spread over their range, the lowest
+            frequency, the highest voltage, 0.95 of the phase limit (kind switching).
+        speed_resolution_rpm: the logged speed's resolution (rpm) of
+            ``sgcmg_design.speed_noise_covariance``, reported beside the designed set's bounds
+            (0: not computed).
     """
 
     total_duration_s: float
@@ -80,6 +125,15 @@ class DesignRequest:
     measurement: Mapping[str, Any]
     baseline: tuple[str, ...]
     duration_s: float
+    kind: str = "segments"
+    switches: int = 2
+    switch_width_s: float = 0.002
+    switch_window: float = 0.4
+    gtol: float = 1e-3
+    ftol: float = 1e-3
+    first_step: float = 0.05
+    start: Mapping[str, Any] | None = None
+    speed_resolution_rpm: float = 0.1
 
 
 class _RequestStyle(idf.SchemaStyle):
@@ -172,16 +226,53 @@ def _baseline(v, key: str, ctx) -> tuple[str, ...]:
     return tuple(out)
 
 
+def _start(v, key: str, ctx) -> dict[str, Any]:
+    err = ctx.style.error
+    if not isinstance(v, dict):
+        raise err(key, f"{v!r} is not an object", "give {" + ", ".join(START_KEYS) + "}")
+    unknown = sorted(set(v) - set(START_KEYS))
+    if unknown:
+        raise err(f"start.{unknown[0]}", "unknown key", "use " + ", ".join(START_KEYS))
+    missing = [k for k in START_KEYS if k not in v]
+    if missing:
+        raise err(f"start.{missing[0]}", "missing", "give " + ", ".join(START_KEYS))
+    out: dict[str, Any] = {}
+    for k in START_KEYS[:3]:
+        x = v[k]
+        if not (isinstance(x, list) and x and all(idf.number_problem(e) is None for e in x)):
+            raise err(f"start.{k}", f"{x!r} is not a list of numbers", "give one value per log")
+        out[k] = tuple(float(e) for e in x)
+    if idf.number_problem(v["phase_rad"]) is not None:
+        raise err("start.phase_rad", f"{v['phase_rad']!r} is not a number", "give the phase level (rad)")
+    out["phase_rad"] = float(v["phase_rad"])
+    return out
+
+
 _HALF_PI = math.pi / 2
 SCHEMA: dict[str, idf.SchemaKey] = {
     "total_duration_s": _number_key(
         1e-3, 600.0, required=True, missing="give the total log time in seconds (the bundled set: 7)"
+    ),
+    "kind": idf.SchemaKey(
+        "choice",
+        'use "segments" or "switching"',
+        choices=KINDS,
+        default="segments",
+        problem="{value!r} is not a schedule kind",
     ),
     "experiments": _number_key(1, 50, integer=True, default=1),
     "segments": _number_key(1, 50, integer=True, default=2),
     "sample_period_s": _number_key(1e-5, 0.1, default=0.001),
     "iterations": _number_key(0, 10000, integer=True, default=20),
     "learning_rate": _number_key(1e-6, 10.0, default=0.1),
+    "switches": _number_key(0, 200, integer=True, default=2),
+    "switch_width_s": _number_key(1e-5, 1.0, default=0.002),
+    "switch_window": _number_key(0.01, 0.49, default=0.4),
+    "gtol": _number_key(0.0, 1e3, default=1e-3),
+    "ftol": _number_key(0.0, 1e3, default=1e-3),
+    "first_step": _number_key(1e-6, 1.0, default=0.05),
+    "start": idf.SchemaKey("any", null="keep", default=None, parse=_start),
+    "speed_resolution_rpm": _number_key(0.0, 100.0, default=0.1),
     "rtol": _number_key(1e-13, 1e-3, default=1e-8),
     "criterion": idf.SchemaKey(
         "choice", 'use "D", "A" or "E"', choices=("D", "A", "E"), default="D", problem="{value!r} is not a criterion"
@@ -221,10 +312,33 @@ def parse_design_request(doc: Any, path: str | os.PathLike) -> DesignRequest:
     if not isinstance(doc, dict):
         raise DesignError(f"{path}: a design request is a JSON object (see docs/experiment_design.md)")
     style = _RequestStyle(path)
+    kind = doc.get("kind", "segments")
+    for other, keys in KIND_KEYS.items():
+        given = [k for k in keys if k in doc]
+        if other != kind and kind in KINDS and given:
+            raise style.error(
+                given[0],
+                f'belongs to kind "{other}", and this request is kind "{kind}"',
+                f'drop it, or set "kind": "{other}"',
+            )
     r = idf.check_keys(doc, SCHEMA, style, source=os.path.dirname(os.path.abspath(path)))
     dur = r["total_duration_s"] / r["experiments"]
     n = dur / r["sample_period_s"]
-    if abs(n - round(n)) > 1e-6 or round(n) % r["segments"]:
+    if abs(n - round(n)) > 1e-6:
+        raise style.error(
+            "total_duration_s",
+            f"each log ({dur:g} s) is not a whole number of samples of {r['sample_period_s']:g} s ({n:g})",
+            "choose total_duration_s, experiments and sample_period_s so that it is",
+        )
+    if r["start"] is not None:
+        for k in START_KEYS[:3]:
+            if len(r["start"][k]) != r["experiments"]:
+                raise style.error(
+                    f"start.{k}",
+                    f"{len(r['start'][k])} values for {r['experiments']} experiments",
+                    "give one value per log",
+                )
+    if kind == "segments" and round(n) % r["segments"]:
         raise style.error(
             "segments",
             f"each log ({dur:g} s = {n:g} samples) does not split into {r['segments']} segments of whole samples",
@@ -245,6 +359,15 @@ def parse_design_request(doc: Any, path: str | os.PathLike) -> DesignRequest:
         measurement=r["measurement"],
         baseline=r["baseline"] or (),
         duration_s=dur,
+        kind=r["kind"],
+        switches=r["switches"],
+        switch_width_s=r["switch_width_s"],
+        switch_window=r["switch_window"],
+        gtol=r["gtol"],
+        ftol=r["ftol"],
+        first_step=r["first_step"],
+        start=r["start"],
+        speed_resolution_rpm=r["speed_resolution_rpm"],
     )
 
 

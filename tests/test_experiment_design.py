@@ -214,6 +214,89 @@ def test_design_experiment_cli_reports_a_bad_request_without_a_traceback(tmp_pat
     assert "resonance band" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (dict(kind="zigzag"), "kind.*not a schedule kind"),
+        (dict(kind="switching", segments=None, learning_rate=0.1), 'learning_rate: belongs to kind "segments"'),
+        (dict(kind="switching"), 'segments: belongs to kind "segments"'),
+        (dict(switches=3), 'switches: belongs to kind "switching"'),
+        (dict(kind="switching", segments=None, switches=1.5), "switches.*whole number"),
+        (dict(kind="switching", segments=None, switch_window=0.6), r"switch_window.*outside \[0.01, 0.49\]"),
+        (dict(kind="switching", segments=None, start={"flywheel_speed_rpm": [3000]}), "start.frequency_Hz: missing"),
+        (
+            dict(
+                kind="switching",
+                segments=None,
+                start={"flywheel_speed_rpm": [3000], "frequency_Hz": [41000], "voltage_V": [400], "phase_rad": 1},
+            ),
+            "start.flywheel_speed_rpm: 1 values for 2 experiments",
+        ),
+        (dict(kind="switching", segments=None, start={"speed": 1}), "start.speed: unknown key"),
+        (dict(total_duration_s=0.2005), "not a whole number of samples"),
+    ],
+)
+def test_switching_request_errors_name_the_key_and_the_fix(tmp_path, change, match):
+    from sgcmg_cli._common import UsageError
+    from sgcmg_cli.design_experiment import parse_request
+
+    with pytest.raises(UsageError, match=match) as exc:
+        parse_request(_request(tmp_path, **change))
+    assert "Fix:" in str(exc.value)
+
+
+def test_a_switching_request_reads_with_its_defaults_and_the_example_is_valid(tmp_path):
+    from sgcmg_cli.design_experiment import parse_request, switching_start
+
+    req = parse_request(_request(tmp_path, kind="switching", segments=None, limits={"voltage_V": [50, 400]}))
+    assert (req.kind, req.switches, req.switch_width_s, req.switch_window) == ("switching", 2, 0.002, 0.4)
+    st = switching_start(req)
+    assert st["flywheel_speed_rpm"] == [3000.0, 6000.0] and st["voltage_V"] == [400.0, 400.0]
+    assert st["phase_rad"] == pytest.approx(0.95 * math.pi / 2)
+    ex = parse_request("data/design_request_switching.json")
+    assert ex.kind == "switching" and ex.duration_s == 1.75 and ex.switches == 6
+
+
+def test_design_experiment_cli_runs_a_switching_request_and_writes_its_outputs_atomically(tmp_path):
+    """One 0.3 s log, one switch, two parameters, one L-BFGS-B iteration: every output is there,
+    complete and no temporary file is left; the designed description is valid input for the
+    synthesizer's parser, with the switch time inside its window."""
+    import json
+
+    from sgcmg_cli.main import main
+
+    req = _request(
+        tmp_path,
+        kind="switching",
+        total_duration_s=0.3,
+        experiments=1,
+        segments=None,
+        switches=1,
+        iterations=1,
+        free=["friction.F_S", "friction.omega_s"],
+        limits={"frequency_Hz": [41000, 46000], "voltage_V": [50, 400], "gimbal_rate_rad_s": 4.0},
+        measurement={"speed_ripple_fraction": 0.0},
+    )
+    out = tmp_path / "out"
+    assert main(["design-experiment", req, "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["design.json", "experiments", "information.png", "schedule.png"]
+    assert [p.name for p in (out / "experiments").iterdir()] == ["designed_1.json"]
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["kind"] == "switching" and doc["optimiser"]["method"] == "scipy L-BFGS-B"
+    assert doc["optimiser"]["iterations"] == 1 and len(doc["history"]) == 1
+    assert doc["free"] == ["friction.F_S", "friction.omega_s"]
+    t1 = doc["design_variables"]["e0.t1"]
+    assert 0.15 - 0.4 * 0.15 <= t1 <= 0.15 + 0.4 * 0.15
+    speed = doc["designed"]["with_speed_resolution"]  # the SDs with the logged speed's 0.1 rpm
+    assert speed["resolution_rpm"] == 0.1
+    assert all(speed["sd_over_crlb"][n] >= 1.0 for n in doc["free"])
+    d = idf.load_experiment(out / "experiments" / "designed_1.json")
+    assert isinstance(d["drive"]["voltage_V"], float) and len(d["drive"]["phase_rad"]["steps"]) > 2
+    for png in ("information.png", "schedule.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_the_example_request_is_valid():
     from sgcmg_cli.design_experiment import parse_request
 
