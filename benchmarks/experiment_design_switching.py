@@ -4,7 +4,8 @@ several starts, then the Cramer-Rao table of the bundled set, the issue-13 desig
     python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15]
     python benchmarks/experiment_design_switching.py table
     python benchmarks/experiment_design_switching.py physics
-    python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR]
+    python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR] [--variant V]
+    python benchmarks/experiment_design_switching.py noise [--variants V ...] [--seeds 8]
 
 ``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
 (``sgcmg_design.SwitchingSchedule``, tanh time constant 2 ms), per log the flywheel speed,
@@ -19,6 +20,19 @@ restarts from its last iterate).
 ``mc``: a small Monte Carlo of the designed set (synthesize at the truth, fit from the paper's
 values), RMS error against the CRLB, to ``benchmarks/results/experiment_design_switching_mc.json``.
 
+``mc --variant V``: the same with one part of the synthesis switched off (``VARIANTS``), to
+``..._mc_V.json``.
+
+``noise`` (issue 31.3, why the errors exceed the bound): per ``VARIANTS`` entry (the synthesis as
+``mc``'s, or with the speed noise, the ripple, the hall sensor's 0.1 rpm rounding or the encoder's
+quantisation off, or solved at 1e-11, or noiseless) and seed (``mc``'s seeds), the fit's error by
+one Gauss-Newton step from the truth (``linearised_errors``: the fit's error to first order, about
+a second per seed instead of a fit's minutes), the RMS / CRLB with the chi-square 95 % interval
+of an RMS from n seeds (``rms_interval``); the linearised errors against the full fits of ``mc``
+where both exist; and the prediction of ``sgcmg_design.speed_noise_covariance``.  Resumable, to
+``benchmarks/results/experiment_design_switching_noise.json``.  The ``no_speed_noise`` variant
+sets a constant of the synthesizer's that has no public switch (looked up by name: a diagnostic).
+
 ``physics``: hard reversals at fixed frequencies, the correlation against the reachable slip.
 
 ``table``: the best finished start's descriptions (the smooth drive as a one-sample staircase) to
@@ -31,7 +45,9 @@ correlation of the three sets at the truth and at the paper's values
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import glob
+import importlib
 import json
 import math
 import os
@@ -39,6 +55,8 @@ import pathlib
 import sys
 import tempfile
 import time
+from collections.abc import Callable
+from typing import Any
 
 HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -48,7 +66,7 @@ import numpy as np  # noqa: E402
 
 import identification as idf  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
-from sgcmg_design import ScheduleLimits, SwitchingSchedule, optimise_lbfgs  # noqa: E402
+from sgcmg_design import ScheduleLimits, SwitchingSchedule, optimise_lbfgs, speed_noise_covariance  # noqa: E402
 
 DIR = HERE / "results" / "experiment_design_switching"
 OUT = HERE / "results" / "experiment_design_switching.json"
@@ -309,16 +327,19 @@ def physics() -> None:
 MC_OUT = HERE / "results" / "experiment_design_switching_mc.json"
 
 
-def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
+def monte_carlo(seeds: int, max_iterations: int, folder: str, variant: str = "baseline") -> None:
     """Synthesize the designed set at the truth (measurement seed 1000 s + k: noise, quantisation,
-    the descriptions' 0.1 % speed ripple), fit the six from the paper's values (never the truth),
-    record each fit; resumable (``MC_OUT`` rewritten after every fit)."""
+    the descriptions' 0.1 % speed ripple; a ``VARIANTS`` entry switches one part off), fit the six
+    from the paper's values (never the truth), record each fit; resumable (the record, ``MC_OUT``
+    or for a variant ``..._mc_VARIANT.json``, rewritten after every fit)."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     tv = {n: float(sj.get_param(truth, n)) for n in FREE}
     descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
     if not descs:
         raise SystemExit("no designed experiments: run 'table' first")
-    rec = json.loads(MC_OUT.read_text()) if MC_OUT.exists() else {}
+    out = MC_OUT if variant == "baseline" else MC_OUT.with_name(f"{MC_OUT.stem}_{variant}.json")
+    synth_descs, patch, rewrite = _variant(variant, descs)
+    rec = json.loads(out.read_text()) if out.exists() else {}
     labels = [json.dumps(d["drive"], sort_keys=True) for d in descs]
     if rec.get("drives") != labels:
         info = idf.information_matrix(descs, FREE, truth)
@@ -326,6 +347,8 @@ def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
             "experiments": os.path.relpath(folder, REPO),
             "drives": labels,
             "crlb_relative_at_truth": dict(zip(FREE, info.crlb_relative.tolist())),
+            "variant": variant,
+            "variant_description": VARIANTS[variant],
             "fits": {},
         }
     for seed in range(seeds):
@@ -333,13 +356,15 @@ def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
             continue
         with tempfile.TemporaryDirectory() as tmp:
             logs = []
-            for k, d in enumerate(descs):
+            for k, d in enumerate(synth_descs):
                 stem = os.path.join(tmp, f"log{k}")
-                idf.synthesize(truth, d, stem, seed=1000 * seed + k)
-                logs.append(idf.load_log(stem + ".csv"))
-            t0 = time.perf_counter()
+                with patch:
+                    idf.synthesize(truth, d, stem, seed=1000 * seed + k)
+                log = idf.load_log(stem + ".csv")
+                logs.append(log if rewrite is None else rewrite(log, d, 1000 * seed + k))
+            t0, c0 = time.perf_counter(), time.process_time()
             res = idf.fit(logs, FREE, base=sj.paper_params(), options=idf.FitOptions(max_iterations=max_iterations))
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             doc = idf.result_document(res)
         p = doc["parameters"]
         rec["fits"][str(seed)] = {
@@ -349,6 +374,7 @@ def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
             "iterations": doc["iterations"],
             "cost": doc["cost"],
             "wall_s": wall,
+            "cpu_s": cpu,
         }
         fits = rec["fits"].values()
         rec["summary"] = {
@@ -358,6 +384,10 @@ def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
                     np.sqrt(np.mean([(f["values"][n] / tv[n] - 1) ** 2 for f in fits]))
                     / rec["crlb_relative_at_truth"][n]
                 ),
+                "rms_over_crlb_95": [
+                    x / rec["crlb_relative_at_truth"][n]
+                    for x in rms_interval(np.array([f["values"][n] / tv[n] - 1 for f in fits]))[1:]
+                ],
                 "median_stderr_over_crlb": float(
                     np.median([f["stderr"][n] / tv[n] for f in fits]) / rec["crlb_relative_at_truth"][n]
                 ),
@@ -366,8 +396,255 @@ def monte_carlo(seeds: int, max_iterations: int, folder: str) -> None:
         }
         rec["n_seeds"] = len(rec["fits"])
         rec["load_average"] = [round(x, 2) for x in os.getloadavg()]
-        _write(MC_OUT, rec)
+        _write(out, rec)
         print(f"seed {seed}: {doc['status']}, {wall:.0f} s", flush=True)
+
+
+# --------------------------------------------------------------------------------------------------
+# Which part of the synthesis the bound leaves out (issue 31.3): the linearised Monte Carlo
+# --------------------------------------------------------------------------------------------------
+
+NOISE_OUT = HERE / "results" / "experiment_design_switching_noise.json"
+# each variant switches one part of the synthesis off (or tightens it); "baseline" is the MC's own
+VARIANTS = {
+    "baseline": "the synthesis as in 'mc' (ripple 0.1 %, speed noise r/4, hall 0.1 rpm, counts, 1e-8)",
+    "no_speed_noise": "the white noise on the flywheel speed off (SPEED_NOISE_OF_RIPPLE = 0; ripple kept)",
+    "no_ripple": "speed_ripple_fraction = 0 (no ripple, and so no speed noise: a constant logged speed)",
+    "no_hall_rounding": "the logged speed not rounded to 0.1 rpm (the synthesis's speed series exactly)",
+    "no_quantisation": "encoder 2^40 counts/rev, angle noise raised to the same total SD (same bound)",
+    "tight_synthesis": "the synthesis solved at rtol = atol = 1e-11 (the fit's model at its 1e-8)",
+    "noiseless": "no ripple, no angle noise, 2^40 counts: what is left is solver error alone",
+}
+
+
+class _patched:
+    """Set module attributes for the duration of a ``with`` block (the variants' switches)."""
+
+    def __init__(self, *triples):
+        self.triples, self.old = triples, []
+
+    def __enter__(self):
+        for mod, name, value in self.triples:
+            self.old.append((mod, name, getattr(mod, name)))
+            setattr(mod, name, value)
+
+    def __exit__(self, *exc):
+        for mod, name, value in reversed(self.old):
+            setattr(mod, name, value)
+
+
+def _exact_speed(log: Any, desc: dict, seed: int) -> Any:
+    """``log`` with its speed column the speed the flywheel ran at (``true_flywheel_speed``: the
+    synthesizer's first draws of the same seed), not rounded to the hall sensor's 0.1 rpm."""
+    exact = idf.true_flywheel_speed(dict(desc, measurement=dict(desc["measurement"], seed=seed)))
+    return dataclasses.replace(log, flywheel_speed_rpm=np.asarray(exact, np.float64))
+
+
+def _variant(name: str, descs: list[dict]):
+    """(descriptions, patch context, log rewrite) of a variant."""
+    measured = [dict(d, measurement=dict(d["measurement"])) for d in descs]
+    patch = _patched()
+    rewrite: Callable[[Any, dict, int], Any] | None = None
+    if name == "no_speed_noise":
+        # the synthesizer's speed noise has no public switch: this ablation sets its module
+        # constant (looked up by name, for this diagnostic alone)
+        ex = importlib.import_module("identification.experiments._experiment")
+        patch = _patched((ex, "SPEED_NOISE_OF_RIPPLE", 0.0))
+    elif name == "no_ripple":
+        for d in measured:
+            d["measurement"]["speed_ripple_fraction"] = 0.0
+    elif name == "no_hall_rounding":
+        rewrite = _exact_speed
+
+    elif name in ("no_quantisation", "noiseless"):
+        for d in measured:
+            m = d["measurement"]
+            m["angle_noise_rad"] = 0.0 if name == "noiseless" else idf.measurement_sigma(d)
+            m["encoder_counts_per_rev"] = 2**40
+            if name == "noiseless":
+                m["speed_ripple_fraction"] = 0.0
+    elif name == "tight_synthesis":
+        simulate = sj.simulate
+
+        def tight(*a, **k):
+            return simulate(*a, **{**k, "rtol": 1e-11, "atol": 1e-11})
+
+        patch = _patched((sj, "simulate", tight))  # while synthesizing only (the fit's solves after)
+    elif name != "baseline":
+        raise SystemExit(f"unknown variant {name!r}: use one of {sorted(VARIANTS)}")
+    return [idf.parse_experiment(d) for d in measured], patch, rewrite
+
+
+def linearised_errors(logs, truth) -> dict:
+    """One Gauss-Newton step of the fit's last stage (levels, the offset profiled out) from the
+    truth: delta = -(J^T J)^-1 J^T r at (x_true, the true flywheel phases), J in ln x and the
+    phases.  To first order in the noise this is the fit's error ln(x_hat / x_true) (the fit's
+    minimiser of the same residual); the covariance s^2 (J^T J)^-1 with s^2 = |r + J delta|^2 / dof
+    is its reported one."""
+    import jax
+    import jax.numpy as jnp
+
+    pr = idf.Problem(logs, FREE, truth, None, idf.FitOptions(), kind="levels", forward=True)
+    p = pr.n_phys
+    u_phys = pr.transform.to_unconstrained({n: float(sj.get_param(truth, n)) for n in FREE}, truth)
+    phases = [float(lg.metadata["x_experiment"]["initial"]["spin_angle_rad"]) for lg in logs]
+    r, jac_u = pr.value_and_jac_u(np.concatenate([u_phys, phases]))
+
+    def lnx(up):
+        phys = pr.transform.to_physical(up, pr.base)
+        return jnp.log(jnp.stack([phys[n] for n in pr.transform.names]))
+
+    dlnx_du = np.asarray(jax.jacfwd(lnx)(jnp.asarray(u_phys)))
+    jac = np.concatenate([np.linalg.solve(dlnx_du.T, jac_u[:, :p].T).T, jac_u[:, p:]], axis=1)
+    delta = -np.linalg.lstsq(jac, r, rcond=None)[0]
+    s2 = float(np.sum((r + jac @ delta) ** 2)) / pr.dof
+    cov = s2 * np.linalg.inv(jac.T @ jac)
+    names = list(pr.transform.names)
+    return {
+        "error_lnx": dict(zip(names, delta[:p].tolist())),
+        "stderr_lnx": dict(zip(names, np.sqrt(np.diag(cov))[:p].tolist())),
+        "residual_sd_rad": math.sqrt(s2) * pr.scale,
+    }
+
+
+def rms_interval(x: np.ndarray, level: float = 0.95) -> tuple[float, float, float]:
+    """The RMS of n centred errors and a ``level`` interval of the SD it estimates: n RMS^2 / SD^2
+    is chi-square with n degrees of freedom for Gaussian errors of zero mean."""
+    from scipy.stats import chi2
+
+    n = x.size
+    rms = float(np.sqrt(np.mean(x**2)))
+    a = (1 - level) / 2
+    return rms, rms * math.sqrt(n / chi2.ppf(1 - a, n)), rms * math.sqrt(n / chi2.ppf(a, n))
+
+
+def _noise_summary(rec: dict) -> dict:
+    crlb = rec["crlb_relative_at_truth"]
+    out = {}
+    for v, fits in rec["variants"].items():
+        if not fits:
+            continue
+        row = {}
+        for n in FREE:
+            e = np.array([f["error_lnx"][n] for f in fits.values()])
+            rms, lo, hi = rms_interval(e)
+            row[n] = {
+                "rms_over_crlb": rms / crlb[n],
+                "rms_over_crlb_95": [lo / crlb[n], hi / crlb[n]],
+                "mean_over_crlb": float(np.mean(e)) / crlb[n],
+                "median_stderr_over_crlb": float(np.median([f["stderr_lnx"][n] for f in fits.values()])) / crlb[n],
+            }
+        out[v] = {"n_seeds": len(fits), "parameters": row}
+    return out
+
+
+def noise(variants: list[str], seeds: int, folder: str) -> None:
+    """The linearised Monte Carlo of each variant, ``seeds`` seeds (the 'mc' seeds: measurement
+    seed 1000 s + k), resumable (``NOISE_OUT`` rewritten after every seed)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
+    rec = json.loads(NOISE_OUT.read_text()) if NOISE_OUT.exists() else {}
+    labels = [json.dumps(d["drive"], sort_keys=True) for d in descs]
+    if rec.get("drives") != labels:
+        mc = json.loads(MC_OUT.read_text()) if MC_OUT.exists() else {}
+        crlb = mc.get("crlb_relative_at_truth") if mc.get("drives") == labels else None
+        if crlb is None:
+            crlb = dict(zip(FREE, idf.information_matrix(descs, FREE, truth).crlb_relative.tolist()))
+        rec = {
+            "format": "sgcmg-experiment-design-switching-noise/1",
+            "method": linearised_errors.__doc__,
+            "experiments": os.path.relpath(folder, REPO),
+            "drives": labels,
+            "crlb_relative_at_truth": crlb,
+            "variant_descriptions": VARIANTS,
+            "variants": {},
+        }
+    rec["command"] = (
+        f"python benchmarks/experiment_design_switching.py noise --variants {' '.join(variants)} --seeds {seeds}"
+    )
+    for v in variants:
+        vd, patch, rewrite = _variant(v, descs)
+        fits = rec["variants"].setdefault(v, {})
+        for seed in range(seeds):
+            if str(seed) in fits:
+                continue
+            t0, c0 = time.perf_counter(), time.process_time()
+            with tempfile.TemporaryDirectory() as tmp, patch:
+                logs = []
+                for k, d in enumerate(vd):
+                    stem = os.path.join(tmp, f"log{k}")
+                    idf.synthesize(truth, d, stem, seed=1000 * seed + k)
+                    log = idf.load_log(stem + ".csv")
+                    logs.append(log if rewrite is None else rewrite(log, d, 1000 * seed + k))
+            fits[str(seed)] = {
+                **linearised_errors(logs, truth),
+                "wall_s": time.perf_counter() - t0,
+                "cpu_s": time.process_time() - c0,
+            }
+            rec["summary"] = _noise_summary(rec)
+            rec["load_average"] = [round(x, 2) for x in os.getloadavg()]
+            _write(NOISE_OUT, rec)
+            s = rec["summary"][v]["parameters"]
+            print(
+                f"{v} seed {seed}: "
+                + " ".join(f"{n.split('.')[1]} {s[n]['rms_over_crlb']:.2f}" for n in FREE)
+                + f" ({fits[str(seed)]['wall_s']:.0f} s)",
+                flush=True,
+            )
+    if "prediction" not in rec:
+        t0, c0 = time.perf_counter(), time.process_time()
+        cov = speed_noise_covariance(descs, FREE, truth)
+        rec["prediction"] = {
+            "what": "sgcmg_design.speed_noise_covariance at the truth (nominal inputs): the fit's SD of ln x "
+            "with the logged speed's 0.1 rpm resolution as white input noise, over the white-noise CRLB",
+            "resolution_rpm": cov.resolution_rpm,
+            "sd_over_crlb": dict(zip(cov.names, cov.ratio.tolist())),
+            "sd_relative": dict(zip(cov.names, cov.sd_relative.tolist())),
+            # the speed term scales as d^2: SD / CRLB at a finer logged speed
+            "sd_over_crlb_at_resolution": {
+                str(d): dict(
+                    zip(
+                        cov.names, np.sqrt(1 + np.diag(cov.speed_part) / cov.crlb_relative**2 * (d / 0.1) ** 2).tolist()
+                    )
+                )
+                for d in (0.03, 0.01)
+            },
+            "wall_s": time.perf_counter() - t0,
+            "cpu_s": time.process_time() - c0,
+        }
+        _write(NOISE_OUT, rec)
+    rec["validation"] = _validation(rec)
+    _write(NOISE_OUT, rec)
+    print("predicted SD / CRLB:", {n.split(".")[1]: round(x, 2) for n, x in rec["prediction"]["sd_over_crlb"].items()})
+
+
+def _validation(rec: dict) -> dict | None:
+    """The linearised errors against the full fits of 'mc' (the same seeds and synthesis): the
+    largest |difference| per parameter in CRLB units, over the seeds both have."""
+    out = {}
+    crlb = rec["crlb_relative_at_truth"]
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    for v in rec["variants"]:
+        path = MC_OUT if v == "baseline" else MC_OUT.with_name(f"{MC_OUT.stem}_{v}.json")
+        mc = json.loads(path.read_text()) if path.exists() else {}
+        if mc.get("drives") != rec["drives"]:
+            continue
+        common = sorted(set(mc["fits"]) & set(rec["variants"][v]), key=int)
+        if not common:
+            continue
+        diff = {
+            n: max(
+                abs(
+                    math.log(mc["fits"][k]["values"][n] / float(sj.get_param(truth, n)))
+                    - rec["variants"][v][k]["error_lnx"][n]
+                )
+                / crlb[n]
+                for k in common
+            )
+            for n in FREE
+        }
+        out[v] = {"seeds": len(common), "max_abs_difference_over_crlb": diff, "full_fits": os.path.relpath(path, REPO)}
+    return out or None
 
 
 def main() -> None:
@@ -382,13 +659,20 @@ def main() -> None:
     m.add_argument("--seeds", type=int, default=10)
     m.add_argument("--max-iterations", type=int, default=40)
     m.add_argument("--experiments", default=str(DIR / "experiments"), help="folder of the set's descriptions")
+    m.add_argument("--variant", default="baseline", choices=sorted(VARIANTS), help="what the synthesis leaves out")
+    nz = sub.add_parser("noise")
+    nz.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=sorted(VARIANTS))
+    nz.add_argument("--seeds", type=int, default=8)
+    nz.add_argument("--experiments", default=str(DIR / "experiments_mc"), help="folder of the set's descriptions")
     a = ap.parse_args()
     if a.cmd == "optimise":
         optimise(a.start, a.iterations)
     elif a.cmd == "physics":
         physics()
     elif a.cmd == "mc":
-        monte_carlo(a.seeds, a.max_iterations, a.experiments)
+        monte_carlo(a.seeds, a.max_iterations, a.experiments, a.variant)
+    elif a.cmd == "noise":
+        noise(a.variants, a.seeds, a.experiments)
     else:
         table()
 
