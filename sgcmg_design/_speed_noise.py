@@ -129,8 +129,9 @@ def speed_noise_covariance(
 
     Raises:
         ValueError: a resolution that is negative or not finite.
-        ExperimentError, FitSpecError, sgcmg_jax.UnknownParameterError: as
-            ``identification.information_matrix``.
+        FitSpecError: an experiment that cannot be simulated at ``params``; and as
+            ``identification.information_matrix`` (no experiments, a planned mount, ...).
+        ExperimentError, sgcmg_jax.UnknownParameterError: as ``identification.information_matrix``.
     """
     if not (math.isfinite(resolution_rpm) and resolution_rpm >= 0.0):
         raise ValueError(f"resolution_rpm {resolution_rpm!r}: give the logged speed's resolution in rpm, >= 0")
@@ -143,7 +144,12 @@ def speed_noise_covariance(
     # the fitter's forward-mode Jacobian at the planned values, carried to ln x (as information_matrix)
     u_phys = jnp.asarray(fw.transform.to_unconstrained(dict(zip(im.names, im.values)), fw.base))
     phases = [float(d.log["initial"]["spin_angle_rad"]) for d in im.datas]
-    _r, jac_u = fw.value_and_jac_u(np.concatenate([np.asarray(u_phys), phases]))
+    r0, jac_u = fw.value_and_jac_u(np.concatenate([np.asarray(u_phys), phases]))
+    if not (np.all(np.isfinite(jac_u)) and np.all(np.abs(r0) < 0.5 * fw.model.failed_residual)):
+        raise idf.FitSpecError(
+            "a planned experiment could not be simulated at these parameters (no covariance). "
+            "Fix: check its drive and duration with sgcmg simulate"
+        )
 
     def lnx(up):
         phys = fw.transform.to_physical(up, fw.base)
@@ -180,6 +186,11 @@ def speed_noise_covariance(
 
         _, vjp = jax.vjp(residual, jnp.zeros_like(omega0))
         m = np.stack([np.asarray(vjp(jnp.asarray(c))[0]) for c in ji.T])  # (p + 1, n): J^T G
+        if not np.all(np.isfinite(m)):
+            raise idf.FitSpecError(
+                f"experiment {data.label!r}: the reverse-mode solve for the speed sensitivity failed. "
+                "Fix: check its drive and duration with sgcmg simulate, or pass looser options"
+            )
         if data.log["measurement"]["speed_ripple_fraction"] == 0.0:
             m = _per_run(m, np.asarray(omega0))  # (p + 1, runs): one offset per constant run
         speed[sub] += resolution_rpm**2 / 12.0 * m @ m.T
