@@ -9,7 +9,8 @@ kind is an error, not ignored.  Its keys are a
 table of ``identification.SchemaKey`` checked by the one schema walker
 (``identification.check_keys``); every problem is a :class:`DesignError` in the request's voice:
 ``FILE: key: problem. Fix: ...``.  ``load_design_request`` returns a typed, frozen
-:class:`DesignRequest`; ``data/design_request.json`` is an example.
+:class:`DesignRequest`; ``data/design_request.json`` (segments) and
+``data/design_request_switching.json`` (switching) are examples.
 """
 
 from __future__ import annotations
