@@ -334,13 +334,23 @@ def worker(name: str, cfg: dict) -> dict:
             steps = res.table["num_steps"] + res.table["num_rejected_steps"]
             lock = sum(int(np.max(steps[i : i + ch])) * min(ch, steps.size - i) for i in range(0, steps.size, ch))
             rec["lockstep_efficiency"] = float(np.sum(steps) / lock)
-        # accuracy on the check subset: the same per-point solve (sj.simulate, vmap)
+        # accuracy on the check subset: the same per-point solve (sj.simulate, vmap) with the
+        # solver settings the sweep ran with (its info: sweep's default solver is not simulate's)
         sub = np.asarray(cfg["subset"])
+        import diffrax
+
+        solve_kw = dict(
+            solver=getattr(diffrax, res.info["solver"])(),
+            rtol=res.info["rtol"],
+            atol=res.info["atol"],
+            engine=res.info["engine"],
+        )
+        rec["solver"] = {k: res.info[k] for k in ("solver", "rtol", "atol", "engine")}
 
         def one(rpm):
             inp = sj.Inputs.constant(rpm)
             y0 = sj.steady_initial_state(sj.paper_params(), inp)
-            return sj.simulate(sj.paper_params(), inp, ts, y0=y0, throw=False).ys
+            return sj.simulate(sj.paper_params(), inp, ts, y0=y0, throw=False, **solve_kw).ys
 
         ys = np.asarray(jax.vmap(one)(jax.numpy.asarray(speeds[sub])))
         np.save(cfg["ys_path"], ys)
@@ -452,7 +462,8 @@ def case_sweep(a) -> dict:
     ours["points_per_s"] = n / ours["run_s"]["median"]
     ours["points_per_s_incl_compile"] = n / ours["first_call_s"]
     ours["label"] = (
-        "ours: sj.sweep (defaults: on a CPU point after point, chunks of 64, Tsit5 1e-8, lean loop, figures included)"
+        "ours: sj.sweep (defaults: on a CPU point after point, chunks of 64, "
+        f"{ours['solver']['solver']} {ours['solver']['rtol']:g}, lean loop, figures included)"
     )
     out["ours"] = ours
     ours_err = ours["gimbal_rate_err_rad_s_max_on_subset"]

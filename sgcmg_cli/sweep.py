@@ -62,7 +62,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default="steady",
         help="initial state: flywheel on its steady rocking orbit (default) or at rest",
     )
-    s.add_argument("--rtol", type=float, help="solver tolerance (default: sgcmg_jax.DEFAULT_RTOL)")
+    s.add_argument(
+        "--rtol",
+        type=float,
+        help="solver tolerance, rtol = atol, with Tsit5 (default: sgcmg_jax.sweep's, Dopri8 at 7e-9)",
+    )
     s.add_argument("--max-steps", type=int, help="solver step limit per point (default: sgcmg_jax.DEFAULT_MAX_STEPS)")
     s.add_argument("--chunk-size", type=int, default=64, help="points per compiled batch (default 64)")
     s.add_argument(

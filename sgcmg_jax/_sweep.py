@@ -10,9 +10,9 @@ k_phi, and the transient length of the rocking angle phi.  The analysis function
 How it runs
 -----------
 The per-point solve (build parameters and inputs, steady initial state, ``simulate`` with
-``throw=False``; by default with ``engine="lean"``, the same Tsit5 steps and dense output as
-``diffeqsolve`` in a leaner loop, cheaper per point, every figure as close to a converged solve as
-diffeqsolve's (docs/sweeps.md); pass ``engine="diffrax"`` for the reference loop) runs point after
+``throw=False``; by default Dopri8 at rtol = atol = 7e-9 with ``engine="lean"``, diffeqsolve's
+steps and dense output in a leaner loop, cheaper per point, every figure as close to a converged
+solve as diffeqsolve's (docs/sweeps.md); pass ``engine="diffrax"`` for the reference loop) runs point after
 point on a CPU (``lax.map``, each solve one fused loop with its own adaptive steps, ``_runtime.py``)
 and is ``vmap``-ped elsewhere (a GPU's lanes run in lockstep, the batch its hardware vectorises);
 ``vectorise=`` chooses. On a CPU the vmapped lanes gain nothing from the batch (XLA's CPU code does
@@ -77,12 +77,16 @@ column names.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
+import diffrax
 import numpy as np
 
 from ._inputs import Inputs
 from ._model import SGCMGModel
+from ._settings import SolverSettings
+from ._simulate import default_solver
 from ._sweep_chunks import _Config, _layout, _run_chunks
 from ._sweep_points import (
     SPEED,
@@ -148,18 +152,24 @@ def sweep(
             another (``lax.map``), each with its own adaptive steps in one fused loop (a CPU, whose
             compiled code does not vectorise across lanes).  None (default): ``False`` on a CPU
             backend, ``True`` on any other (``info["vectorise"]``).
-        **simulate_kw: passed to ``simulate`` (rtol, atol, max_steps, solver, dt0, engine,
-            tolerance_scale, ...; not ``throw``).  ``engine`` defaults to ``"lean"`` where the solve
-            is adaptive with the default solver, else to ``simulate``'s ``"diffrax"``.
+        **simulate_kw: passed to ``simulate`` (the fields of ``SolverSettings``: rtol, atol,
+            max_steps, solver, dt0, engine, tolerance_scale, ...; ``settings``; ``t0``; not
+            ``throw``).  Sweep's defaults differ from ``simulate``'s: where none of ``solver``,
+            ``rtol``, ``atol``, ``tolerance_scale`` and ``settings`` is given (and the steps are
+            adaptive), the solver is ``diffrax.Dopri8()`` at rtol = atol = 7e-9 (no figure's error
+            worse than Tsit5's at 1e-8, for less work: docs/sweeps.md); given any of them, the
+            rest are ``simulate``'s (Tsit5, 1e-8).  ``engine`` defaults to ``"lean"`` where the
+            solve is adaptive with sweep's default solver or ``simulate``'s, else (a ``solver``
+            given, or ``settings``) to the settings' (``"diffrax"`` unless set).
 
     Returns:
         ``SweepResult``: one row per point in the order of the values (``table``, ``to_csv``,
-        ``describe_failures``), ``info`` with the time grid, the model, the chunk size and the device
-        count.
+        ``describe_failures``), ``info`` with the time grid, the model, the chunk size, the device
+        count, and the solve's ``solver`` (class name), ``rtol``, ``atol`` and ``engine``.
 
     Raises:
         ValueError: bad ``ts``, ``t_stable`` or ``chunk_size`` (the message says which and how to fix it).
-        TypeError: ``values`` missing, or ``throw`` given.
+        TypeError: ``values`` missing, ``throw`` given, or an option ``simulate`` does not take.
     """
     if values is None:
         raise TypeError("sweep: values is required (a 1-D array, or a dict of name -> 1-D array for a grid)")
@@ -168,8 +178,8 @@ def sweep(
     if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     names, theta = _grid(values, name)
-    if "engine" not in simulate_kw and simulate_kw.get("adaptive", True) and simulate_kw.get("solver") is None:
-        simulate_kw = dict(simulate_kw, engine="lean")  # the module docstring: same steps, leaner loop
+    simulate_kw = _solver_defaults(simulate_kw)
+    settings = _resolved_settings(simulate_kw)
     ts, t_stable = _check_times(ts, t_stable)
 
     # Inputs, one per point (leading axis): from the speed where it is swept, else the fixed ones
@@ -199,10 +209,53 @@ def sweep(
         model=repr(model),
         chunk_size=chunk,
         devices=n_dev,
-        engine=simulate_kw.get("engine", "diffrax"),
+        engine=settings.engine,
+        solver=type(default_solver() if settings.solver is None else settings.solver).__name__,
+        rtol=float(settings.rtol),
+        atol=float(settings.atol),
         vectorise=vectorise,
     )
     return SweepResult(table, names, value_columns, info)
+
+
+_DEFAULT_SOLVER = diffrax.Dopri8
+_DEFAULT_TOLERANCE = 7e-9  # rtol = atol: no figure's error worse than Tsit5's at 1e-8 (sweep's docstring)
+_SOLVER_CHOICES = ("solver", "rtol", "atol", "tolerance_scale", "settings")
+
+
+def _solver_defaults(simulate_kw: dict) -> dict:
+    """``simulate_kw`` with sweep's defaults filled in where the user chose nothing.
+
+    No solver, tolerance, tolerance scale or ``settings`` given, adaptive steps: Dopri8 at rtol =
+    atol = ``_DEFAULT_TOLERANCE`` (the choice: ``benchmarks/sweep_solver.py``, docs/sweeps.md).
+    No ``engine`` (nor ``settings``) given, adaptive steps with sweep's default solver or none:
+    ``engine="lean"``.  Anything the user passed is kept.
+    """
+    kw = dict(simulate_kw)
+    if "settings" in kw or not kw.get("adaptive", True):
+        return kw
+    if all(kw.get(k) is None for k in _SOLVER_CHOICES):
+        kw.update(solver=_DEFAULT_SOLVER(), rtol=_DEFAULT_TOLERANCE, atol=_DEFAULT_TOLERANCE)
+        if "engine" not in kw:
+            kw["engine"] = "lean"  # the module docstring: the same steps in a leaner loop
+    elif "engine" not in kw and kw.get("solver") is None:
+        kw["engine"] = "lean"
+    return kw
+
+
+def _resolved_settings(simulate_kw: dict) -> SolverSettings:
+    """The ``SolverSettings`` every point's ``simulate`` runs with (``settings`` given or the default,
+    the keyword options on top); raises TypeError for an option ``simulate`` does not take."""
+    base = simulate_kw.get("settings")
+    base = SolverSettings() if base is None else base
+    fields = {f.name for f in dataclasses.fields(SolverSettings)}
+    unknown = sorted(set(simulate_kw) - fields - {"settings", "t0"})
+    if unknown:
+        raise TypeError(
+            f"sweep: unknown option(s) {', '.join(unknown)}; the options of simulate are the fields of "
+            f"sgcmg_jax.SolverSettings ({', '.join(sorted(fields - {'throw'}))}) and t0"
+        )
+    return base.replace(**{k: v for k, v in simulate_kw.items() if k in fields})
 
 
 def _table(names: tuple[str, ...], theta: np.ndarray, o: dict[str, np.ndarray]):

@@ -48,7 +48,7 @@ class SweepResult:
         table: column name -> numpy array, one entry per point.
         names: the swept names.
         value_columns: their columns of ``table``.
-        info: what the sweep recorded (time grid, model, chunk size, devices).
+        info: what the sweep recorded (time grid, model, chunk size, devices, solver, tolerances, engine).
     """
 
     def __init__(

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import textwrap
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -23,16 +24,26 @@ from helpers import read_csv as _read_csv
 
 import sgcmg_jax as sj
 from sgcmg_jax import _analysis as an
-from sgcmg_jax._sweep import FIGURE_COLUMNS, SweepResult, _batched_inputs, sweep, unit_suffix, value_column
+from sgcmg_jax._sweep import (
+    FIGURE_COLUMNS,
+    SweepResult,
+    _batched_inputs,
+    _resolved_settings,
+    _solver_defaults,
+    sweep,
+    unit_suffix,
+    value_column,
+)
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TS = np.linspace(0.0, 0.2, 201)  # 0.2 s, outputs at 1 kHz
 T_STABLE = 0.1
 RPMS = np.array([3000.0, 4500.0, 6000.0])
 TIGHT = dict(rtol=1e-10, atol=1e-10)
-# 0.2 s take ~4.9e3 accepted steps at 3000 rpm and ~7.3e3 at 6000 rpm (default tolerances):
-# with this limit the 6000 rpm points of the grid fail and the 3000 rpm points succeed.
-FAIL_MAX_STEPS = 5600
+# 0.2 s take ~1.6e3 attempted steps (accepted and rejected) at 3000 rpm and ~2.5e3 at 6000 rpm
+# (sweep's default: Dopri8 at 7e-9): with this limit the 6000 rpm points of the grid fail and the
+# 3000 rpm points succeed.
+FAIL_MAX_STEPS = 2000
 GRID = {"flywheel_speed_rpm": np.array([3000.0, 6000.0]), "sigma0": np.array([1e5, 2e5])}
 
 STATUS = ["ok", "result", "num_steps", "num_rejected_steps"]
@@ -150,6 +161,65 @@ def test_vectorised_sweep_agrees_with_the_point_after_point_default(speed_sweep)
     for col in ("fluctuation_amplitude_deg_s", "fluctuation_std_deg_s", "harmonic_1x_deg_s", "harmonic_2x_deg_s"):
         assert_close(v[col], t[col], rtol=0, atol=1e-8 * w_scale, what=f"{col}, vmapped vs point after point")
     assert np.all(np.abs(v["num_steps"].astype(int) - t["num_steps"].astype(int)) <= 20)
+
+
+def test_default_solver_is_dopri8_and_within_the_solver_error_of_a_tight_sweep(speed_sweep):
+    """No solver and no tolerance given: Dopri8 at rtol = atol = 7e-9 in the lean loop (recorded in
+    ``info``), the same program and table as passing those settings explicitly.  Against the tight
+    sweep (Tsit5 at 1e-10, itself checked against single simulations above) each figure is within
+    1e-7 of its column's scale, the small 2x harmonic within 5e-6 (measured: <= 7e-9 and 4.8e-7;
+    Tsit5 at the tolerance 1e-8 has 5e-8 and 2.1e-5)."""
+    assert speed_sweep.info["solver"] == "Tsit5" and speed_sweep.info["rtol"] == speed_sweep.info["atol"] == 1e-10
+    res = sweep(sj.paper_params(), None, RPMS, ts=TS, t_stable=T_STABLE, chunk_size=8, progress=False)
+    assert {k: res.info[k] for k in ("solver", "rtol", "atol", "engine")} == dict(
+        solver="Dopri8", rtol=7e-9, atol=7e-9, engine="lean"
+    )
+    assert res.table["ok"].all(), res.describe_failures()
+    explicit = sweep(
+        sj.paper_params(),
+        None,
+        RPMS,
+        ts=TS,
+        t_stable=T_STABLE,
+        chunk_size=8,
+        progress=False,
+        solver=diffrax.Dopri8(),
+        rtol=7e-9,
+        atol=7e-9,
+        engine="lean",
+    )
+    assert explicit.info == res.info
+    for col, v in res.table.items():
+        np.testing.assert_array_equal(v, explicit.table[col], err_msg=col)
+    t = speed_sweep.table
+    for col in FIGURE_COLUMNS:
+        scale = np.max(np.abs(t[col]))
+        bound = 5e-6 if col == "harmonic_2x_deg_s" else 1e-7
+        assert_close(res.table[col], t[col], rtol=0, atol=bound * scale, what=f"{col}: Dopri8 7e-9 vs tight")
+
+
+def test_explicit_solver_choices_are_kept():
+    """sweep fills in its default solver (Dopri8, 7e-9) only where nothing about the solve's
+    accuracy is chosen; a solver, a tolerance, a tolerance scale or ``settings`` keep simulate's
+    defaults for the rest.  ``info`` records what runs."""
+    d8 = _solver_defaults({})
+    assert isinstance(d8["solver"], diffrax.Dopri8) and (d8["rtol"], d8["atol"], d8["engine"]) == (7e-9, 7e-9, "lean")
+    assert isinstance(_solver_defaults({"solver": None, "max_steps": 10})["solver"], diffrax.Dopri8)
+    assert _solver_defaults({"rtol": 1e-10}) == {"rtol": 1e-10, "engine": "lean"}  # Tsit5, its atol 1e-8
+    assert _solver_defaults({"atol": 1e-9}) == {"atol": 1e-9, "engine": "lean"}
+    scale = sj.GIMBAL_TOLERANCE_SCALE
+    assert _solver_defaults({"tolerance_scale": scale}) == {"tolerance_scale": scale, "engine": "lean"}
+    kv = diffrax.Kvaerno5()
+    assert _solver_defaults({"solver": kv}) == {"solver": kv}  # diffeqsolve: lean takes explicit RK only
+    assert _solver_defaults({"engine": "diffrax"})["engine"] == "diffrax"
+    assert isinstance(_solver_defaults({"engine": "diffrax"})["solver"], diffrax.Dopri8)
+    assert _solver_defaults({"adaptive": False, "dt0": 1e-5}) == {"adaptive": False, "dt0": 1e-5}
+    settings = sj.SolverSettings(solver=kv, rtol=1e-9)
+    assert _solver_defaults({"settings": settings}) == {"settings": settings}
+    st = _resolved_settings({"settings": settings, "atol": 1e-11})
+    assert st.solver is kv and (st.rtol, st.atol, st.engine) == (1e-9, 1e-11, "diffrax")
+    with pytest.raises(TypeError, match="unknown option.*rtl"):
+        _resolved_settings({"rtl": 1e-9})
 
 
 def test_parameter_sweep_over_sigma0_has_its_column_and_matches_the_grid(grid_sweep):
