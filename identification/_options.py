@@ -74,11 +74,12 @@ class FitOptions:
         progress: a tqdm progress bar on stderr (default True).
         coloured_residuals: widen the error bars by the residuals' autocorrelation time
             (``identification.fitting._uncertainty``; default True).
-        curvature_check: after the fit, evaluate each parameter's standard error at +-1 SE (2 Jacobians
-            per free parameter) and flag those whose information changes by more than a factor 1.5
-            within their interval (``identification.fitting._curvature``).  Default False: on the bundled
-            main job its 12 Jacobians cost about as much again as the fit's own ~20 iterations
-            (docs/identification.md, "Curvature warning").
+        curvature_check: after the fit, check whether each free parameter's standard error changes
+            by more than a factor 1.5 within +-1 SE (``identification.fitting._curvature``): the slope
+            of its logarithm from 2 residual evaluations per parameter, the standard error at +-1 SE
+            from 2 Jacobians for a parameter whose slope lies near the threshold.  A flagged
+            parameter is named in the report and profiled by ``identification.profile``'s default.
+            Default True; False skips it (its cost: docs/identification.md, "Curvature warning").
 
     Raises:
         FitSpecError: an unknown method, or a setting out of its range (the error names it).
@@ -104,7 +105,7 @@ class FitOptions:
     devices: int | None = None
     progress: bool = True
     coloured_residuals: bool = True
-    curvature_check: bool = False
+    curvature_check: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:

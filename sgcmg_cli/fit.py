@@ -111,10 +111,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     f.add_argument(
         "--curvature-check",
-        action="store_true",
-        help="check each parameter's standard error at +-1 SE against the estimate's (2 Jacobians per free "
-        "parameter, about the fit's own cost again on the main job); those that change by more than 1.5x are "
-        "flagged, and --profile-flagged profiles them",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="check each parameter's standard error within +-1 SE of its estimate (on by default; 2 residual "
+        "evaluations per free parameter, 2 Jacobians more for one near the threshold); those that change by more "
+        "than 1.5x are flagged, and --profile-flagged profiles them. --no-curvature-check skips it",
     )
     f.add_argument("--no-plots", action="store_true")
     f.set_defaults(func=cmd_fit)

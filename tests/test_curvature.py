@@ -2,8 +2,10 @@
 
 References independent of the code: closed-form Jacobians whose standard error is constant (a
 linear model) or changes by a known factor per standard error (se(u) = se_0 e^(c (u - u_0)), ratio
-e^(c se_0) exactly), the conditional mean of a Gaussian for where the other parameters go, and fits
-through ``identification.fit`` on the closed-form plug-ins of tests/profile_models.py.
+e^(c se_0) exactly), the conditional mean of a Gaussian for where the other parameters go, closed-
+form second differences of closed-form residuals, central differences of the analytic standard
+error along the path for the slope, and fits through ``identification.fit`` on the closed-form
+plug-ins of tests/profile_models.py.
 """
 
 from __future__ import annotations
@@ -17,9 +19,14 @@ import pytest
 from profile_models import LinearModel, RiseModel, toy_log
 
 import identification as idn
-from identification.fitting._curvature import CURVATURE_FACTOR, curvature_ratios
+from identification.fitting._curvature import CURVATURE_FACTOR, SCREEN_BAND, curvature_ratios, curvature_slopes
 
-OPTS = idn.FitOptions(progress=False, coloured_residuals=False, converged_se=0, curvature_check=True)
+OPTS = idn.FitOptions(progress=False, coloured_residuals=False, converged_se=0)
+
+
+def _each(r):
+    """A ``curvature_slopes`` residuals argument from a one-point residual function."""
+    return lambda points: [r(p) for p in points]
 
 
 def test_linear_model_has_ratio_one():
@@ -78,6 +85,69 @@ def test_a_jacobian_that_cannot_be_evaluated_is_not_a_silent_number():
     assert row["ratio"] is None
 
 
+@pytest.mark.parametrize("c", [0.5, 3.0, 8.0])
+def test_slope_of_exponential_information_is_its_closed_form(c):
+    """r(u) = e^(-c u) / c - y (n samples; J = -e^(-c u)): ln se is linear in u with slope c, so the
+    slope per standard error is x = c se_0, and the second difference over +-step se_0 gives
+    2 (cosh x_s - 1) / x_s / step exactly (x_s = c step se_0), which tends to x as the step shrinks."""
+    n, var, u0 = 40, 0.04, 0.3
+    y = np.linspace(0.0, 1.0, n)
+
+    def r(u):
+        return np.exp(-c * u[0]) / c * np.ones(n) - y
+
+    jac = -np.exp(-c * u0) * np.ones((n, 1))
+    se0 = math.sqrt(var / n) * math.exp(c * u0)
+    x = c * se0
+    (row,) = curvature_slopes(_each(r), jac, np.array([u0]), lambda u: u, var)
+    assert row["se_t"] == pytest.approx(se0, rel=1e-12)
+    assert row["slope"] == pytest.approx(2 * (math.cosh(x) - 1) / x, rel=1e-7)
+    assert row["slope_ratio"] == pytest.approx(math.exp(2 * (math.cosh(x) - 1) / x), rel=1e-7)
+    (small,) = curvature_slopes(_each(r), jac, np.array([u0]), lambda u: u, var, step=1e-3)
+    assert small["slope"] == pytest.approx(x, rel=1e-5)
+
+
+def test_slope_is_the_derivative_of_the_standard_error_along_the_path():
+    """Two correlated parameters, r = y - u_1 b_1 e^(-u_2) - u_2 b_2, and a nonlinear coordinate
+    t_2 = e^(u_2) (so dt/du changes along the path too): the slope at a small step equals the
+    central difference of ln se_t(h) computed from the analytic Jacobian at u_hat + h d_i, d_i the
+    conditional-mean move C g_i / se_i (computed here), for each coordinate."""
+    n, var = 60, 0.01
+    b1, b2 = np.linspace(1, 2, n), np.linspace(1, 2, n) ** 2
+    y = np.cos(np.linspace(0, 3, n))
+
+    def r(u):
+        return y - u[0] * b1 * np.exp(-u[1]) - u[1] * b2
+
+    def jac(u):
+        return -np.stack([b1 * np.exp(-u[1]), b2 - u[0] * b1 * np.exp(-u[1])], axis=1)
+
+    def grad_t(u):  # dt/du of t = (u_1, e^(u_2))
+        return np.array([[1.0, 0.0], [0.0, math.exp(u[1])]])
+
+    def se(u, i):
+        g = grad_t(u)[i]
+        return math.sqrt(var * g @ np.linalg.inv(jac(u).T @ jac(u)) @ g)
+
+    u0 = np.array([0.7, 0.2])
+    rows = curvature_slopes(_each(r), jac(u0), u0, lambda u: jnp.stack([u[0], jnp.exp(u[1])]), var, step=1e-3)
+    cov = var * np.linalg.inv(jac(u0).T @ jac(u0))
+    eps = 1e-5
+    for i in range(2):
+        d = cov @ grad_t(u0)[i] / se(u0, i)
+        expected = (math.log(se(u0 + eps * d, i)) - math.log(se(u0 - eps * d, i))) / (2 * eps)
+        assert abs(expected) > 0.01  # the standard error does change along the path
+        assert rows[i]["slope"] == pytest.approx(expected, rel=1e-4), i
+
+
+def test_residuals_that_cannot_be_evaluated_give_no_slope():
+    def r(u):
+        return None if u[0] > 0.5 else -u[0] * np.ones(10)
+
+    (row,) = curvature_slopes(_each(r), -np.ones((10, 1)), np.array([0.45]), lambda u: u, 1.0)
+    assert row["slope"] is None and row["slope_ratio"] is None
+
+
 def test_quiet_on_the_linear_plugin():
     """A model linear in its parameters (fitted in log, logit and linear coordinates): every ratio
     below the factor, the signed offset's exactly 1 (its coordinate is linear, the model linear in
@@ -86,9 +156,10 @@ def test_quiet_on_the_linear_plugin():
     lg = toy_log(m, dict(F_S=2.0, F_C=1.0, offset=0.5), np.linspace(0.0, 3.0, 200), 0.05, seed=1)
     res = idn.fit([lg], model=m, start=dict(F_S=3.0, F_C=0.6, offset=0.1), options=OPTS)
     cur = res.identifiability["curvature"]
-    assert cur["factor"] == CURVATURE_FACTOR and cur["jacobians"] == 2 * len(res.names)
+    # every slope ratio far below the screen's band: no Jacobian, 2 residual evaluations per parameter
+    assert cur["factor"] == CURVATURE_FACTOR and cur["jacobians"] == 0 and cur["evaluations"] == 1 + 2 * len(res.names)
     for n, c in cur["parameters"].items():
-        assert not c["flagged"] and c["ratio"] < 1.05, (n, c)
+        assert not c["flagged"] and c["ratio"] < 1.05 and c["ratio_from"] == "slope", (n, c)
     assert cur["parameters"]["offset"]["ratio"] == pytest.approx(1.0, abs=1e-8)
     doc = idn.result_document(res)
     for n in res.names:
@@ -111,6 +182,8 @@ def test_fires_on_a_curved_model_and_the_profile_is_reported(curved_fit):
     res = curved_fit
     cur = res.identifiability["curvature"]["parameters"]
     assert cur["A"]["flagged"] and cur["A"]["ratio"] > CURVATURE_FACTOR
+    # near the threshold: the screen sent it to the two-sided Jacobians
+    assert cur["A"]["ratio_from"] == "jacobians" and cur["A"]["se_t_plus"] is not None
     assert "curvature" in res.identifiability["intervals"]["A"]["why"]
     assert idn.result_document(res)["parameters"]["A"]["curvature_flagged"] is True
     table = res.table()
@@ -123,7 +196,7 @@ def test_fires_on_a_curved_model_and_the_profile_is_reported(curved_fit):
 
 
 def test_the_check_is_an_option(curved_fit):
-    assert idn.FitOptions().curvature_check is False  # opt-in: its cost (docs/identification.md)
+    assert idn.FitOptions().curvature_check is True  # on by default: its cost (docs/identification.md)
     res = idn.fit(
         [curved_fit.rebuild_problem().datas[0].log],
         model=RiseModel(),
@@ -159,6 +232,25 @@ def test_the_ratio_follows_the_closed_form_profile_information(curved_fit):
     expected = max(max(r, 1 / r) for r in ratios)
     # the fit's u is the log inside its search box (a logistic map): the same point to first order
     assert res.identifiability["curvature"]["parameters"]["k"]["ratio"] == pytest.approx(expected, rel=0.03)
+
+
+def test_the_screen_s_premise_on_the_curved_model(curved_fit):
+    """The screen sends a parameter to the Jacobians only near the threshold; that is safe where the
+    slope ratio is within SCREEN_BAND of the two-sided Jacobians' ratio (method="jacobians", every
+    parameter).  On the rise model it is (A: 1.55 against 1.61, k: 1.25 against 1.35), and the
+    ratios the screen took from the Jacobians are the same numbers."""
+    from identification.fitting._curvature import curvature_check
+
+    res = curved_fit
+    var = res.identifiability["residual_std"] ** 2 * res.identifiability["error_bar_inflation"] ** 2
+    full = curvature_check(res.rebuild_problem(), res.u, var, method="jacobians")
+    assert full["jacobians"] == 2 * len(res.names) and full["evaluations"] == 0
+    screened = res.identifiability["curvature"]["parameters"]
+    for n in res.names:
+        exact, cheap = full["parameters"][n]["ratio"], screened[n]["slope_ratio"]
+        assert 1 / SCREEN_BAND[1] < cheap / exact < SCREEN_BAND[0], n
+        if screened[n]["ratio_from"] == "jacobians":
+            assert screened[n]["ratio"] == pytest.approx(exact, rel=1e-12)
 
 
 def test_jnp_coordinates_are_used():
@@ -207,4 +299,6 @@ def test_gimbal_coverage_record_reproduces():
         np.testing.assert_allclose(q["value"], p["value"], rtol=1e-5)
         np.testing.assert_allclose(q["transformed_wald"], p["transformed_wald"], rtol=1e-4)
         assert q["covered"] == p["covered"] and q["curvature_flagged"] == p["curvature_flagged"]
-        np.testing.assert_allclose(q["curvature_ratio"], p["curvature_ratio"], rtol=1e-3)
+        # recorded by the two-sided Jacobians for every parameter; the screened default takes the
+        # slope ratio away from the threshold, within SCREEN_BAND of those (the screen's premise)
+        assert p["curvature_ratio"] / SCREEN_BAND[0] < q["curvature_ratio"] < p["curvature_ratio"] * SCREEN_BAND[1]
