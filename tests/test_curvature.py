@@ -157,7 +157,7 @@ def test_quiet_on_the_linear_plugin():
     res = idn.fit([lg], model=m, start=dict(F_S=3.0, F_C=0.6, offset=0.1), options=OPTS)
     cur = res.identifiability["curvature"]
     # every slope ratio far below the screen's band: no Jacobian, 2 residual evaluations per parameter
-    assert cur["factor"] == CURVATURE_FACTOR and cur["jacobians"] == 0 and cur["evaluations"] == 1 + 2 * len(res.names)
+    assert cur["factor"] == CURVATURE_FACTOR and cur["jacobians"] == 0 and cur["evaluations"] == 2 * len(res.names)
     for n, c in cur["parameters"].items():
         assert not c["flagged"] and c["ratio"] < 1.05 and c["ratio_from"] == "slope", (n, c)
     assert cur["parameters"]["offset"]["ratio"] == pytest.approx(1.0, abs=1e-8)
@@ -251,6 +251,40 @@ def test_the_screen_s_premise_on_the_curved_model(curved_fit):
         assert 1 / SCREEN_BAND[1] < cheap / exact < SCREEN_BAND[0], n
         if screened[n]["ratio_from"] == "jacobians":
             assert screened[n]["ratio"] == pytest.approx(exact, rel=1e-12)
+
+
+def test_the_check_runs_the_fits_programs_and_compiles_once_per_process():
+    """The check evaluates the fit's own compiled residuals and Jacobian (no new trace of either),
+    and its one program of its own (the coordinates' dt/du) is not compiled again for a second fit
+    of other data of the same shapes (jax's cache of each jit: its number of signatures)."""
+    from identification.fitting import _curvature as K
+    from identification.fitting import _problem as P
+
+    def sizes():
+        return [f._cached._cache_size() for f in (P._primal, P._value_and_jac, K._coordinate_jacobians)]
+
+    m = RiseModel()
+    t = np.linspace(0.05, 1.0, 40)
+    first = idn.fit([toy_log(m, dict(A=1.0, k=3.0), t, 0.3, seed=11)], model=m, start=dict(A=0.7, k=4.8), options=OPTS)
+    before = sizes()
+    var = first.identifiability["residual_std"] ** 2 * first.identifiability["error_bar_inflation"] ** 2
+    again = K.curvature_check(first.rebuild_problem(), first.u, var)
+    second = idn.fit([toy_log(m, dict(A=1.0, k=3.0), t, 0.3, seed=12)], model=m, start=dict(A=0.7, k=4.8), options=OPTS)
+    assert sizes() == before
+    assert again["parameters"]["A"]["ratio"] == pytest.approx(
+        first.identifiability["curvature"]["parameters"]["A"]["ratio"]
+    )
+    assert not np.allclose(first.values, second.values) and "curvature" in second.identifiability
+
+
+def test_the_jacobian_from_the_solver_s_first_step_is_the_problem_s(curved_fit):
+    """The check takes its Jacobians from the fit's compiled Levenberg-Marquardt step (no program
+    of its own); at a point away from the estimate it equals ``Problem.value_and_jac_u``'s."""
+    from identification.fitting._curvature import _jacobian_of
+
+    pr = curved_fit.rebuild_problem()
+    at = np.asarray(curved_fit.u) + np.array([0.05, -0.1])
+    np.testing.assert_allclose(_jacobian_of(pr)(at), pr.value_and_jac_u(at)[1], rtol=1e-12, atol=1e-14)
 
 
 def test_jnp_coordinates_are_used():

@@ -281,6 +281,27 @@ def _evaluable_residuals(problem) -> Callable[[list[np.ndarray]], list[np.ndarra
     return residuals
 
 
+def _jacobian_of(problem) -> Callable[[np.ndarray], np.ndarray]:
+    """u -> dr/du by a program the fit compiled: for a Levenberg-Marquardt fit its solver's first
+    step from u (optimistix linearises the start there; the step's Jacobian is the fit's one-pass
+    forward-mode one, ``Problem.value_and_jac_u``'s), since the fit itself never needs the
+    stand-alone Jacobian program (its error bars take the solver's last Jacobian) and that
+    program's trace and compile (~1 CPU-s warm, ~7 cold on the main job) would cost more than the
+    Jacobians it serves; else ``Problem.value_and_jac_u``."""
+    from ._optimisers import LMRunner
+
+    if problem.options.method != "lm" or not problem.forward:
+        return lambda at: problem.value_and_jac_u(at)[1]
+    runner = LMRunner(problem)
+
+    def jacobian(at):
+        runner.chunk(np.asarray(at, np.float64), LMRunner.initial_state, 1)
+        last = runner.residuals_and_jacobian(at)
+        return problem.value_and_jac_u(at)[1] if last is None else last[1]
+
+    return jacobian
+
+
 def curvature_check(
     problem,
     u: np.ndarray,
@@ -289,6 +310,7 @@ def curvature_check(
     step: float = 1.0,
     factor: float = CURVATURE_FACTOR,
     method: str = "screened",
+    residuals: np.ndarray | jax.Array | None = None,
 ) -> dict:
     """The curvature warning of a fit (the module's docstring), for ``identifiability["curvature"]``.
 
@@ -301,6 +323,9 @@ def curvature_check(
         method: "screened" (default: the slope for every parameter, the two-sided Jacobians where
             the slope ratio lies within ``SCREEN_BAND`` of ``factor``) or "jacobians" (the two-sided
             Jacobians for every parameter, 2 p Jacobians).
+        residuals: ``problem.evaluate(u)``'s residual vector where already at hand (the fit's
+            result has it; default: evaluated here).  It must be that program's, not the
+            Jacobian's: the second difference takes all three points from one program.
 
     Returns:
         {"factor", "step_se", "method", "jacobians", "evaluations", "wall_s", "cpu_s", "parameters":
@@ -320,20 +345,25 @@ def curvature_check(
     r0, j0 = problem.value_and_jac_u(u)
     calls = [0]
     dt_du = _dt_du(problem)
+    jacobian_at = _jacobian_of(problem)
 
     def jacobian(at):
         if np.array_equal(at, u):
             return j0
         calls[0] += 1
-        return problem.value_and_jac_u(at)[1]
+        return jacobian_at(at)
 
     p = problem.n_phys
     evaluations = 0
     paths = _paths(j0, u, dt_du, variance, step, problem.n_phys)
     try:
         if method == "screened":
-            slopes = curvature_slopes(_evaluable_residuals(problem), j0, u, None, variance, step=step, paths=paths)
-            evaluations = 1 + 2 * len(paths["todo"])
+            evaluate = _evaluable_residuals(problem)
+            if residuals is not None:  # the estimate's, from the caller: one evaluation fewer
+                known = np.asarray(residuals)
+                evaluate = lambda pts, ev=evaluate: [known] + ev(pts[1:])  # noqa: E731
+            slopes = curvature_slopes(evaluate, j0, u, None, variance, step=step, paths=paths)
+            evaluations = int(residuals is None) + 2 * len(paths["todo"])
             lo, hi = factor / SCREEN_BAND[0], factor * SCREEN_BAND[1]
             which = [i for i, s in enumerate(slopes) if s["slope_ratio"] is not None and lo <= s["slope_ratio"] <= hi]
         else:

@@ -313,7 +313,7 @@ def _result(problem: Problem, state: FitState, u, start_vals, t_start, setup_tim
     # the Cramer-Rao bound of these logs at the fitted values, with the noise they were planned with
     identifiability["crlb"] = fit_crlb(problem, unc)
     if problem.options.curvature_check:  # does the information change within the intervals? (_curvature)
-        identifiability["curvature"] = curvature_check(problem, u, unc["s2"] * unc["inflation"])
+        identifiability["curvature"] = curvature_check(problem, u, unc["s2"] * unc["inflation"], residuals=r)
     # Wald in the transformed space beside the symmetric one, and which is reported (_intervals)
     identifiability["intervals"] = interval_report(identifiability, names, transformed_wald(problem, vals, se))
     return FitResult(
