@@ -23,15 +23,16 @@ not of the residuals) is measured two ways:
   g' ~ (g(u+d) - g(u-d)) / 2: two evaluations of the fit's compiled residuals per parameter (each
   about a third of a Jacobian).  ``slope_ratio = exp(|s_i|)``, the factor per ``step`` standard errors
   of the model the threshold is calibrated in (below), where it is exact up to the second
-  difference's error (2 (cosh x - 1) / x for x = ln r: +0.6 % in the ratio at r = 1.5, +3 % at 2).
+  difference's error (the slope comes out 2 (cosh x - 1) / x for x = ln r: the ratio +0.6 % at
+  r = 1.5, +3 % at 2).
 * **Jacobians** (a parameter whose slope ratio lies within ``SCREEN_BAND`` of ``factor``, where
-  the decision could turn on the difference): the forward-mode Jacobian at u(+-1) (the fit's own
-  compiled program) and
+  the decision could turn on the difference): the forward-mode Jacobian at u(+-1) (the fit's
+  compiled Levenberg-Marquardt step's, ``_jacobian_of``) and
 
        ratio_i = max over +- of max(se_+-/se_0, se_0/se_+-)    (>= 1; 1 for a model linear in t_i),
 
   which also sees what the slope cannot: a standard error that changes faster on one side (on the
-  bundled main job F_C 3.13 against its slope ratio 2.78, omega_s 1.66 against 1.52).
+  bundled main job omega_s 1.66 against its slope ratio 1.49).
 
 The reported ratio is the Jacobians' where they were made, else the slope ratio; a parameter whose
 ratio exceeds ``factor`` (default ``CURVATURE_FACTOR`` = 1.5) is flagged.
@@ -50,9 +51,11 @@ interval covers 0.953 at r = 1.25, 0.933 at r = 1.5, 0.902 at r = 1.7, 0.848 at 
 r = 2.6 (the gimbal preload's ratio in issue 13: CRLB 0.52 % at the truth, 0.20 % at +0.5 %).
 Below 1.5 a Wald interval stays within ~2 points of its nominal 95 %.
 
-Why the screen: 2 Jacobians per parameter cost about as much CPU as 7 Levenberg-Marquardt
-iterations of the bundled main job would for its 6 parameters; the slope costs 2 residual
-evaluations per parameter, and only a parameter near the threshold needs the Jacobians' answer.
+Why the screen: a Jacobian costs what a Levenberg-Marquardt iteration does, about three residual
+evaluations, so 2 per parameter add a large share to a fit of ~20 iterations; the slope costs 2
+residual evaluations per parameter, and only a parameter near the threshold needs the Jacobians'
+answer.  Both take the fit's compiled programs (``_jacobian_of``): the check compiles none of its
+own but a small one for dt/du.
 """
 
 from __future__ import annotations
@@ -75,7 +78,7 @@ by more than this factor (the module's docstring: a Wald interval then covers < 
 SCREEN_BAND = (1.2, 4.0 / 3.0)
 """A parameter whose slope ratio lies in [factor / SCREEN_BAND[0], factor * SCREEN_BAND[1]] ([1.25,
 2] at 1.5) gets the two-sided Jacobians: on the bundled main job the slope ratio fell short of the
-Jacobians' by a factor up to 1.13 (F_C), and the second difference overstates a large ratio (3 % at
+Jacobians' by a factor up to 1.12 (F_C), and the second difference overstates a large ratio (3 % at
 2); outside the band the flag is the same either way."""
 
 NOT_EVALUATED = "the model could not be evaluated at +-1 SE (non-finite Jacobian): treat the Wald interval as unchecked"
