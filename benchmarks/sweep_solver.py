@@ -49,7 +49,8 @@ import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
 import sgcmg_jax as sj  # noqa: E402
-from sgcmg_jax._sweep_result import FIGURE_COLUMNS  # noqa: E402  (the table's figure columns)
+
+FIGURE_COLUMNS = sj.SweepResult.figure_columns  # the table's figure columns
 
 RESULT = C.RESULTS / "sweep_solver.json"
 TSIT5_RTOL = 1e-8

@@ -8,7 +8,7 @@ swept values and writes it (CSV, Parquet).  ``sweep`` itself is in ``_sweep.py``
 from __future__ import annotations
 
 import io
-from typing import Any
+from typing import Any, ClassVar
 
 import diffrax
 import numpy as np
@@ -50,6 +50,8 @@ class SweepResult:
         value_columns: their columns of ``table``.
         info: what the sweep recorded (time grid, model, chunk size, devices, solver, tolerances, engine).
     """
+
+    figure_columns: ClassVar[tuple[str, ...]] = FIGURE_COLUMNS  # the figure columns of every table
 
     def __init__(
         self,
