@@ -273,11 +273,87 @@ def test_crossing_refinement_is_not_trapped_by_a_steep_wall():
 
     def solve(t, v0):  # LR = (t / 0.1)^2 below a wall at t = 1, 6e6 beyond it
         calls.append(t)
-        return v0, (t / 0.1) ** 2 if t < 1 else 6e6
+        return v0, (t / 0.1) ** 2 if t < 1 else 6e6, False
 
     def root(lr):
         return math.sqrt(max(lr, 0.0))
 
     zc = math.sqrt(CHI2)
-    t, n = _refine(solve, root, 0.1, 1.0, np.zeros(1), 3.0, math.sqrt(6e6), np.zeros(1), zc, 1e-3, 0, 25)
+    below = [(0.0, 0.0, np.zeros(1)), (0.1, 1.0, np.zeros(1))]
+    t, n = _refine(solve, root, below, 3.0, math.sqrt(6e6), np.zeros(1), False, zc, 1e-3, 0, 25)
     assert abs(t - 0.1 * zc) < 1e-3 * 0.1 and len(calls) < 15
+
+
+def test_linear_model_profile_is_wald_within_z_tol_in_few_points(linear_fit):
+    """At the default z_tol (0.03) the endpoint is within z_tol standard errors of the Wald one (LR
+    is exactly ((x - x_hat) / se)^2 here, so |z - z_c| < z_tol is |x - x_wald| < z_tol se), in at
+    most 5 points a side: z grows linearly in x, so the search aims straight at z_c."""
+    res, lg = linear_fit
+    g1, g2 = LinearModel.basis(T_LIN)
+    X = np.column_stack([g1, g2, np.ones_like(T_LIN)])
+    beta, *_ = np.linalg.lstsq(X, lg.y, rcond=None)
+    r = lg.y - X @ beta
+    se = np.sqrt(r @ r / (T_LIN.size - 3) * np.diag(np.linalg.inv(X.T @ X)))
+    prof = idn.profile(res, "all")
+    zq = 1.959963984540054
+    for i, n in enumerate(res.names):
+        p = prof[n]
+        lo, hi = p.interval
+        assert abs(lo - (beta[i] - zq * se[i])) < 0.03 * se[i], n
+        assert abs(hi - (beta[i] + zq * se[i])) < 0.03 * se[i], n
+        assert p.points <= 10 and p.points_cut == 0, (n, p.points)
+
+
+def test_plateau_side_reaches_the_search_limit_in_few_points():
+    """k = 40 on t >= 0.05: LR tends to a constant as k -> infinity (the closed-form profile SSR at
+    k = 1e4 k_hat is that of A alone fitted to a step), so the upper side is a plateau; the search
+    grows its step there and still ends at the limit (the verdict), in at most 8 points rather than
+    the >= 9 steps of a factor e that the span ln 1e4 = 9.2 needs."""
+    res, lg = _rise_fit(40.0, 0.05, seed=3)
+    prof = idn.profile(res, ["k"])["k"]
+    kh = float(res.values[1])
+    up = prof.values > kh
+    assert prof.sides["upper"] == "search limit reached without crossing"
+    assert prof.values[-1] == pytest.approx(prof.search_limits[1], rel=1e-9)
+    assert 0 < up.sum() <= 8
+    # the curve is the closed-form profile at every point of the plateau side
+    s2 = res.identifiability["residual_std"] ** 2
+    ssr_min = rise_profile_ssr(kh, T_RISE, lg.y)
+    closed = [(rise_profile_ssr(k, T_RISE, lg.y) - ssr_min) / s2 for k in prof.values[up]]
+    np.testing.assert_allclose(prof.statistic[up], closed, atol=0.02)
+
+
+def test_search_step_does_not_jump_past_an_accelerating_threshold():
+    """z = t^2 (accelerating): from points at t = 0, 0.5, 1 the next step aims at z = 1.8 (at most
+    DZ_MAX = 0.8 above the last) by the parabola through them, exactly t = sqrt(1.8) here, where
+    the secant of the last two (slope 1.5) would reach z = 2.35, past z_c."""
+    from identification.fitting._profile import _next_step
+
+    below = [(t, t**2, None) for t in (0.0, 0.5, 1.0)]
+    h = _next_step(below, 0.5, math.sqrt(CHI2), "linear")
+    assert abs(1.0 + h - math.sqrt(1.8)) < 1e-9
+    # z linear in t: the step lands on z_c + 0.1 once that is nearer than z_a + 0.8
+    below = [(0.0, 0.0, None), (0.7, 1.4, None)]
+    h = _next_step(below, 0.7, math.sqrt(CHI2), "linear")
+    assert abs(0.7 + h - (math.sqrt(CHI2) + 0.1) / 2.0) < 1e-12
+
+
+def test_refinement_with_an_outer_end_stopped_early():
+    """The bracket's outer end was stopped early as above the threshold (its LR an upper bound):
+    the refinement walks in from the inner side's slope and ends on the crossing of the true
+    z = 10 t, to z_tol."""
+    from identification.fitting._profile import _refine
+
+    calls = []
+
+    def solve(t, v0):
+        calls.append(t)
+        return v0, (10 * t) ** 2, False
+
+    def root(lr):
+        return math.sqrt(max(lr, 0.0))
+
+    zc = math.sqrt(CHI2)
+    below = [(0.0, 0.0, np.zeros(1)), (0.1, 1.0, np.zeros(1))]
+    t, _ = _refine(solve, root, below, 0.5, 50.0, np.zeros(1), True, zc, 1e-3, 0, 25)
+    assert abs(10 * t - zc) < 1e-3 and len(calls) <= 4

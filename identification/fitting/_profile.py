@@ -16,14 +16,50 @@ and the 95 % interval is {x : LR <= chi2_1(0.95) = 3.841}.  The interval follows
 is invariant under any monotone reparametrisation and, for a model linear in its parameters,
 equals the Wald interval exactly (LR = ((x - x_hat) / se)^2 then).
 
-How it is computed: from t_hat, each side is stepped in t with a step adapted so that the signed
-root z = sqrt(LR) grows by ~0.6 per point; each point is re-optimised with the fit's
-Levenberg-Marquardt (``_optimisers.LMRunner``, the same solver and Jacobian, the held value passed
-as an argument so that nothing is recompiled between points), warm-started from the neighbouring
-point's optimum extrapolated linearly.  The crossing z = sqrt(3.841) is bracketed and refined by
-secant steps on z until |z - z_c| < z_tol.  A side that reaches the search limit (the fit's
-search box, or a factor 1e4 of the value where there is none) without crossing is reported as
-"not identifiable from these data" on that side, not as a number.
+How it is computed: from t_hat, each side is stepped in t; each point is re-optimised with the
+fit's Levenberg-Marquardt (``_optimisers.LMRunner``, the same solver and Jacobian, the held value
+passed as an argument so that nothing is recompiled between points).
+
+* Steps.  The first aims at z = sqrt(LR) = DZ_MAX (0.8) by the Wald slope dz/dt = 1 / se_t; each
+  next one at z_a + DZ_MAX, or at z_c + OVERSHOOT (z_c = sqrt(3.841), OVERSHOOT = 0.1) once that is
+  nearer, by the secant slope of the last two points, shortened to where the parabola through the
+  last three reaches the target when z accelerates (convex), so that a growing slope does not throw
+  the point far past z_c; a step changes by a factor within [1/4, 3] and, in a log or logit
+  coordinate, is at most 1 (a factor e).
+* Plateau.  Where a step of 1 or more moved z by less than PLATEAU_DZ (0.1), the cap of 1 is lifted
+  (the step may triple), so that a "not identifiable" side reaches its search limit in few points; a
+  step that would stop short of the limit by less than half a step goes to the limit.  The verdict
+  is unchanged in kind: a side is open only if its last point, at the search limit itself, is still
+  below the threshold (a rise and fall entirely between two points is missed, at any step size).
+* Warm starts.  The first point from the estimate moved along the Gauss-Newton path of the
+  conditional optimum, dv/dt = -(J_v^T J_v)^-1 J_v^T J_t (J the fit's Jacobian at the estimate, in
+  the held problem's variables v and t: exact for a linear model); later ones from the last two
+  optima extrapolated linearly.  A point above 1e4 z_c^2 from an extrapolated start (where the
+  model may fail to simulate: a flat, huge misfit) is retried from its neighbour's optimum.
+* Points far above.  A point is stopped early, as above the threshold, once LR > CUT_LR z_c^2
+  (z > 2 z_c) and its last chunk of LM iterations lowered LR by less than 1 / CUT_CHUNKS (1/4) of
+  LR - z_c^2: the outer end of a bracket only has to lie above.  Its LR is then an upper bound of
+  the profile's there (reported in the curve as found; ``Profile.points_cut`` counts them).  That
+  it lies above is a judgement from LM's rate, not a bound: LM's decrease shrinks from chunk to
+  chunk, so that at the present rate more than 4 further chunks would be needed to come down to
+  the threshold; the budget of ``max_iterations_per_point`` would have ended it above as well
+  unless the rate held for most of that budget.
+* Crossing.  The first point with z >= z_c brackets the crossing with the last one below.  Where
+  that outer point is far above (z >= 4 z_c, or stopped early), the next point extrapolates the
+  inner side's slope to z_c + OVERSHOOT, within 10-50 % of the bracket; else it is the root of the
+  parabola through the inner point's neighbour and the bracket (the secant's where it has none),
+  within 10-90 %; until a point with |z - z_c| < z_tol (not stopped early) is found: that point is
+  the endpoint.
+* Accuracy.  The endpoint's z is within z_tol of z_c, so its t is within z_tol / |dz/dt| of the
+  crossing: z_tol se_t where the profile is near-parabolic (z_tol / 1.96 of the Wald half-width).
+  The default z_tol = 0.03 (1.5 % of the half-width) moves the interval's level by at most
+  2 phi(1.96) z_tol ~ 0.35 percentage points, and is above the points' own error in z: a point
+  stops when a chunk lowers LR by less than ``lr_tol`` (0.01), leaving some 0.01-0.05 in LR, 0.003-
+  0.013 in z at the threshold, so that a tighter z_tol chases that noise with more points.
+
+A side that reaches the search limit (the fit's search box, or a factor 1e4 of the value where there
+is none) without crossing is reported as "not identifiable from these data" on that side, not as a
+number.
 
 Where F_C is fitted as a ratio below a free F_S, its profile holds F_C itself (not the ratio) and
 re-optimises w = ln(F_S - F_C) in place of F_S, so that F_C < F_S holds at every point.
@@ -49,6 +85,14 @@ SEARCH_FACTOR = 1e4  # a log-coordinate side ends at this factor from the value 
 LOGIT_SPAN = 15.0  # a logit-coordinate side: ratios down to ~3e-7 of the upper, up to 1 - 3e-7
 # the fit found a cost this much (in LR units) above a profile point: it had not converged
 LOWER_COST_LR = 0.1
+DZ_MAX = 0.8  # the search aims each point at most this much higher in z = sqrt(LR) than the last
+OVERSHOOT = 0.1  # ... and, once the threshold is within reach, this much above z_c
+GROWTH = 3.0  # a step grows at most this factor (and shrinks at most 1 / 4) from the last
+LOG_STEP = 1.0  # the largest step in a log or logit coordinate (a factor e), unless on a plateau
+PLATEAU_DZ = 0.1  # a step of LOG_STEP or more that moved z by less than this: a plateau
+CUT_LR = 4.0  # a point is stopped as "above" once LR > CUT_LR z_c^2 and its last chunk lowered
+CUT_CHUNKS = 4.0  # LR by less than 1 / CUT_CHUNKS of its excess over the threshold
+RETRY_LR = 1e4  # a point above RETRY_LR z_c^2 from an extrapolated start is retried from its neighbour
 
 
 def _chi2_1(level: float) -> float:
@@ -80,6 +124,8 @@ class Profile:
         lm_iterations: LM iterations the profile took (its cost).
         points: profile points computed.
         wall_s: wall time of the profile (s).
+        points_cut: points stopped early as certainly above the threshold (their LR is an upper
+            bound: a bracket's outer end needs no converged optimum).
     """
 
     name: str
@@ -98,6 +144,7 @@ class Profile:
     lm_iterations: int
     points: int
     wall_s: float
+    points_cut: int = 0
 
     def to_json(self) -> dict:
         return dict(
@@ -113,6 +160,7 @@ class Profile:
             lm_iterations=self.lm_iterations,
             points=self.points,
             wall_s=self.wall_s,
+            points_cut=self.points_cut,
             curve=dict(values=self.values.tolist(), statistic=self.statistic.tolist(), z=self.z.tolist()),
         )
 
@@ -201,6 +249,17 @@ class _Held:
                 v[self.jv] = math.log(f / (1 - f))
         return v
 
+    def tangent(self, v, t) -> np.ndarray:
+        """dv/dt of the Gauss-Newton conditional optimum at (v, t): -(J_v^T J_v)^-1 J_v^T J_t, J the
+        residuals' Jacobian in (v, t) (the fit's, chained through the embedding; the one the fit
+        remembered at its estimate); zeros where it is not finite."""
+        u = self.embed(jnp.asarray(v), jnp.asarray(t))
+        _, jac = self.problem.value_and_jac_u(np.asarray(u))
+        ev, et = jax.jacfwd(self.embed, argnums=(0, 1))(jnp.asarray(v), jnp.asarray(t, jnp.float64))
+        jv, jt = jac @ np.asarray(ev), jac @ np.asarray(et)
+        dv = -np.linalg.lstsq(jv, jt, rcond=None)[0]
+        return dv if np.all(np.isfinite(dv)) else np.zeros_like(dv)
+
     def cost(self, v, t) -> float:
         return self.problem.cost(self.embed(jnp.asarray(v), jnp.asarray(t)))
 
@@ -229,7 +288,7 @@ def profile(
     *,
     level: float = 0.95,
     max_points: int = 25,
-    z_tol: float = 0.01,
+    z_tol: float = 0.03,
     max_iterations_per_point: int = 30,
     chunk: int = 2,
     lr_tol: float = 1e-2,
@@ -249,7 +308,8 @@ def profile(
             (poorly determined, in a correlated pair, leading a weak combination); "all": every free one.
         level: the confidence level (default 0.95; threshold chi2_1(level) on LR = 2 dC / (s^2 tau)).
         max_points: profile points per side, refinements included (default 25).
-        z_tol: the crossing is refined until |sqrt(LR) - sqrt(threshold)| < z_tol (default 0.01).
+        z_tol: the crossing is refined until |sqrt(LR) - sqrt(threshold)| < z_tol (default 0.03: the
+            endpoint within ~z_tol standard errors in t of the crossing; see the module's docstring).
         max_iterations_per_point: the LM budget of one point (default 30).
         chunk: how often (iterations) a point's stagnation test runs (default 2).
         lr_tol: the stagnation test's floor in LR units (default 0.01).
@@ -317,12 +377,13 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
     zc = math.sqrt(crit)
     # ref: the lowest cost seen; where a profile point undercuts the fit (a fit stopped on a flat
     # floor), later points are measured from it and every LR is recomputed from it at the end
-    stats = {"its": 0, "step": LMRunner.initial_state, "ref": c_hat, "ref_t": t_hat}
+    stats = {"its": 0, "cut": 0, "step": LMRunner.initial_state, "ref": c_hat, "ref_t": t_hat}
     pts: list[tuple[float, float]] = [(t_hat, c_hat)]
 
-    def solve(t, v0):
+    def solve(t, v0, cut=True):
+        """Re-optimise at t from v0: (v, LR, cut); cut: stopped early as certainly above (CUT_*)."""
         held.normaliser = np.array([problem.normaliser, t])
-        v, its, idle, moved = np.asarray(v0, np.float64), 0, 0, False
+        v, its, idle, moved, was_cut = np.asarray(v0, np.float64), 0, 0, False, False
         stats["step"] = LMRunner.initial_state  # a converged neighbour's trust region may be tiny
         c_prev = held.cost(v, t)
         while its < max_its:
@@ -337,63 +398,76 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
             idle = idle + 1 if c >= c_prev else 0
             moved = moved or c < c_prev
             small = 0 < c_prev - c <= min(stag * abs(c), 0.5 * lr_tol * var)
+            # far above the threshold and descending slowly: the point only has to be known to lie
+            # above (a bracket's outer end), not where its optimum is
+            lr_c, drop = 2.0 * (c - stats["ref"]) / var, 2.0 * (c_prev - c) / var
+            far = cut and moved and lr_c > CUT_LR * crit and 0 <= drop * CUT_CHUNKS < lr_c - crit
             c_prev = min(c, c_prev)
+            if far:
+                was_cut = True
+                break
             if conv or small or (idle and moved) or idle >= 2:
                 break
         stats["its"] += its
+        stats["cut"] += was_cut
         if c_prev < stats["ref"]:
             stats["ref"], stats["ref_t"] = c_prev, t
         lr = 2.0 * (c_prev - stats["ref"]) / var
         pts.append((t, c_prev))
         if progress:
-            print(f"  {name} = {float(coord.from_t(float(t))):.6g}: LR {lr:.3f} ({its} LM iterations)", flush=True)
-        return v, lr
+            tag = ", cut: above" if was_cut else ""
+            print(f"  {name} = {float(coord.from_t(float(t))):.6g}: LR {lr:.3f} ({its} LM iterations{tag})", flush=True)
+        return v, lr, was_cut
 
     def root(lr):
         return math.sqrt(max(lr, 0.0)) if math.isfinite(lr) else math.inf
 
     v_hat = held.start(u_hat, t_hat)
+    dv_dt = held.tangent(v_hat, t_hat)  # the Gauss-Newton path of the optimum at the estimate
     crossing, sides = {}, {}
-    # a first step of half a standard error in t, at most a factor ~1.6 in a log coordinate
-    h0 = min(max(0.5 * se_t, 1e-6 * max(abs(t_hat), 1.0)), 0.5 if coord.kind != "linear" else math.inf)
+    # the first point aims at z = DZ_MAX by the Wald slope 1 / se_t, at most a factor e^0.5 in a
+    # log or logit coordinate
+    h0 = min(max(DZ_MAX * se_t, 1e-6 * max(abs(t_hat), 1.0)), 0.5 if coord.kind != "linear" else math.inf)
     if not math.isfinite(h0):
         h0 = 0.1 * max(abs(t_hat), 1.0)
     for side, d in (("upper", 1.0), ("lower", -1.0)):
         limit = limits[0] if d < 0 else limits[1]
-        ta, za, va, v_older, h_old = t_hat, 0.0, v_hat, None, None
+        # below: the converged points of this side below the threshold, (t, z, v), outward
+        below = [(t_hat, 0.0, v_hat)]
         h, n_pts = h0, 0
         sides[side] = "search limit reached without crossing"
         while True:
             if n_pts >= max_points:
                 sides[side] = f"no crossing within {max_points} points"
                 break
+            ta, za, va = below[-1]
             tb = ta + d * h
-            at_limit = (tb - limit) * d >= 0
+            # a step that would stop short of the limit by less than half a step goes to the limit
+            at_limit = (tb + 0.5 * d * h - limit) * d >= 0
             if at_limit:
                 tb = limit
-            v0 = va if v_older is None or h_old is None else va + (va - v_older) * (abs(tb - ta) / h_old)
-            vb, lr = solve(tb, v0)
+            v0 = _extrapolate(below, tb, dv_dt)
+            vb, lr, cutb = solve(tb, v0)
             n_pts += 1
-            if lr > 100 * crit and v0 is not va:
+            if lr > RETRY_LR * crit and len(below) > 1:
                 # an extrapolated start can land where the model fails to simulate (a flat, huge
                 # misfit LM cannot leave): before taking it as the crossing, start from the neighbour
-                vb2, lr2 = solve(tb, va)
+                # (not below that: a point merely far above is the same from either start)
+                vb2, lr2, cut2 = solve(tb, va)
                 n_pts += 1
                 if lr2 < lr:
-                    vb, lr = vb2, lr2
+                    vb, lr, cutb = vb2, lr2, cut2
             zb = root(lr)
             if zb >= zc:
-                t_star, n_pts = _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points)
+                t_star, n_pts = _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points)
                 crossing[side] = t_star
                 sides[side] = "crossed"
                 break
             if at_limit:
                 break
-            h_old, v_older = abs(tb - ta), va
-            h = h * min(max(0.6 / max(zb - za, 1e-9), 0.5), 3.0)
-            if coord.kind != "linear":
-                h = min(h, 1.0)
-            ta, za, va = tb, zb, vb
+            below.append((tb, zb, vb))
+            h = _next_step(below, h, zc, coord.kind)
+    pts.sort()
     pts.sort()
     ts = np.array([p[0] for p in pts])
     lrs = 2.0 * (np.array([p[1] for p in pts]) - stats["ref"]) / var
@@ -420,32 +494,103 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
         lm_iterations=stats["its"],
         points=len(pts) - 1,
         wall_s=time.perf_counter() - t0,
+        points_cut=stats["cut"],
     )
 
 
-def _refine(solve, root, ta, za, va, tb, zb, vb, zc, z_tol, n_pts, max_points):
-    """The t where z crosses zc between a (below) and b (above): bisection while z_b > 4 z_c,
-    then secant steps on z kept within 10-90 % of the bracket."""
+def _extrapolate(below, t, dv_dt):
+    """A warm start at t: the optima of the last two points of ``below`` extrapolated linearly, or
+    from the estimate along the Gauss-Newton path ``dv_dt`` where only the estimate is known."""
+    ta, _, va = below[-1]
+    if len(below) >= 2:
+        t1, _, v1 = below[-2]
+        return va + (va - v1) * ((t - ta) / (ta - t1))
+    return va + (t - ta) * dv_dt
+
+
+def _parabola(points):
+    """The coefficients (a, b, c) of z = a t^2 + b t + c through three points (t, z), or None."""
+    ts, zs = np.array([p[0] for p in points]), np.array([p[1] for p in points])
+    if len(set(ts.tolist())) < 3 or not np.all(np.isfinite(zs)):
+        return None
+    return np.polyfit(ts, zs, 2)
+
+
+def _quadratic_root(points, target, t_from, d):
+    """The nearest t beyond ``t_from`` in direction ``d`` where the parabola through the three
+    ``points`` (t, z) reaches ``target``, or None."""
+    co = _parabola(points)
+    if co is None:
+        return None
+    roots = np.roots(co - np.array([0.0, 0.0, target]))
+    ahead = [float(x.real) for x in roots if abs(x.imag) < 1e-12 and (x.real - t_from) * d > 0]
+    return min(ahead, key=lambda x: abs(x - t_from)) if ahead else None
+
+
+def _next_step(below, h, zc, kind):
+    """The next step from the last point of ``below`` (t, z, v), outward: aimed at z_a + DZ_MAX, or
+    z_c + OVERSHOOT once that is nearer, by the secant slope of the last two points, shortened where
+    the parabola through the last three accelerates; within [h / 4, GROWTH h]; in a log or logit
+    coordinate at most LOG_STEP, unless the last step was a plateau (z moved by less than
+    PLATEAU_DZ over a step of LOG_STEP or more)."""
+    (t1, z1, _), (ta, za, _) = below[-2], below[-1]
+    d = 1.0 if ta > t1 else -1.0
+    target = min(za + DZ_MAX, zc + OVERSHOOT)
+    slope = (za - z1) / abs(ta - t1)
+    h_new = (target - za) / slope if slope > 0 else GROWTH * h
+    if len(below) >= 3 and slope > 0:
+        pts = [(p[0], p[1]) for p in below[-3:]]
+        co = _parabola(pts)
+        tq = _quadratic_root(pts, target, ta, d)
+        if co is not None and co[0] > 0 and tq is not None:  # convex: |dz/dt| grows outward, either side
+            h_new = min(h_new, abs(tq - ta))
+    h_new = min(max(h_new, 0.25 * h), GROWTH * h)
+    plateau = abs(ta - t1) >= LOG_STEP and abs(za - z1) < PLATEAU_DZ
+    if kind != "linear" and not plateau:
+        h_new = min(h_new, LOG_STEP)
+    return h_new
+
+
+def _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points):
+    """The t where z crosses zc between the last point of ``below`` (a: the converged points under
+    the threshold, (t, z, v), outward) and b above it.  Where b is far above (z_b >= 4 z_c, not
+    finite, or stopped early as above: a steep wall, e.g. F_C pushed against F_S, where the plain
+    secant would crawl from a), the next point extrapolates a's own slope to z_c + OVERSHOOT, within
+    10-50 % of the bracket; else the parabola through a's neighbour, a and b (the secant where it
+    has no root in the bracket), within 10-90 %.  Warm starts: interpolated between a's and b's
+    optima, or extrapolated from a's side where b is far."""
+    below = list(below)
     for _ in range(max_points - n_pts):
-        # bisection while b is far above the threshold (a steep wall, e.g. F_C pushed against
-        # F_S: the plain secant would crawl from a), then secant steps kept within 10-90 %
-        if math.isfinite(zb) and zb > za and zb < 4 * zc:
-            f = min(max((zc - za) / (zb - za), 0.1), 0.9)
-        else:
+        ta, za, va = below[-1]
+        far = cutb or not math.isfinite(zb) or zb >= 4 * zc
+        if far:
             f = 0.5
+            if len(below) >= 2:
+                t1, z1, _ = below[-2]
+                slope = (za - z1) / (ta - t1)
+                if slope * (tb - ta) > 0:
+                    f = min(max((zc + OVERSHOOT - za) / (slope * (tb - ta)), 0.1), 0.5)
+        else:
+            f = (zc - za) / (zb - za)
+            if len(below) >= 2:
+                t1, z1, _ = below[-2]
+                tq = _quadratic_root([(t1, z1), (ta, za), (tb, zb)], zc, ta, 1.0 if tb > ta else -1.0)
+                if tq is not None and 0 < (tq - ta) / (tb - ta) < 1:
+                    f = (tq - ta) / (tb - ta)
+            f = min(max(f, 0.1), 0.9)
         t = ta + f * (tb - ta)
-        # warm start between the optima of a and b, unless b sits far above the threshold (its
-        # optimum may be a failed simulation's): then from a
-        v, lr = solve(t, va + f * (vb - va) if zb**2 < 100 * zc**2 else va)
+        v0 = _extrapolate(below, t, 0.0) if far else va + f * (vb - va)
+        v, lr, cut = solve(t, v0)
         n_pts += 1
         z = root(lr)
-        if abs(z - zc) < z_tol:
+        if abs(z - zc) < z_tol and not cut:
             return t, n_pts
         if z < zc:
-            ta, za, va = t, z, v
+            below.append((t, z, v))
         else:
-            tb, zb, vb = t, z, v
+            tb, zb, vb, cutb = t, z, v, cut
     # budget spent: the secant estimate of the last bracket
+    ta, za, _ = below[-1]
     f = min(max((zc - za) / (zb - za), 0.0), 1.0) if math.isfinite(zb) and zb > za else 0.5
     return ta + f * (tb - ta), n_pts
 
