@@ -357,3 +357,17 @@ def test_refinement_with_an_outer_end_stopped_early():
     below = [(0.0, 0.0, np.zeros(1)), (0.1, 1.0, np.zeros(1))]
     t, _ = _refine(solve, root, below, 0.5, 50.0, np.zeros(1), True, zc, 1e-3, 0, 25)
     assert abs(10 * t - zc) < 1e-3 and len(calls) <= 4
+
+
+def test_plateau_step_grows_or_goes_to_the_limit():
+    """A step of a factor e (1 in ln x) that moved z by 0.05 is a plateau: the next step may triple
+    past the cap of 1, and goes straight to the search limit where z's slope extended there stays
+    below z_c - 0.1 (1.45 + 0.05 * 5 = 1.70 < 1.86), not where it would not (1.45 + 0.05 * 10)."""
+    from identification.fitting._profile import _next_step
+
+    below = [(0.0, 1.40, None), (1.0, 1.45, None)]
+    zc = math.sqrt(CHI2)
+    assert _next_step(below, 1.0, zc, "log", room=5.0) == 5.0
+    assert _next_step(below, 1.0, zc, "log", room=10.0) == pytest.approx(3.0)
+    # not a plateau (z moved by 0.3): capped at 1 in a log coordinate
+    assert _next_step([(0.0, 1.1, None), (1.0, 1.4, None)], 1.0, zc, "log", room=10.0) == pytest.approx(1.0)

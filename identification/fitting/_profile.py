@@ -27,15 +27,24 @@ passed as an argument so that nothing is recompiled between points).
   the point far past z_c; a step changes by a factor within [1/4, 3] and, in a log or logit
   coordinate, is at most 1 (a factor e).
 * Plateau.  Where a step of 1 or more moved z by less than PLATEAU_DZ (0.1), the cap of 1 is lifted
-  (the step may triple), so that a "not identifiable" side reaches its search limit in few points; a
-  step that would stop short of the limit by less than half a step goes to the limit.  The verdict
+  (the step may triple), and where that step's slope, extended to the search limit, stays below
+  z_c - OVERSHOOT the next point is the limit itself, so that a "not identifiable" side reaches its
+  limit in few points; a step that would stop short of the limit by less than half a step goes to
+  the limit.  The verdict
   is unchanged in kind: a side is open only if its last point, at the search limit itself, is still
   below the threshold (a rise and fall entirely between two points is missed, at any step size).
 * Warm starts.  The first point from the estimate moved along the Gauss-Newton path of the
   conditional optimum, dv/dt = -(J_v^T J_v)^-1 J_v^T J_t (J the fit's Jacobian at the estimate, in
   the held problem's variables v and t: exact for a linear model); later ones from the last two
-  optima extrapolated linearly.  A point above 1e4 z_c^2 from an extrapolated start (where the
-  model may fail to simulate: a flat, huge misfit) is retried from its neighbour's optimum.
+  optima extrapolated linearly.  Where an extrapolated start lies above RETRY_LR z_c^2 = 1e4 z_c^2
+  (where the model may fail to simulate: a flat, huge misfit), the point starts from its
+  neighbour's optimum instead if that costs less there; one that ends above it all the same is
+  solved again from the neighbour.
+* Points below.  A search point whose LR is below the threshold stops once a chunk lowers LR by
+  less than LOOSE lr_tol (10 lr_tol, 0.1 by default) instead of ``lr_tol``: an unconverged cost
+  bounds the profile's from above, so the point is certainly below (an open side's verdict
+  stands), and it only steers the next step.  Points of the crossing's refinement run to
+  ``lr_tol``.
 * Points far above.  A point is stopped early, as above the threshold, once LR > CUT_LR z_c^2
   (z > 2 z_c) and its last chunk of LM iterations lowered LR by less than 1 / CUT_CHUNKS (1/4) of
   LR - z_c^2: the outer end of a bracket only has to lie above.  Its LR is then an upper bound of
@@ -93,6 +102,7 @@ PLATEAU_DZ = 0.1  # a step of LOG_STEP or more that moved z by less than this: a
 CUT_LR = 4.0  # a point is stopped as "above" once LR > CUT_LR z_c^2 and its last chunk lowered
 CUT_CHUNKS = 4.0  # LR by less than 1 / CUT_CHUNKS of its excess over the threshold
 RETRY_LR = 1e4  # a point above RETRY_LR z_c^2 from an extrapolated start is retried from its neighbour
+LOOSE = 10.0  # a search point already below the threshold stops at LOOSE lr_tol (LR units) a chunk
 
 
 def _chi2_1(level: float) -> float:
@@ -377,15 +387,22 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
     zc = math.sqrt(crit)
     # ref: the lowest cost seen; where a profile point undercuts the fit (a fit stopped on a flat
     # floor), later points are measured from it and every LR is recomputed from it at the end
-    stats = {"its": 0, "cut": 0, "step": LMRunner.initial_state, "ref": c_hat, "ref_t": t_hat}
+    stats = {"its": 0, "cut": 0, "fell_back": False, "step": LMRunner.initial_state, "ref": c_hat, "ref_t": t_hat}
     pts: list[tuple[float, float]] = [(t_hat, c_hat)]
 
-    def solve(t, v0, cut=True):
-        """Re-optimise at t from v0: (v, LR, cut); cut: stopped early as certainly above (CUT_*)."""
+    def solve(t, v0, cut=True, loose=False, fallback=None):
+        """Re-optimise at t from v0 (from ``fallback`` where v0's LR exceeds RETRY_LR z_c^2 and
+        fallback's cost is lower): (v, LR, cut); cut: stopped early as certainly above (CUT_*);
+        loose: a point whose LR is below the threshold may stop at LOOSE lr_tol per chunk."""
         held.normaliser = np.array([problem.normaliser, t])
         v, its, idle, moved, was_cut = np.asarray(v0, np.float64), 0, 0, False, False
         stats["step"] = LMRunner.initial_state  # a converged neighbour's trust region may be tiny
         c_prev = held.cost(v, t)
+        if fallback is not None and 2.0 * (c_prev - stats["ref"]) / var > RETRY_LR * crit:
+            c_fb = held.cost(fallback, t)
+            if c_fb < c_prev:
+                v, c_prev = np.asarray(fallback, np.float64), c_fb
+                stats["fell_back"] = True
         while its < max_its:
             v, stats["step"], done, conv = runner.chunk(v, stats["step"], min(chunk, max_its - its))
             its += done
@@ -402,6 +419,9 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
             # above (a bracket's outer end), not where its optimum is
             lr_c, drop = 2.0 * (c - stats["ref"]) / var, 2.0 * (c_prev - c) / var
             far = cut and moved and lr_c > CUT_LR * crit and 0 <= drop * CUT_CHUNKS < lr_c - crit
+            # below the threshold already (an upper bound of the profile's LR there): a search point
+            # only steers the next step, and needs z to ~0.03, not the crossing's accuracy
+            small = small or (loose and moved and lr_c < crit and 0 < drop <= LOOSE * lr_tol)
             c_prev = min(c, c_prev)
             if far:
                 was_cut = True
@@ -447,13 +467,14 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
             if at_limit:
                 tb = limit
             v0 = _extrapolate(below, tb, dv_dt)
-            vb, lr, cutb = solve(tb, v0)
+            stats["fell_back"] = False
+            vb, lr, cutb = solve(tb, v0, loose=True, fallback=va if len(below) > 1 else None)
             n_pts += 1
-            if lr > RETRY_LR * crit and len(below) > 1:
+            if lr > RETRY_LR * crit and len(below) > 1 and not stats["fell_back"]:
                 # an extrapolated start can land where the model fails to simulate (a flat, huge
                 # misfit LM cannot leave): before taking it as the crossing, start from the neighbour
                 # (not below that: a point merely far above is the same from either start)
-                vb2, lr2, cut2 = solve(tb, va)
+                vb2, lr2, cut2 = solve(tb, va, loose=True)
                 n_pts += 1
                 if lr2 < lr:
                     vb, lr, cutb = vb2, lr2, cut2
@@ -466,8 +487,7 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
             if at_limit:
                 break
             below.append((tb, zb, vb))
-            h = _next_step(below, h, zc, coord.kind)
-    pts.sort()
+            h = _next_step(below, h, zc, coord.kind, room=abs(limit - tb))
     pts.sort()
     ts = np.array([p[0] for p in pts])
     lrs = 2.0 * (np.array([p[1] for p in pts]) - stats["ref"]) / var
@@ -527,12 +547,14 @@ def _quadratic_root(points, target, t_from, d):
     return min(ahead, key=lambda x: abs(x - t_from)) if ahead else None
 
 
-def _next_step(below, h, zc, kind):
+def _next_step(below, h, zc, kind, room=math.inf):
     """The next step from the last point of ``below`` (t, z, v), outward: aimed at z_a + DZ_MAX, or
     z_c + OVERSHOOT once that is nearer, by the secant slope of the last two points, shortened where
     the parabola through the last three accelerates; within [h / 4, GROWTH h]; in a log or logit
     coordinate at most LOG_STEP, unless the last step was a plateau (z moved by less than
-    PLATEAU_DZ over a step of LOG_STEP or more)."""
+    PLATEAU_DZ over a step of LOG_STEP or more).  On a plateau whose slope, extended over the
+    ``room`` left to the search limit, stays below z_c - OVERSHOOT, the step is that room: straight
+    to the limit."""
     (t1, z1, _), (ta, za, _) = below[-2], below[-1]
     d = 1.0 if ta > t1 else -1.0
     target = min(za + DZ_MAX, zc + OVERSHOOT)
@@ -546,6 +568,8 @@ def _next_step(below, h, zc, kind):
             h_new = min(h_new, abs(tq - ta))
     h_new = min(max(h_new, 0.25 * h), GROWTH * h)
     plateau = abs(ta - t1) >= LOG_STEP and abs(za - z1) < PLATEAU_DZ
+    if plateau and za + max(slope, 0.0) * room < zc - OVERSHOOT:
+        return room
     if kind != "linear" and not plateau:
         h_new = min(h_new, LOG_STEP)
     return h_new
