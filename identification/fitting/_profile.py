@@ -62,9 +62,11 @@ passed as an argument so that nothing is recompiled between points).
 * Accuracy.  The endpoint's z is within z_tol of z_c, so its t is within z_tol / |dz/dt| of the
   crossing: z_tol se_t where the profile is near-parabolic (z_tol / 1.96 of the Wald half-width).
   The default z_tol = 0.03 (1.5 % of the half-width) moves the interval's level by at most
-  2 phi(1.96) z_tol ~ 0.35 percentage points, and is above the points' own error in z: a point
-  stops when a chunk lowers LR by less than ``lr_tol`` (0.01), leaving some 0.01-0.05 in LR, 0.003-
-  0.013 in z at the threshold, so that a tighter z_tol chases that noise with more points.
+  2 phi(1.96) z_tol ~ 0.35 percentage points.  It is the refinement's tolerance, not the
+  profile's accuracy: a point stops when a chunk lowers LR by less than ``lr_tol`` (0.01), and in a
+  flat valley (F_C against omega_s on the bundled logs) the same point reached from different warm
+  starts differs by up to ~0.5 in LR, ~0.1 in z at the threshold; a tighter z_tol chases that
+  error with more points.
 
 A side that reaches the search limit (the fit's search box, or a factor 1e4 of the value where there
 is none) without crossing is reported as "not identifiable from these data" on that side, not as a
