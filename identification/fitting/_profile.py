@@ -58,9 +58,12 @@ passed as an argument so that nothing is recompiled between points).
   inner side's slope to z_c + OVERSHOOT, within 10-50 % of the bracket; else it is the root of the
   parabola through the inner point's neighbour and the bracket (the secant's where it has none),
   within 10-90 %; until a point with |z - z_c| < z_tol (not stopped early) is found: that point is
-  the endpoint.
-* Accuracy.  The endpoint's z is within z_tol of z_c, so its t is within z_tol / |dz/dt| of the
-  crossing: z_tol se_t where the profile is near-parabolic (z_tol / 1.96 of the Wald half-width).
+  the endpoint.  Two points in a row below at 90 % of the bracket suggest that the outer point's
+  optimum was not reached (a slow valley, the LM budget spent): it is solved again from the inner
+  side, and if it is then below the search goes on outward from it.
+* Accuracy.  The endpoint's z is within z_tol of z_c, and within z_tol se_t |dz/dt| (the local
+  slope, to the neighbour across z_c), so that its t is within z_tol se_t of the crossing (z_tol /
+  1.96 of the Wald half-width) where the profile is flatter than the Wald slope 1 / se_t too.
   The default z_tol = 0.03 (1.5 % of the half-width) moves the interval's level by at most
   2 phi(1.96) z_tol ~ 0.35 percentage points.  It is the refinement's tolerance, not the
   profile's accuracy: a point stops when a chunk lowers LR by less than ``lr_tol`` (0.01), and in a
@@ -482,7 +485,12 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
                     vb, lr, cutb = vb2, lr2, cut2
             zb = root(lr)
             if zb >= zc:
-                t_star, n_pts = _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points)
+                t_star, n_pts = _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points, se_t)
+                if t_star is None:  # the outer point, solved again, lies below: search on from it
+                    if below[-1][0] == limit:
+                        break
+                    h = _next_step(below, h, zc, coord.kind, room=abs(limit - below[-1][0]))
+                    continue
                 crossing[side] = t_star
                 sides[side] = "crossed"
                 break
@@ -577,18 +585,23 @@ def _next_step(below, h, zc, kind, room=math.inf):
     return h_new
 
 
-def _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points):
+def _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points, se_t=math.inf):
     """The t where z crosses zc between the last point of ``below`` (a: the converged points under
     the threshold, (t, z, v), outward) and b above it.  Where b is far above (z_b >= 4 z_c, not
     finite, or stopped early as above: a steep wall, e.g. F_C pushed against F_S, where the plain
     secant would crawl from a), the next point extrapolates a's own slope to z_c + OVERSHOOT, within
     10-50 % of the bracket; else the parabola through a's neighbour, a and b (the secant where it
     has no root in the bracket), within 10-90 %.  Warm starts: interpolated between a's and b's
-    optima, or extrapolated from a's side where b is far."""
-    below = list(below)
+    optima, or extrapolated from a's side where b is far.  Where two points in a row come out
+    below at 90 % of the bracket, b is solved again from a's side; if it is then below, it joins
+    ``below`` (in place) and t is None: the bracket was void, the search goes on.  Returns
+    (t, n_pts).  A point ends it where |z - z_c| < z_tol and also < z_tol se_t times the local slope
+    |dz/dt| (to its neighbour across z_c): within z_tol in z and z_tol se_t in t of the crossing."""
+    hug = 0
     for _ in range(max_points - n_pts):
         ta, za, va = below[-1]
         far = cutb or not math.isfinite(zb) or zb >= 4 * zc
+        hugging = False
         if far:
             f = 0.5
             if len(below) >= 2:
@@ -603,6 +616,7 @@ def _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points):
                 tq = _quadratic_root([(t1, z1), (ta, za), (tb, zb)], zc, ta, 1.0 if tb > ta else -1.0)
                 if tq is not None and 0 < (tq - ta) / (tb - ta) < 1:
                     f = (tq - ta) / (tb - ta)
+            hugging = f >= 0.9
             f = min(max(f, 0.1), 0.9)
         t = ta + f * (tb - ta)
         v0 = _extrapolate(below, t, 0.0) if far else va + f * (vb - va)
@@ -610,11 +624,28 @@ def _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points):
         n_pts += 1
         z = root(lr)
         if abs(z - zc) < z_tol and not cut:
-            return t, n_pts
+            # and, where the profile is flatter than the Wald slope 1 / se_t, within z_tol se_t in t
+            # of the crossing by the local slope (a flat end would otherwise miss it by far more)
+            other = (tb, zb) if z < zc else (ta, za)
+            slope = abs(other[1] - z) / abs(other[0] - t) if math.isfinite(other[1]) else math.inf
+            if abs(z - zc) <= z_tol * se_t * slope:
+                return t, n_pts
         if z < zc:
             below.append((t, z, v))
+            hug = hug + 1 if not far and hugging else 0
         else:
-            tb, zb, vb, cutb = t, z, v, cut
+            tb, zb, vb, cutb, hug = t, z, v, cut, 0
+        if hug >= 2 and n_pts < max_points:
+            # twice below at 90 % of the bracket, where the secant put the crossing beyond it: b's
+            # own optimum was likely not reached (a slow valley); solved again from the inner side
+            v2, lr2, cut2 = solve(tb, _extrapolate(below, tb, 0.0))
+            n_pts += 1
+            z2, hug = root(lr2), 0
+            if z2 < zc:
+                below.append((tb, z2, v2))
+                return None, n_pts
+            if z2 < zb:
+                zb, vb, cutb = z2, v2, cut2
     # budget spent: the secant estimate of the last bracket
     ta, za, _ = below[-1]
     f = min(max((zc - za) / (zb - za), 0.0), 1.0) if math.isfinite(zb) and zb > za else 0.5
