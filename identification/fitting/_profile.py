@@ -539,21 +539,25 @@ def _extrapolate(below, t, dv_dt):
 
 
 def _parabola(points):
-    """The coefficients (a, b, c) of z = a t^2 + b t + c through three points (t, z), or None."""
+    """(co, t_0, w): z = co[0] s^2 + co[1] s + co[2] in s = (t - t_0) / w through three points (t, z)
+    (centred and scaled, so that close points stay well conditioned), or None."""
     ts, zs = np.array([p[0] for p in points]), np.array([p[1] for p in points])
-    if len(set(ts.tolist())) < 3 or not np.all(np.isfinite(zs)):
+    w = float(np.ptp(ts))
+    if len(set(ts.tolist())) < 3 or not np.all(np.isfinite(zs)) or w == 0:
         return None
-    return np.polyfit(ts, zs, 2)
+    t0 = float(ts[1])
+    return np.polyfit((ts - t0) / w, zs, 2), t0, w
 
 
 def _quadratic_root(points, target, t_from, d):
     """The nearest t beyond ``t_from`` in direction ``d`` where the parabola through the three
     ``points`` (t, z) reaches ``target``, or None."""
-    co = _parabola(points)
-    if co is None:
+    fit = _parabola(points)
+    if fit is None:
         return None
-    roots = np.roots(co - np.array([0.0, 0.0, target]))
-    ahead = [float(x.real) for x in roots if abs(x.imag) < 1e-12 and (x.real - t_from) * d > 0]
+    co, t0, w = fit
+    roots = [t0 + w * float(x.real) for x in np.roots(co - np.array([0.0, 0.0, target])) if abs(x.imag) < 1e-9]
+    ahead = [x for x in roots if (x - t_from) * d > 0]
     return min(ahead, key=lambda x: abs(x - t_from)) if ahead else None
 
 
@@ -572,9 +576,9 @@ def _next_step(below, h, zc, kind, room=math.inf):
     h_new = (target - za) / slope if slope > 0 else GROWTH * h
     if len(below) >= 3 and slope > 0:
         pts = [(p[0], p[1]) for p in below[-3:]]
-        co = _parabola(pts)
+        fit = _parabola(pts)
         tq = _quadratic_root(pts, target, ta, d)
-        if co is not None and co[0] > 0 and tq is not None:  # convex: |dz/dt| grows outward, either side
+        if fit is not None and fit[0][0] > 0 and tq is not None:  # convex: |dz/dt| grows outward, either side
             h_new = min(h_new, abs(tq - ta))
     h_new = min(max(h_new, 0.25 * h), GROWTH * h)
     plateau = abs(ta - t1) >= LOG_STEP and abs(za - z1) < PLATEAU_DZ
