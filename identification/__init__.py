@@ -64,7 +64,7 @@ from .fitting._information import (
     planned_data,
 )
 from .fitting._problem import Problem
-from .fitting._profile import Profile, profile
+from .fitting._profile import Profile, flagged_parameters, profile
 from .fitting._result import ChannelFit, FitResult, LogFit, result_document, write_result
 from .fitting._transform import ParameterTransform
 from .logs._axislog import AXIS_LOG_FORMAT, AxisLog, cut_axis_log, is_axis_log, load_axis_log, write_axis_log
@@ -126,6 +126,7 @@ __all__ = [
     "fit",
     "multistart",
     "profile",
+    "flagged_parameters",
     "Profile",
     "FitOptions",
     "FitResult",

@@ -98,16 +98,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="N seeded starts within a factor 2 of the start; keeps the lowest cost (no checkpoints)",
     )
     f.add_argument("--seed", type=int, default=0, help="seed of the multistart draws")
-    f.add_argument(
+    prof = f.add_mutually_exclusive_group()
+    prof.add_argument(
         "--profile",
         action="store_true",
         help="profile-likelihood 95 %% intervals for every free parameter (each point re-optimised: a "
         "few LM iterations per point, ~10-15 points per parameter); reported instead of the Wald ones",
     )
-    f.add_argument(
+    prof.add_argument(
         "--profile-flagged",
         action="store_true",
-        help="profile only the parameters the identifiability report flags (weak, correlated, poorly)",
+        help="profile the parameters the identifiability report flags (weak, correlated, poorly determined, "
+        "curved), even after a fit that did not converge. The default profiles them after a converged fit",
+    )
+    prof.add_argument(
+        "--no-profile",
+        action="store_true",
+        help="no profiles: Wald intervals only, the flagged parameters named in the report (on the bundled "
+        "logs this saves about 3x the fit's own time)",
     )
     f.add_argument(
         "--curvature-check",
@@ -115,7 +123,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=True,
         help="check each parameter's standard error within +-1 SE of its estimate (on by default; 2 residual "
         "evaluations per free parameter, 2 Jacobians more for one near the threshold); those that change by more "
-        "than 1.5x are flagged, and --profile-flagged profiles them. --no-curvature-check skips it",
+        "than 1.5x are flagged and profiled. --no-curvature-check skips it",
     )
     f.add_argument("--no-plots", action="store_true")
     f.set_defaults(func=cmd_fit)
@@ -210,10 +218,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
             resume=a.resume,
             held_sources=sources,
         )
-    if a.profile or a.profile_flagged:
-        from identification import profile
-
-        profile(res, "all" if a.profile else None, progress=True)  # reported in res's table and fit.json
+    _profiles(res, a)
     command = "sgcmg " + " ".join(shlex.quote(x) for x in sys.argv[1:]) if sys.argv else None
     validation = _validate(res, model, a.validate) if a.validate else None
     os.makedirs(a.out, exist_ok=True)
@@ -226,6 +231,31 @@ def cmd_fit(a: argparse.Namespace) -> int:
     if not a.no_plots:
         _plots(res, a.out)
     return 0
+
+
+def _profiles(res, a: argparse.Namespace) -> None:
+    """Profile intervals where the Wald ones cannot be trusted (issue 31): by default the flagged
+    parameters after a converged fit; every parameter with ``--profile``; none with ``--no-profile``.
+    After a fit that did not converge a profile would be measured from a point that is not the
+    optimum, so the default skips it and says so (``--profile-flagged`` forces it)."""
+    from identification import flagged_parameters, profile
+
+    if a.no_profile:
+        return
+    if a.profile:
+        profile(res, "all", progress=True)  # reported in res's table and fit.json
+        return
+    names = flagged_parameters(res)
+    if not names:
+        return
+    if not (res.converged or a.profile_flagged):
+        print(
+            f"profiles skipped for the flagged {', '.join(names)}: the fit did not converge, and a profile is "
+            "measured from the optimum. Fix: --resume the fit to convergence, or force them with --profile-flagged"
+        )
+        return
+    print(f"profiling the flagged {', '.join(names)} (Wald intervals unreliable there; --no-profile skips this)")
+    profile(res, names, progress=True)
 
 
 def _with_loop(model, a: argparse.Namespace):

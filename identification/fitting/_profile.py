@@ -297,6 +297,18 @@ def _limits(tr, base, name, coord, t_hat, se_t) -> tuple[float, float]:
     return t_hat - span, t_hat + span
 
 
+def flagged_parameters(result) -> list[str]:
+    """The free parameters of ``result`` (a ``FitResult``) whose Wald intervals its identifiability
+    report flags: poorly determined, in a correlated pair, leading a weak combination, or curved (the
+    curvature check: their information changes within their interval).  These are the ones
+    ``profile(result)`` profiles by default, and ``sgcmg fit`` after a converged fit.
+
+    Returns:
+        Their names, in the fit's order (empty where nothing is flagged).
+    """
+    return flagged(result.identifiability, result.names)
+
+
 def profile(
     result,
     names: Sequence[str] | str | None = None,
@@ -339,7 +351,7 @@ def profile(
     """
     problem = result.rebuild_problem()
     if names is None:
-        todo = flagged(result.identifiability, result.names)
+        todo = flagged_parameters(result)
     elif isinstance(names, str) and names == "all":
         todo = list(result.names)
     else:
