@@ -96,8 +96,9 @@ def one_seed(set_name: str, seed: int, settings: dict) -> dict:
         fit_s = time.perf_counter() - t0
         curv = res.identifiability.get("curvature") or {}
         cur = curv.get("parameters", {})
+        named = [n for n in settings["profile"].split(",") if n in FREE]  # "--profile NAME[,NAME]"
         todo = {"none": [], "all": list(FREE), "curved": [n for n in FREE if cur.get(n, {}).get("flagged")]}
-        todo = todo[settings["profile"]]
+        todo = todo.get(settings["profile"], named)
         t1 = time.perf_counter()
         prof = idf.profile(res, todo, max_points=settings["max_points"]) if todo else {}
         prof_s = time.perf_counter() - t1
@@ -242,12 +243,19 @@ def main(argv=None) -> None:
     ap.add_argument("--sets", nargs="+", default=["bundled", "designed"], choices=["bundled", "designed"])
     ap.add_argument("--seeds", type=int, default=40, help="seeds 0 .. N-1 per set (default 40)")
     ap.add_argument("--duration", type=float, default=None, help="cut every log to this many seconds")
-    ap.add_argument("--profile", choices=["none", "curved", "all"], default="curved")
+    ap.add_argument(
+        "--profile",
+        default="curved",
+        help="none, curved (those the curvature check flags, default), all, or NAME[,NAME] (these, every seed)",
+    )
     ap.add_argument("--max-points", type=int, default=12, help="profile points per side (default 12)")
     ap.add_argument("--max-iterations", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed-list", help="comma-separated seeds to run instead of 0 .. N-1 (e.g. to fill in)")
     ap.add_argument("--summarise-only", action="store_true", help="rewrite the summary from the record")
     a = ap.parse_args(argv)
+    if a.profile not in ("none", "curved", "all") and not all(n in FREE for n in a.profile.split(",")):
+        ap.error(f"--profile {a.profile!r}: none, curved, all or names among {FREE}")
     settings = dict(
         free=FREE,
         duration_s=a.duration,
@@ -259,7 +267,8 @@ def main(argv=None) -> None:
     )
     key = json.dumps(settings, sort_keys=True)
     done = {(r["set"], r["seed"]) for r in read_runs(RUNS) if json.dumps(r["settings"], sort_keys=True) == key}
-    todo = [(s, k) for k in range(a.seeds) for s in a.sets if (s, k) not in done]
+    seeds = [int(k) for k in a.seed_list.split(",")] if a.seed_list else range(a.seeds)
+    todo = [(s, k) for k in seeds for s in a.sets if (s, k) not in done]
     print(f"{len(done)} done, {len(todo)} to do", flush=True)
     if todo and not a.summarise_only:
         ctx = multiprocessing.get_context("spawn")  # a fresh JAX per worker (one CPU device each)

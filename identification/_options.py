@@ -75,9 +75,10 @@ class FitOptions:
         coloured_residuals: widen the error bars by the residuals' autocorrelation time
             (``identification.fitting._uncertainty``; default True).
         curvature_check: after the fit, check whether each free parameter's standard error changes
-            by more than a factor 1.5 within +-1 SE (``identification.fitting._curvature``): the slope
-            of its logarithm from 2 residual evaluations per parameter, the standard error at +-1 SE
-            from 2 Jacobians for a parameter whose slope lies near the threshold.  A flagged
+            by more than a factor 1.2 (``CURVATURE_FACTOR``) within +-1 SE
+            (``identification.fitting._curvature``): the slope of its logarithm from 2 residual
+            evaluations per parameter, the standard error at +-1 SE from 2 Jacobians for a parameter
+            whose slope lies near the threshold.  A flagged
             parameter is named in the report and profiled by ``identification.profile``'s default.
             Default True; False skips it (its cost: docs/identification.md, "Curvature warning").
 

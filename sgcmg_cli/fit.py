@@ -123,7 +123,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         default=True,
         help="check each parameter's standard error within +-1 SE of its estimate (on by default; 2 residual "
         "evaluations per free parameter, 2 Jacobians more for one near the threshold); those that change by more "
-        "than 1.5x are flagged and profiled. --no-curvature-check skips it",
+        "than 1.2x are flagged and profiled. --no-curvature-check skips it",
     )
     f.add_argument("--no-plots", action="store_true")
     f.set_defaults(func=cmd_fit)

@@ -336,3 +336,30 @@ def test_gimbal_coverage_record_reproduces():
         # recorded by the two-sided Jacobians for every parameter; the screened default takes the
         # slope ratio away from the threshold, within SCREEN_BAND of those (the screen's premise)
         assert p["curvature_ratio"] / SCREEN_BAND[0] < q["curvature_ratio"] < p["curvature_ratio"] * SCREEN_BAND[1]
+
+
+def _reported_coverage(r: float, f: float) -> float:
+    """In the one-parameter model se(t) = r^t (t in units of the true se, truth 0; phi(t) =
+    (1 - r^-t) / ln r is exactly N(0, 1) about the truth), the coverage of "the profile where the
+    ratio at the estimate r^se(t_hat) exceeds f, the 95 % Wald interval t_hat +- 1.96 se(t_hat)
+    elsewhere"; the profile is exact there (|phi(t_hat)| <= 1.96).  A quadrature over phi."""
+    z = np.linspace(-9.0, 9.0, 200_001)
+    w = np.exp(-0.5 * z**2) / np.sqrt(2 * np.pi) * (z[1] - z[0])
+    a = math.log(r)
+    arg = 1.0 - a * z
+    t_hat = np.where(arg > 0, -np.log(np.where(arg > 0, arg, 1.0)) / a, np.inf)  # phi^-1 (open beyond)
+    se = np.exp(a * np.minimum(t_hat, 50.0))
+    wald = np.abs(t_hat) <= 1.959964 * se
+    flagged = a * se > math.log(f)  # r^se > f, in logs (no overflow where se is huge)
+    return float(np.sum(w * np.where(flagged, np.abs(z) <= 1.959964, wald)))
+
+
+def test_the_factor_keeps_the_reported_interval_above_92_percent_whatever_the_curvature():
+    # the module's docstring: the check sees the ratio at the estimate, smallest where Wald misses;
+    # at the old factor 1.5 the reported interval fell below 90 %, at CURVATURE_FACTOR it does not
+    rs = np.linspace(1.02, 6.0, 120)
+    worst = min(_reported_coverage(r, CURVATURE_FACTOR) for r in rs)
+    assert 0.92 < worst < 0.95
+    assert min(_reported_coverage(r, 1.5) for r in rs) < 0.90
+    # no curvature: Wald and profile coincide at the nominal level
+    assert abs(_reported_coverage(1.0 + 1e-9, CURVATURE_FACTOR) - 0.95) < 1e-3

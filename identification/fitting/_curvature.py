@@ -35,7 +35,7 @@ not of the residuals) is measured two ways:
   bundled main job omega_s 1.66 against its slope ratio 1.49).
 
 The reported ratio is the Jacobians' where they were made, else the slope ratio; a parameter whose
-ratio exceeds ``factor`` (default ``CURVATURE_FACTOR`` = 1.5) is flagged.
+ratio exceeds ``factor`` (default ``CURVATURE_FACTOR`` = 1.2) is flagged.
 
 Why the others move along C g_i, neither held nor re-optimised: held, a step of one marginal
 standard error in t_i lies 1 / sqrt(1 - R_i^2) standard errors outside the confidence region (R_i
@@ -44,12 +44,18 @@ logs, correlation -0.9997), where the information says nothing about the interva
 (a profile point) it costs a Levenberg-Marquardt solve per point instead of one Jacobian.  The
 linearised optimum is exact for a linear model and first-order right otherwise.
 
-Why 1.5: in the one-parameter model whose standard error changes by a factor r per standard error,
+Why 1.2: in the one-parameter model whose standard error changes by a factor r per standard error,
 se(t) = se_0 r^((t - t_0) / se_0) (the map phi(t) = int dt / se(t) makes it exactly Gaussian with unit
 variance, so the coverage of t_hat +- 1.96 se(t_hat) is a one-dimensional integral), the 95 % Wald
 interval covers 0.953 at r = 1.25, 0.933 at r = 1.5, 0.902 at r = 1.7, 0.848 at r = 2 and 0.762 at
-r = 2.6 (the gimbal preload's ratio in issue 13: CRLB 0.52 % at the truth, 0.20 % at +0.5 %).
-Below 1.5 a Wald interval stays within ~2 points of its nominal 95 %.
+r = 2.6 (the gimbal preload's ratio in issue 13: CRLB 0.52 % at the truth, 0.20 % at +0.5 %).  But the
+check sees the ratio at the estimate, r^(se(t_hat) / se_0), which is smallest exactly where the Wald
+interval misses (an estimate on the informative side, its interval too narrow to reach the truth).
+The rule "the profile where the ratio exceeds f, the Wald interval elsewhere" (the profile is exact
+in this model) then covers, at its worst over r, 0.887 at f = 1.5 (r = 2.45), 0.913 at 1.3, 0.926
+at f = 1.2 (r = 1.29) and 0.932 at 1.15 (``tests/test_curvature.py`` integrates it).  Measured on
+issue 13's designed set (``benchmarks/interval_coverage.py``, 40 seeds): the preload's Wald
+interval covered 29/40; 13 seeds had ratios 1.22-1.49, below the old 1.5, and 7 of them missed.
 
 Why the screen: a Jacobian costs what a Levenberg-Marquardt iteration does, about three residual
 evaluations, so 2 per parameter add a large share to a fit of ~20 iterations; the slope costs 2
@@ -71,15 +77,16 @@ import numpy as np
 
 from ._intervals import coordinate
 
-CURVATURE_FACTOR = 1.5
+CURVATURE_FACTOR = 1.2
 """A parameter is flagged where its standard error at +-1 SE differs from the one at the estimate
-by more than this factor (the module's docstring: a Wald interval then covers < ~93 %)."""
+by more than this factor (the module's docstring: the reported interval, the profile where flagged,
+then covers >= ~93 % in the one-parameter model whatever its curvature)."""
 
-SCREEN_BAND = (1.2, 4.0 / 3.0)
-"""A parameter whose slope ratio lies in [factor / SCREEN_BAND[0], factor * SCREEN_BAND[1]] ([1.25,
-2] at 1.5) gets the two-sided Jacobians: on the bundled main job the slope ratio fell short of the
-Jacobians' by a factor up to 1.12 (F_C), and the second difference overstates a large ratio (3 % at
-2); outside the band the flag is the same either way."""
+SCREEN_BAND = (1.12, 4.0 / 3.0)
+"""A parameter whose slope ratio lies in [factor / SCREEN_BAND[0], factor * SCREEN_BAND[1]] ([1.07,
+1.6] at 1.2) gets the two-sided Jacobians: on the bundled main job the slope ratio fell short of the
+Jacobians' by a factor up to 1.12 (F_C, at a ratio near 3), and the second difference overstates a
+large ratio (3 % at 2); outside the band the flag is the same either way."""
 
 NOT_EVALUATED = "the model could not be evaluated at +-1 SE (non-finite Jacobian): treat the Wald interval as unchecked"
 
