@@ -271,7 +271,7 @@ def test_crossing_refinement_is_not_trapped_by_a_steep_wall():
 
     calls = []
 
-    def solve(t, v0):  # LR = (t / 0.1)^2 below a wall at t = 1, 6e6 beyond it
+    def solve(t, v0, cut=True):  # LR = (t / 0.1)^2 below a wall at t = 1, 6e6 beyond it
         calls.append(t)
         return v0, (t / 0.1) ** 2 if t < 1 else 6e6, False
 
@@ -346,7 +346,7 @@ def test_refinement_with_an_outer_end_stopped_early():
 
     calls = []
 
-    def solve(t, v0):
+    def solve(t, v0, cut=True):
         calls.append(t)
         return v0, (10 * t) ** 2, False
 
@@ -357,6 +357,28 @@ def test_refinement_with_an_outer_end_stopped_early():
     below = [(0.0, 0.0, np.zeros(1)), (0.1, 1.0, np.zeros(1))]
     t, _ = _refine(solve, root, below, 0.5, 50.0, np.zeros(1), True, zc, 1e-3, 0, 25)
     assert abs(10 * t - zc) < 1e-3 and len(calls) <= 4
+
+
+def test_an_outer_end_cut_as_above_that_is_not_is_solved_again_to_its_optimum():
+    """z = t everywhere (threshold crossed at t = z_c ~ 1.96), but the bracket's outer end b = 1.5
+    was stopped early at LR 24 (an unconverged start in a slow valley): the points walking in from
+    a stay below, so b is solved again without the early stop, comes out below, and the bracket is
+    void (t None: the search goes on past b), instead of an interval ending at b."""
+    from identification.fitting._profile import _refine
+
+    calls = []
+
+    def solve(t, v0, cut=True):
+        calls.append((t, cut))
+        return v0, t**2, False
+
+    def root(lr):
+        return math.sqrt(max(lr, 0.0))
+
+    below = [(0.0, 0.0, np.zeros(1)), (1.0, 1.0, np.zeros(1))]
+    t, _ = _refine(solve, root, below, 1.5, math.sqrt(24.0), np.zeros(1), True, math.sqrt(CHI2), 0.03, 0, 25)
+    assert t is None and below[-1][0] == 1.5 and abs(below[-1][1] - 1.5) < 1e-12
+    assert calls[-1] == (1.5, False) and len(calls) == 3
 
 
 def test_plateau_step_grows_or_goes_to_the_limit():

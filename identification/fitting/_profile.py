@@ -609,7 +609,8 @@ def _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points, 
     10-50 % of the bracket; else the parabola through a's neighbour, a and b (the secant where it
     has no root in the bracket), within 10-90 %.  Warm starts: interpolated between a's and b's
     optima, or extrapolated from a's side where b is far.  Where two points in a row come out
-    below at 90 % of the bracket, b is solved again from a's side; if it is then below, it joins
+    below at 90 % of the bracket, or twice below against a b stopped early as above, b is solved
+    again from a's side to its optimum; if it is then below, it joins
     ``below`` (in place) and t is None: the bracket was void, the search goes on.  Returns
     (t, n_pts).  A point ends it where |z - z_c| < z_tol and also < z_tol se_t times the local slope
     |dz/dt| (to its neighbour across z_c): within z_tol in z and z_tol se_t in t of the crossing."""
@@ -648,13 +649,16 @@ def _refine(solve, root, below, tb, zb, vb, cutb, zc, z_tol, n_pts, max_points, 
                 return t, n_pts
         if z < zc:
             below.append((t, z, v))
-            hug = hug + 1 if not far and hugging else 0
+            hug = hug + 1 if (hugging or cutb) else 0
         else:
             tb, zb, vb, cutb, hug = t, z, v, cut, 0
         if hug >= 2 and n_pts < max_points:
-            # twice below at 90 % of the bracket, where the secant put the crossing beyond it: b's
-            # own optimum was likely not reached (a slow valley); solved again from the inner side
-            v2, lr2, cut2 = solve(tb, _extrapolate(below, tb, 0.0))
+            # twice below at 90 % of the bracket, where the secant put the crossing beyond it, or
+            # twice below against a b stopped early as "above": b's own optimum was likely not
+            # reached (a slow valley), so it is solved again from the inner side, to its optimum
+            # (no early stop: a b cut at LR 24 whose neighbours 1e-5 below it sat at LR 1.9 gave
+            # an interval ending at b)
+            v2, lr2, cut2 = solve(tb, _extrapolate(below, tb, 0.0), cut=False)
             n_pts += 1
             z2, hug = root(lr2), 0
             if z2 < zc:
