@@ -30,7 +30,6 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import identification as idn  # noqa: E402
-from identification.fitting._intervals import flagged  # noqa: E402
 
 HERE = pathlib.Path(__file__).resolve().parent
 REPO = HERE.parent
@@ -77,11 +76,6 @@ def main(argv=None):
     ap.add_argument("--ref", default="da54ff6", help="the commit whose profile is the 'before' (default da54ff6)")
     ap.add_argument("--names", default=None, help="comma-separated parameters (default: the flagged)")
     ap.add_argument("--skip-ref", action="store_true", help="profile with the current code only")
-    ap.add_argument(
-        "--tight",
-        action="store_true",
-        help="also profile with the current code at LOOSE = 0 (every point to lr_tol)",
-    )
     a = ap.parse_args(argv)
     out = REPO / "out" / "profile_cost"
     out.mkdir(parents=True, exist_ok=True)
@@ -104,7 +98,7 @@ def main(argv=None):
         ref=a.ref,
         profiles={},
     )
-    names = a.names.split(",") if a.names else flagged(res.identifiability, res.names)
+    names = a.names.split(",") if a.names else idn.flagged_parameters(res)
     for n in names:
         rec["profiles"][n] = {}
         if ref is not None:
@@ -112,13 +106,6 @@ def main(argv=None):
             rec["profiles"][n]["before"] = _run(ref.profile, res, n)
         print("== current ==", flush=True)
         rec["profiles"][n]["after"] = _run(idn.profile, res, n)
-        if a.tight:
-            from identification.fitting import _profile as cur
-
-            loose, cur.LOOSE = cur.LOOSE, 0.0
-            print("== current, LOOSE = 0 ==", flush=True)
-            rec["profiles"][n]["after_tight"] = _run(idn.profile, res, n)
-            cur.LOOSE = loose
         for k, v in rec["profiles"][n].items():
             print(
                 f"{n} {k}: "

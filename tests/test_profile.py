@@ -267,7 +267,7 @@ def test_coverage_study_reproduces_its_record_and_stays_physical():
 def test_crossing_refinement_is_not_trapped_by_a_steep_wall():
     """A bracket whose outer point lies far above the threshold (F_C pushed against F_S on the
     gimbal: LR ~ 6e6) must still converge on the crossing, not crawl from the inner point."""
-    from identification.fitting._profile import _refine
+    from identification.fitting._profile_search import _refine
 
     calls = []
 
@@ -327,7 +327,7 @@ def test_search_step_does_not_jump_past_an_accelerating_threshold():
     """z = t^2 (accelerating): from points at t = 0, 0.5, 1 the next step aims at z = 1.8 (at most
     DZ_MAX = 0.8 above the last) by the parabola through them, exactly t = sqrt(1.8) here, where
     the secant of the last two (slope 1.5) would reach z = 2.35, past z_c."""
-    from identification.fitting._profile import _next_step
+    from identification.fitting._profile_search import _next_step
 
     below = [(t, t**2, None) for t in (0.0, 0.5, 1.0)]
     h = _next_step(below, 0.5, math.sqrt(CHI2), "linear")
@@ -342,7 +342,7 @@ def test_refinement_with_an_outer_end_stopped_early():
     """The bracket's outer end was stopped early as above the threshold (its LR an upper bound):
     the refinement walks in from the inner side's slope and ends on the crossing of the true
     z = 10 t, to z_tol."""
-    from identification.fitting._profile import _refine
+    from identification.fitting._profile_search import _refine
 
     calls = []
 
@@ -364,7 +364,7 @@ def test_an_outer_end_cut_as_above_that_is_not_is_solved_again_to_its_optimum():
     was stopped early at LR 24 (an unconverged start in a slow valley): the points walking in from
     a stay below, so b is solved again without the early stop, comes out below, and the bracket is
     void (t None: the search goes on past b), instead of an interval ending at b."""
-    from identification.fitting._profile import _refine
+    from identification.fitting._profile_search import _refine
 
     calls = []
 
@@ -385,7 +385,7 @@ def test_plateau_step_grows_or_goes_to_the_limit():
     """A step of a factor e (1 in ln x) that moved z by 0.05 is a plateau: the next step may triple
     past the cap of 1, and goes straight to the search limit where z's slope extended there stays
     below z_c - 0.1 (1.45 + 0.05 * 5 = 1.70 < 1.86), not where it would not (1.45 + 0.05 * 10)."""
-    from identification.fitting._profile import _next_step
+    from identification.fitting._profile_search import _next_step
 
     below = [(0.0, 1.40, None), (1.0, 1.45, None)]
     zc = math.sqrt(CHI2)
