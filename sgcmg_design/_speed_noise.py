@@ -141,23 +141,11 @@ def speed_noise_covariance(
     sigma = [idf.measurement_sigma(d.log) for d in im.datas]  # rad
     fw = im.problem
     p, n_logs = fw.n_phys, fw.n_logs
-    # the fitter's forward-mode Jacobian at the planned values, carried to ln x (as information_matrix)
-    u_phys = jnp.asarray(fw.transform.to_unconstrained(dict(zip(im.names, im.values)), fw.base))
+    # the fitter's forward-mode Jacobian at the planned values, in ln x (as information_matrix)
     phases = [float(d.log["initial"]["spin_angle_rad"]) for d in im.datas]
-    r0, jac_u = fw.value_and_jac_u(np.concatenate([np.asarray(u_phys), phases]))
-    if not (np.all(np.isfinite(jac_u)) and np.all(np.abs(r0) < 0.5 * fw.model.failed_residual)):
-        raise idf.FitSpecError(
-            "a planned experiment could not be simulated at these parameters (no covariance). "
-            "Fix: check its drive and duration with sgcmg simulate"
-        )
-
-    def lnx(up):
-        phys = fw.transform.to_physical(up, fw.base)
-        return jnp.log(jnp.stack([phys[n] for n in im.names]))
-
-    dlnx_du = np.asarray(jax.jacfwd(lnx)(u_phys))
+    _r, jac_p, jac_n = im.planned_jacobian()
+    jac = np.concatenate([jac_p, jac_n], axis=1)
     scale = fw.scales[im.channel]
-    jac = np.concatenate([np.linalg.solve(dlnx_du.T, jac_u[:, :p].T).T, jac_u[:, p:]], axis=1) * scale
     # the same residuals in reverse mode (diffrax's forward-mode adjoint cannot be transposed)
     rv = idf.Problem(im.datas, list(im.names), fw.base, None, options, kind="levels", forward=False, model=fw.model)
     params_at = rv.model.set_params(rv.base, dict(zip(im.names, im.values.tolist())))

@@ -221,6 +221,39 @@ class InformationModel:
         (jp, jn), r = jax.jacfwd(f, argnums=(0, 1), has_aux=True)(jnp.zeros(p), nu)
         return jp, jn, r
 
+    def planned_jacobian(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The fitter's own Jacobian of the template logs at the planned values (``Problem``'s
+        forward-mode ``value_and_jac_u``, as Levenberg-Marquardt takes it), carried from the fit's
+        unconstrained variables u to ln x by the chain rule, J_lnx = J_u (d ln x / d u)^-1.
+
+        Returns:
+            (r, J_lnx, J_phase): the stacked residuals (rad), d r / d ln x (rad, n_samples x p) and
+            d r / d flywheel phase (rad per rad, n_samples x n_logs: each log's own column).
+
+        Raises:
+            FitSpecError: a log that cannot be simulated at these parameters (a non-finite Jacobian
+                or the fitter's failure residual), with the fix.
+        """
+        pr = self.problem
+        u_phys = jnp.asarray(pr.transform.to_unconstrained(dict(zip(self.names, self.values)), pr.base))
+        u = jnp.concatenate([u_phys, jnp.asarray([_nuisance_of(d) for d in self.datas])])
+        r, jac_u = pr.value_and_jac_u(u)
+        if not (np.all(np.isfinite(jac_u)) and np.all(np.abs(np.asarray(r)) < 0.5 * pr.model.failed_residual)):
+            raise FitSpecError(
+                "a planned experiment could not be simulated at these parameters. "
+                "Fix: check its drive and duration with sgcmg simulate"
+            )
+
+        def lnx(up):
+            phys = pr.transform.to_physical(up, pr.base)
+            return jnp.log(jnp.stack([phys[n] for n in self.names]))
+
+        dlnx_du = np.asarray(jax.jacfwd(lnx)(u_phys))
+        scale = pr.scales[self.channel]
+        p = pr.n_phys
+        jac_p = np.linalg.solve(dlnx_du.T, np.asarray(jac_u)[:, :p].T).T * scale
+        return np.asarray(r) * scale, jac_p, np.asarray(jac_u)[:, p:] * scale
+
     def log_fisher_and_residual(self, inputs, ts, init, nuisance, sigma):
         """The information of one log about ln x with its nuisance eliminated (Schur complement),
         F = (J_p^T J_p - J_p^T J_n (J_n^T J_n)^-1 J_n^T J_p) / sigma^2, shape (p, p), and the
@@ -291,23 +324,7 @@ def information_matrix(
     im = InformationModel(descs, free, params, model=model, options=options)
     pr = im.problem
     p = pr.n_phys
-    u_phys = jnp.asarray(pr.transform.to_unconstrained(dict(zip(im.names, im.values)), pr.base))
-    u = jnp.concatenate([u_phys, jnp.asarray([_nuisance_of(d) for d in im.datas])])
-    r, jac_u = pr.value_and_jac_u(u)
-    if not (np.all(np.isfinite(jac_u)) and np.all(np.abs(np.asarray(r)) < 0.5 * pr.model.failed_residual)):
-        raise FitSpecError(
-            "a planned experiment could not be simulated at these parameters (no information). "
-            "Fix: check its drive and duration with sgcmg simulate"
-        )
-
-    def lnx(up):
-        phys = pr.transform.to_physical(up, pr.base)
-        return jnp.log(jnp.stack([phys[n] for n in im.names]))
-
-    dlnx_du = np.asarray(jax.jacfwd(lnx)(u_phys))
-    scale = pr.scales[im.channel]
-    jac_p = np.linalg.solve(dlnx_du.T, jac_u[:, :p].T).T * scale  # rad per unit ln x
-    jac_n = jac_u[:, p:] * scale
+    _r, jac_p, jac_n = im.planned_jacobian()  # rad per unit ln x, rad per rad of phase
     offs = np.cumsum([0] + pr.n_per_log)
     sig = np.array([measurement_sigma(d) for d in descs])
     fl = []
