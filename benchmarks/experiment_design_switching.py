@@ -4,8 +4,9 @@ several starts, then the Cramer-Rao table of the bundled set, the issue-13 desig
     python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15]
     python benchmarks/experiment_design_switching.py table
     python benchmarks/experiment_design_switching.py physics
+    python benchmarks/experiment_design_switching.py ruggedness [--start A] [--rtols 1e-7 1e-9] [--hold speed_rpm]
     python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR] [--variant V]
-    python benchmarks/experiment_design_switching.py noise [--variants V ...] [--seeds 8]
+    python benchmarks/experiment_design_switching.py noise [--variants V ...] [--seeds 8] [--experiments DIR] [--record PATH]
 
 ``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
 (``sgcmg_design.SwitchingSchedule``, tanh time constant 2 ms), per log the flywheel speed,
@@ -33,7 +34,13 @@ where both exist; and the prediction of ``sgcmg_design.speed_noise_covariance``.
 ``benchmarks/results/experiment_design_switching_noise.json``.  The ``no_speed_noise`` variant
 sets a constant of the synthesizer's that has no public switch (looked up by name: a diagnostic).
 
-``physics``: hard reversals at fixed frequencies, the correlation against the reachable slip.
+``physics``: hard reversals at fixed frequencies, the correlation against the reachable slip; the
+slips of the three sets go into ``table``'s record (run it after ``table``, which rewrites that
+record for the best design).
+
+``ruggedness``: at a start's end, the objective along its own projected gradient at several step
+sizes and tolerances, against the gradient's prediction (why L-BFGS-B stops), to
+``benchmarks/results/experiment_design_switching_ruggedness.json``.
 
 ``table``: the best finished start's descriptions (the smooth drive as a one-sample staircase) to
 ``.../experiment_design_switching/experiments/designed_K.json``, and the CRLB and the F_C-omega_s
@@ -66,7 +73,13 @@ import numpy as np  # noqa: E402
 
 import identification as idf  # noqa: E402
 import sgcmg_jax as sj  # noqa: E402
-from sgcmg_design import ScheduleLimits, SwitchingSchedule, optimise_lbfgs, speed_noise_covariance  # noqa: E402
+from sgcmg_design import (  # noqa: E402
+    ScheduleLimits,
+    SwitchingSchedule,
+    lbfgs_objective,
+    optimise_lbfgs,
+    speed_noise_covariance,
+)
 
 DIR = HERE / "results" / "experiment_design_switching"
 OUT = HERE / "results" / "experiment_design_switching.json"
@@ -401,6 +414,55 @@ def monte_carlo(seeds: int, max_iterations: int, folder: str, variant: str = "ba
 
 
 # --------------------------------------------------------------------------------------------------
+# Why L-BFGS-B stops: the criterion along its own gradient (noise and ripple)
+# --------------------------------------------------------------------------------------------------
+
+RUGGED_OUT = HERE / "results" / "experiment_design_switching_ruggedness.json"
+
+
+def ruggedness(start: str, rtols: list[float], hold: list[str], steps: list[float]) -> None:
+    """At a start's end (its best iterate if unfinished): the objective's change along the unit
+    projected gradient d (scaled variables) for each step h, against the gradient's prediction
+    h g.d, at each solver tolerance, with the variables whose name contains a ``hold`` entry left
+    out of d (one row per case).  One evaluation per h; record ``RUGGED_OUT`` (rewritten per case)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sch = schedule()
+    r = json.loads((DIR / f"start_{start}.json").read_text())
+    vals = r["result"]["values"] if r.get("finished") else max(r["iterations"], key=lambda i: i["objective"])["values"]
+    rec = {"command": "python benchmarks/experiment_design_switching.py ruggedness", "start": start, "cases": []}
+    for held in [[]] + [hold] if hold else [[]]:
+        for rtol in rtols:
+            blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=rtol, atol=rtol))
+            ev = lbfgs_objective(blocks, sch.bounds, vals, criterion="D")
+            free, x = ev.names, ev.scaled(vals)
+            t0 = time.process_time()
+            obj, g, *_ = ev(x)
+            pg = np.where(((x <= 0) & (g < 0)) | ((x >= 1) & (g > 0)), 0.0, g)
+            pg[[i for i, n in enumerate(free) if any(h in n for h in held)]] = 0.0
+            d = pg / np.linalg.norm(pg)
+            rows = []
+            for h in steps:
+                change = ev(np.clip(x + h * d, 0.0, 1.0))[0] - obj
+                rows.append({"h": h, "change": change, "predicted": h * float(np.dot(g, d))})
+                print(
+                    f"rtol {rtol:g} held {held}: h {h:.0e} change {change:+.3e} predicted {rows[-1]['predicted']:+.3e}",
+                    flush=True,
+                )
+            rec["cases"].append(
+                {
+                    "rtol": rtol,
+                    "held": held,
+                    "objective": obj,
+                    "largest_projected_gradient": float(np.max(np.abs(pg))),
+                    "at": free[int(np.argmax(np.abs(pg)))],
+                    "steps": rows,
+                    "cpu_s": time.process_time() - t0,
+                }
+            )
+            _write(RUGGED_OUT, rec)
+
+
+# --------------------------------------------------------------------------------------------------
 # Which part of the synthesis the bound leaves out (issue 31.3): the linearised Monte Carlo
 # --------------------------------------------------------------------------------------------------
 
@@ -538,13 +600,16 @@ def _noise_summary(rec: dict) -> dict:
     return out
 
 
-def noise(variants: list[str], seeds: int, folder: str) -> None:
+def noise(variants: list[str], seeds: int, folder: str, out: pathlib.Path = NOISE_OUT) -> None:
     """The linearised Monte Carlo of each variant, ``seeds`` seeds (the 'mc' seeds: measurement
-    seed 1000 s + k), resumable (``NOISE_OUT`` rewritten after every seed)."""
+    seed 1000 s + k), resumable (``out`` rewritten after every seed; a record of another design's
+    drives is refused, never replaced)."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
-    rec = json.loads(NOISE_OUT.read_text()) if NOISE_OUT.exists() else {}
+    rec = json.loads(out.read_text()) if out.exists() else {}
     labels = [json.dumps(d["drive"], sort_keys=True) for d in descs]
+    if rec and rec.get("drives") != labels:
+        raise SystemExit(f"{out} holds another design's record: pass --record PATH for this one")
     if rec.get("drives") != labels:
         mc = json.loads(MC_OUT.read_text()) if MC_OUT.exists() else {}
         crlb = mc.get("crlb_relative_at_truth") if mc.get("drives") == labels else None
@@ -561,6 +626,7 @@ def noise(variants: list[str], seeds: int, folder: str) -> None:
         }
     rec["command"] = (
         f"python benchmarks/experiment_design_switching.py noise --variants {' '.join(variants)} --seeds {seeds}"
+        f" --experiments {os.path.relpath(folder, REPO)} --record {os.path.relpath(out, REPO)}"
     )
     for v in variants:
         vd, patch, rewrite = _variant(v, descs)
@@ -583,7 +649,7 @@ def noise(variants: list[str], seeds: int, folder: str) -> None:
             }
             rec["summary"] = _noise_summary(rec)
             rec["load_average"] = [round(x, 2) for x in os.getloadavg()]
-            _write(NOISE_OUT, rec)
+            _write(out, rec)
             s = rec["summary"][v]["parameters"]
             print(
                 f"{v} seed {seed}: "
@@ -612,9 +678,9 @@ def noise(variants: list[str], seeds: int, folder: str) -> None:
             "wall_s": time.perf_counter() - t0,
             "cpu_s": time.process_time() - c0,
         }
-        _write(NOISE_OUT, rec)
+        _write(out, rec)
     rec["validation"] = _validation(rec)
-    _write(NOISE_OUT, rec)
+    _write(out, rec)
     print("predicted SD / CRLB:", {n.split(".")[1]: round(x, 2) for n, x in rec["prediction"]["sd_over_crlb"].items()})
 
 
@@ -654,6 +720,11 @@ def main() -> None:
     o.add_argument("--start", required=True, choices=sorted(STARTS))
     o.add_argument("--iterations", type=int, default=15)
     sub.add_parser("table")
+    rg = sub.add_parser("ruggedness")
+    rg.add_argument("--start", default="A", choices=sorted(STARTS))
+    rg.add_argument("--rtols", nargs="+", type=float, default=[1e-7, 1e-9])
+    rg.add_argument("--hold", nargs="*", default=["speed_rpm"], help="name parts left out of the direction")
+    rg.add_argument("--steps", nargs="+", type=float, default=[1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2])
     sub.add_parser("physics")
     m = sub.add_parser("mc")
     m.add_argument("--seeds", type=int, default=10)
@@ -664,6 +735,7 @@ def main() -> None:
     nz.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=sorted(VARIANTS))
     nz.add_argument("--seeds", type=int, default=8)
     nz.add_argument("--experiments", default=str(DIR / "experiments_mc"), help="folder of the set's descriptions")
+    nz.add_argument("--record", default=str(NOISE_OUT), help="the record to write (one per design)")
     a = ap.parse_args()
     if a.cmd == "optimise":
         optimise(a.start, a.iterations)
@@ -671,8 +743,10 @@ def main() -> None:
         physics()
     elif a.cmd == "mc":
         monte_carlo(a.seeds, a.max_iterations, a.experiments, a.variant)
+    elif a.cmd == "ruggedness":
+        ruggedness(a.start, a.rtols, a.hold, a.steps)
     elif a.cmd == "noise":
-        noise(a.variants, a.seeds, a.experiments)
+        noise(a.variants, a.seeds, a.experiments, pathlib.Path(a.record))
     else:
         table()
 

@@ -52,7 +52,7 @@ from ._study import (
     variable_unit,
 )
 from ._studyfile import STUDY_FORMAT, load_study, parse_study
-from ._switching import DEFAULT_SWITCH_WIDTH_S, LBFGSResult, SwitchingSchedule, optimise_lbfgs
+from ._switching import DEFAULT_SWITCH_WIDTH_S, LBFGSResult, SwitchingSchedule, lbfgs_objective, optimise_lbfgs
 from ._targets import (
     PAPER_TARGETS,
     SETUPS,
@@ -126,6 +126,7 @@ __all__: list[str] = [
     "SwitchingSchedule",
     "predicted_rates",
     "optimise_lbfgs",
+    "lbfgs_objective",
     "LBFGSResult",
     "DEFAULT_SWITCH_WIDTH_S",
     "speed_noise_covariance",

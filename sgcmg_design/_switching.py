@@ -113,6 +113,10 @@ class _Evaluator:
             self._compiled[key] = jax.jit(lambda v: (fn(v), jax.jacfwd(on_free)(v[pos], v)))
         return self._compiled[key]
 
+    def scaled(self, values: Mapping[str, float]) -> np.ndarray:
+        """The scaled variables x of {name: value} (clipped onto [0, 1])."""
+        return np.clip([(values[n] - lo) / sp for n, lo, sp in zip(self.names, self.lo, self.span)], 0.0, 1.0)
+
     def values(self, x: np.ndarray) -> dict[str, float]:
         out = dict(self.fixed)
         out.update(dict(zip(self.names, (self.lo + self.span * np.asarray(x)).tolist())))
@@ -138,6 +142,33 @@ class _Evaluator:
             for n, gi in zip(bnames, g):
                 grad[self.index[n]] += gi
         return float(c) - pen, grad * self.span, float(c), pen, np.asarray(fisher)
+
+
+def lbfgs_objective(
+    blocks: Sequence[Block],
+    bounds: Mapping[str, tuple[float, float]],
+    start: Mapping[str, float],
+    *,
+    criterion: str = "D",
+):
+    """The objective ``optimise_lbfgs`` maximises, as it sees it, to inspect it (its noise, its
+    curvature along a direction): ``f(x)`` returns (objective, d objective / d x, criterion,
+    penalty, F) at the scaled variables x = (v - lo) / (hi - lo) of ``f.names`` (the variables with
+    lo < hi, in ``bounds``' order; the others held at ``start``); ``f.scaled(values)`` and
+    ``f.values(x)`` convert.  The gradient is exact for the computed objective, with the adaptive
+    solves' step sizes held (diffrax's controllers stop their gradients).
+
+    Raises:
+        ValueError: an unknown criterion or no blocks.
+    """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion {criterion!r}: use one of {CRITERIA}")
+    if not blocks:
+        raise ValueError("no blocks: the design has no experiments")
+    free = [n for n, (lo, hi) in bounds.items() if hi > lo]
+    ev = _Evaluator(blocks, free, bounds, criterion)
+    ev.fixed = {n: float(start[n]) for n, (lo, hi) in bounds.items() if hi == lo}
+    return ev
 
 
 def optimise_lbfgs(
@@ -453,4 +484,4 @@ def _pair(v) -> tuple[float, float]:
     return float(v[0]), float(v[1])
 
 
-__all__ = ["DEFAULT_SWITCH_WIDTH_S", "LBFGSResult", "SwitchingSchedule", "optimise_lbfgs"]
+__all__ = ["DEFAULT_SWITCH_WIDTH_S", "LBFGSResult", "SwitchingSchedule", "lbfgs_objective", "optimise_lbfgs"]

@@ -428,6 +428,35 @@ def test_lbfgs_finds_the_d_optimal_sampling_of_an_exponential_decay_and_says_it_
         sd.optimise_lbfgs([sd.Block(fn, ["t1", "t2"])], {"t1": (a, b), "t2": (a, b)}, {"t1": 2.0})
 
 
+def test_lbfgs_objective_is_the_closed_form_with_its_central_difference_gradient():
+    """``lbfgs_objective``, the optimiser's objective as it sees it, on the exponential decay above:
+    log det F in closed form at a scaled point, its gradient against central differences of the
+    closed form (in scaled units: d/dx = (hi - lo) d/dv), a held variable kept at its start."""
+    import sgcmg_design as sd
+
+    tau, amp, s, a, b = 0.8, 2.0, 0.01, 0.1, 4.0
+
+    def fn(v):
+        y = amp * jnp.exp(-v / tau)
+        jac = jnp.stack([y, y * v / tau], axis=1)
+        return jac.T @ jac / s**2, jnp.zeros(())
+
+    def logdet(t1, t2):
+        return math.log(amp**4 * math.exp(-2 * (t1 + t2) / tau) * (t2 - t1) ** 2 / (tau**2 * s**4))
+
+    f = sd.lbfgs_objective([sd.Block(fn, ["t1", "t2"])], {"t1": (a, b), "t2": (1.5, 1.5)}, {"t1": 2.0, "t2": 1.5})
+    assert f.names == ["t1"]
+    x = f.scaled({"t1": 2.0})
+    obj, grad, crit, pen, _ = f(x)
+    assert obj == pytest.approx(logdet(2.0, 1.5), rel=1e-12) and crit == obj and pen == 0.0
+    h = 1e-6
+    fd = (logdet(2.0 + h, 1.5) - logdet(2.0 - h, 1.5)) / (2 * h) * (b - a)
+    assert grad[0] == pytest.approx(fd, rel=1e-7)
+    assert f.values(x) == pytest.approx({"t1": 2.0, "t2": 1.5})
+    with pytest.raises(ValueError, match="criterion"):
+        sd.lbfgs_objective([sd.Block(fn, ["t1", "t2"])], {"t1": (a, b)}, {"t1": 2.0}, criterion="Q")
+
+
 def test_switching_schedule_bounds_and_its_staircase_description():
     """Switch windows are disjoint (the times stay ordered); the description is a valid experiment
     whose phase equals the smooth signal at each sample's midpoint and the levels away from the
