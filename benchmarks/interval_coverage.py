@@ -23,6 +23,10 @@ appending (and fsync), so a killed run loses at most the fits in flight; a rerun
 time on one JAX CPU device.  The summary (coverage with its Wilson 95 % interval from scipy, RMS
 relative error against the Cramer-Rao bound at the truth, curvature flags, costs) goes to
 ``benchmarks/results/interval_coverage.json`` (atomically), keyed by the settings.
+
+``--combine`` writes, beside them, one summary per set of the same fit settings with the profiles
+of every study (a later study can profile the parameters an earlier one left out; the same seed's
+fits are bit-identical and checked): ``python benchmarks/interval_coverage.py --combine``.
 """
 
 from __future__ import annotations
@@ -233,6 +237,72 @@ def summarise(runs: list[dict], crlb: dict[str, list[float]]) -> dict:
     return out
 
 
+# the curvature check's default threshold (identification's CURVATURE_FACTOR): the combined record
+# reports the profile where a seed's recorded ratio exceeds it, as `sgcmg fit` does today
+FLAG_FACTOR = 1.2
+
+
+def combine(runs: list[dict]) -> dict[tuple, list[dict]]:
+    """Per (set, duration, max_points, max_iterations): one record per seed with every profile any
+    study of those fit settings made (the same seed's fits are bit-identical across studies: checked,
+    a seed whose fits differ is left out and named), and ``reported`` recomputed: the profile where
+    the recorded curvature ratio exceeds ``FLAG_FACTOR`` and a profile exists, else the
+    transformed Wald interval."""
+    groups: dict[tuple, dict[int, list[dict]]] = {}
+    for r in runs:
+        st = r["settings"]
+        key = (r["set"], st["duration_s"], st["max_points"], st["max_iterations"])
+        groups.setdefault(key, {}).setdefault(r["seed"], []).append(r)
+    out: dict[tuple, list[dict]] = {}
+    for key, seeds in groups.items():
+        merged = []
+        for seed, recs in sorted(seeds.items()):
+            base = recs[0]
+            if any(r["parameters"][n]["value"] != base["parameters"][n]["value"] for r in recs for n in FREE):
+                print(f"{key} seed {seed}: the studies' fits differ; left out of the combined record", flush=True)
+                continue
+            params = {}
+            for n in FREE:
+                row = json.loads(json.dumps(base["parameters"][n]))
+                prof = next((r["parameters"][n] for r in recs if r["parameters"][n]["profile"] is not None), None)
+                if prof is not None:
+                    for k in ("profile", "profile_status", "profile_lm_iterations"):
+                        row[k] = prof[k]
+                    row["covered"]["profile"] = prof["covered"]["profile"]
+                else:
+                    row["covered"].pop("profile", None)
+                flag = (row["curvature_ratio"] or 0.0) > FLAG_FACTOR
+                row["curvature_flagged"] = flag
+                use = "profile" if flag and "profile" in row["covered"] else "transformed_wald"
+                row["covered"]["reported"] = row["covered"][use]
+                params[n] = row
+            merged.append({**base, "parameters": params, "profile_s": sum(r["profile_s"] for r in recs)})
+        out[key] = merged
+    return out
+
+
+def write_combined(sets) -> dict:
+    import identification as idf
+    import sgcmg_jax as sj
+
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    doc = json.loads(OUT.read_text()) if OUT.exists() else {}
+    comb = doc.setdefault("combined", {})
+    for (set_name, duration, max_points, max_iterations), rs in combine(read_runs(RUNS)).items():
+        if set_name not in sets or not rs:
+            continue
+        crlb = {set_name: idf.information_matrix(descriptions(set_name, duration), FREE, truth).crlb_relative.tolist()}
+        comb[f"{set_name}, duration {duration}, max_points {max_points}, max_iterations {max_iterations}"] = dict(
+            what=combine.__doc__,
+            flag_factor=FLAG_FACTOR,
+            summary=summarise(rs, crlb),
+            updated=time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+            record=str(RUNS.relative_to(REPO)),
+        )
+    sj.atomic_write_json(OUT, doc)
+    return doc
+
+
 def _per_profile(rs) -> float | None:
     its = [p["profile_lm_iterations"] for r in rs for p in r["parameters"].values() if p["profile_lm_iterations"]]
     return float(sum(its) / len(its)) if its else None
@@ -253,6 +323,11 @@ def main(argv=None) -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed-list", help="comma-separated seeds to run instead of 0 .. N-1 (e.g. to fill in)")
     ap.add_argument("--summarise-only", action="store_true", help="rewrite the summary from the record")
+    ap.add_argument(
+        "--combine",
+        action="store_true",
+        help="only rewrite the combined summary: per set, every study's profiles of the same fits (see combine)",
+    )
     a = ap.parse_args(argv)
     if a.profile not in ("none", "curved", "all") and not all(n in FREE for n in a.profile.split(",")):
         ap.error(f"--profile {a.profile!r}: none, curved, all or names among {FREE}")
@@ -265,6 +340,16 @@ def main(argv=None) -> None:
         start="sgcmg_jax.paper_params()",
         truth="data/params_true.json",
     )
+    if a.combine:
+        doc = write_combined(a.sets)
+        for k, v in doc["combined"].items():
+            print(
+                k,
+                json.dumps(
+                    {s: {n: p["coverage"] for n, p in x["parameters"].items()} for s, x in v["summary"].items()}
+                )[:3000],
+            )
+        return
     key = json.dumps(settings, sort_keys=True)
     done = {(r["set"], r["seed"]) for r in read_runs(RUNS) if json.dumps(r["settings"], sort_keys=True) == key}
     seeds = [int(k) for k in a.seed_list.split(",")] if a.seed_list else range(a.seeds)
