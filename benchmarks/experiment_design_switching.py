@@ -1,9 +1,10 @@
 """Experiment design with switch times as design variables (issue 31, item 3): L-BFGS-B from
 several starts, then the Cramer-Rao table of the bundled set, the issue-13 design and the new one.
 
-    python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15]
+    python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15] [--rtol 1e-7] [--hold NAME ...]
     python benchmarks/experiment_design_switching.py table
     python benchmarks/experiment_design_switching.py physics
+    python benchmarks/experiment_design_switching.py phase [--folders DIR ...] [--angles RAD ...]
     python benchmarks/experiment_design_switching.py ruggedness [--start A] [--rtols 1e-7 1e-9] [--hold speed_rpm]
     python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR] [--variant V]
     python benchmarks/experiment_design_switching.py noise [--variants V ...] [--seeds 8] [--experiments DIR] [--record PATH]
@@ -42,7 +43,11 @@ record for the best design).
 sizes and tolerances, against the gradient's prediction (why L-BFGS-B stops), to
 ``benchmarks/results/experiment_design_switching_ruggedness.json``.
 
-``table``: the best finished start's descriptions (the smooth drive as a one-sample staircase) to
+``phase``: each set's information with every log's initial flywheel angle moved (how much of a
+design hangs on the flywheel's angle when the drive starts), to
+``benchmarks/results/experiment_design_switching_phase.json``.
+
+``table``: the best finished start's (or variant's) descriptions (the smooth drive as a one-sample staircase) to
 ``.../experiment_design_switching/experiments/designed_K.json``, and the CRLB and the F_C-omega_s
 correlation of the three sets at the truth and at the paper's values
 (``identification.information_matrix``, default tolerance) to
@@ -113,36 +118,57 @@ def schedule() -> SwitchingSchedule:
     return SwitchingSchedule(N_LOGS, N_SWITCHES, DURATION, LIMITS)
 
 
-def optimise(start: str, iterations: int) -> None:
+def optimise(start: str, iterations: int, rtol: float = 1e-7, hold: tuple[str, ...] = ()) -> None:
+    """One start (resumable).  With ``rtol`` other than 1e-7 or a ``hold`` (name parts of variables
+    held at their values), a variant: it starts from the plain start's end (its best iterate if
+    unfinished) and keeps its own record under ``DIR / "variants"``, which ``table`` does not read."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     sch = schedule()
-    rec_path = DIR / f"start_{start}.json"
+    variant = rtol != 1e-7 or bool(hold)
+    name = f"start_{start}" + (f"_rtol{rtol:g}" + "".join(f"_hold-{h}" for h in hold) if variant else "")
+    rec_path = (DIR / "variants" if variant else DIR) / f"{name}.json"
     rec = json.loads(rec_path.read_text()) if rec_path.exists() else None
     if rec and rec.get("finished"):
-        print(f"start {start}: finished already ({rec['result']['message']})")
+        print(f"{name}: finished already ({rec['result']['message']})")
         return
     x0 = sch.start(*STARTS[start])
+    if variant:
+        plain = json.loads((DIR / f"start_{start}.json").read_text())
+        x0 = (
+            plain["result"]["values"]
+            if plain.get("finished")
+            else max(plain["iterations"], key=lambda i: i["objective"])["values"]
+        )
     previous = []
     if rec and rec.get("iterations"):
         x0 = rec["iterations"][-1]["values"]
         previous = rec["iterations"]
         print(f"start {start}: resuming from iteration {len(previous)}", flush=True)
-    rec = {"start": start, "start_values": sch.start(*STARTS[start]), "iterations": previous, "finished": False}
+    n_previous = len(previous)
+    rec = {
+        "start": start,
+        "start_values": sch.start(*STARTS[start]),
+        "rtol": rtol,
+        "held": list(hold),
+        "iterations": previous,
+        "finished": False,
+    }
     _write(rec_path, rec)
-    blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=1e-7, atol=1e-7))
+    blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=rtol, atol=rtol))
+    bounds = {n: ((x0[n], x0[n]) if any(h in n for h in hold) else b) for n, b in sch.bounds.items()}
     t0 = time.perf_counter()
 
     def cb(it, obj, vals):
         rec["iterations"].append({"objective": obj, "wall_s": time.perf_counter() - t0, "values": vals})
         _write(rec_path, rec)
         print(
-            f"start {start} iteration {len(rec['iterations'])}: objective {obj:.4f} ({time.perf_counter() - t0:.0f} s)",
+            f"{name} iteration {len(rec['iterations'])}: objective {obj:.4f} ({time.perf_counter() - t0:.0f} s)",
             flush=True,
         )
 
     res = optimise_lbfgs(
         blocks,
-        sch.bounds,
+        bounds,
         x0,
         criterion="D",
         max_iterations=iterations,
@@ -164,11 +190,11 @@ def optimise(start: str, iterations: int) -> None:
         "projected_gradient": res.projected_gradient,
         "wall_s": res.wall_s,
         "values": res.values,
-        "resumed_after": len(previous),
+        "resumed_after": n_previous,
     }
     _write(rec_path, rec)
     print(
-        f"start {start}: {res.message}; objective {res.start_objective:.3f} -> {res.objective:.3f} "
+        f"{name}: {res.message}; objective {res.start_objective:.3f} -> {res.objective:.3f} "
         f"in {res.iterations} iterations, {res.evaluations} evaluations, {res.wall_s:.0f} s",
         flush=True,
     )
@@ -193,6 +219,10 @@ def table() -> None:
     for p in sorted(glob.glob(str(DIR / "start_*.json"))):
         r = json.loads(pathlib.Path(p).read_text())
         starts[r["start"]] = r
+    # the variants (another rtol, variables held) continue a start: the best end of all is the design
+    # (their objectives differ from the plain runs' by the tolerance's error, ~0.015 in log det)
+    for p in sorted(glob.glob(str(DIR / "variants" / "start_*.json"))):
+        starts[pathlib.Path(p).stem.removeprefix("start_")] = json.loads(pathlib.Path(p).read_text())
     # a finished start's end, or an unfinished start's best iterate so far (recorded as such)
     ends = {}
     for k, r in starts.items():
@@ -231,7 +261,7 @@ def table() -> None:
             "limits": LIMITS.__dict__,
             "planned_at": "data/params_true.json",
             "criterion": "D",
-            "optimiser": "L-BFGS-B (scipy), gtol 1e-3, ftol 1e-3 (absolute, log det), first step 5 % of each range, solver rtol = atol = 1e-7",
+            "optimiser": "L-BFGS-B (scipy), gtol 1e-3, ftol 1e-3 (absolute, log det), first step 5 % of each range, solver rtol = atol = 1e-7 (a variant: its own rtol and held variables, in its record under variants/)",
         },
         "starts": {
             k: (
@@ -411,6 +441,27 @@ def monte_carlo(seeds: int, max_iterations: int, folder: str, variant: str = "ba
         rec["load_average"] = [round(x, 2) for x in os.getloadavg()]
         _write(out, rec)
         print(f"seed {seed}: {doc['status']}, {wall:.0f} s", flush=True)
+
+
+PHASE_OUT = HERE / "results" / "experiment_design_switching_phase.json"
+
+
+def phase_study(folders: list[str], angles: list[float]) -> None:
+    """Each set's log det F and CRLBs at the truth with every log's initial flywheel spin angle set
+    to each of ``angles`` (rad; the descriptions hold 0): how much of a design's information hangs
+    on where the flywheel is when the drive starts.  Record ``PHASE_OUT``."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    rec = {"command": "python benchmarks/experiment_design_switching.py phase", "angles_rad": angles, "sets": {}}
+    for folder in folders:
+        descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
+        rows = []
+        for a in angles:
+            shifted = [idf.parse_experiment({**d, "initial": {**d["initial"], "spin_angle_rad": a}}) for d in descs]
+            row = {"spin_angle_rad": a, **_summary(idf.information_matrix(shifted, FREE, truth))}
+            rows.append(row)
+            print(f"{os.path.relpath(folder, REPO)} at {a:.3f} rad: log det {row['log_det_fisher']:.3f}", flush=True)
+        rec["sets"][os.path.relpath(folder, REPO)] = rows
+        _write(PHASE_OUT, rec)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -719,7 +770,17 @@ def main() -> None:
     o = sub.add_parser("optimise")
     o.add_argument("--start", required=True, choices=sorted(STARTS))
     o.add_argument("--iterations", type=int, default=15)
+    o.add_argument("--rtol", type=float, default=1e-7, help="solver tolerance while optimising (default 1e-7)")
+    o.add_argument("--hold", nargs="*", default=[], help="name parts of variables held (a variant: see optimise)")
     sub.add_parser("table")
+    ph = sub.add_parser("phase")
+    ph.add_argument(
+        "--folders",
+        nargs="+",
+        default=[str(DIR / k) for k in ("experiments", "experiments_mc", "experiments_start")],
+        help="folders of descriptions (default: the design, the one after iteration 1, start A)",
+    )
+    ph.add_argument("--angles", nargs="+", type=float, default=[0.0, math.pi / 2, math.pi, 3 * math.pi / 2])
     rg = sub.add_parser("ruggedness")
     rg.add_argument("--start", default="A", choices=sorted(STARTS))
     rg.add_argument("--rtols", nargs="+", type=float, default=[1e-7, 1e-9])
@@ -738,11 +799,13 @@ def main() -> None:
     nz.add_argument("--record", default=str(NOISE_OUT), help="the record to write (one per design)")
     a = ap.parse_args()
     if a.cmd == "optimise":
-        optimise(a.start, a.iterations)
+        optimise(a.start, a.iterations, a.rtol, tuple(a.hold))
     elif a.cmd == "physics":
         physics()
     elif a.cmd == "mc":
         monte_carlo(a.seeds, a.max_iterations, a.experiments, a.variant)
+    elif a.cmd == "phase":
+        phase_study(a.folders, a.angles)
     elif a.cmd == "ruggedness":
         ruggedness(a.start, a.rtols, a.hold, a.steps)
     elif a.cmd == "noise":
