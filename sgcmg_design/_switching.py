@@ -155,8 +155,9 @@ def lbfgs_objective(
     curvature along a direction): ``f(x)`` returns (objective, d objective / d x, criterion,
     penalty, F) at the scaled variables x = (v - lo) / (hi - lo) of ``f.names`` (the variables with
     lo < hi, in ``bounds``' order; the others held at ``start``); ``f.scaled(values)`` and
-    ``f.values(x)`` convert.  The gradient is exact for the computed objective, with the adaptive
-    solves' step sizes held (diffrax's controllers stop their gradients).
+    ``f.values(x)`` convert.  The gradient is the optimiser's: forward mode through each log's
+    information.  On an adaptive solve the objective carries the tolerance's noise, which the
+    gradient does not see (``benchmarks/experiment_design_switching.py ruggedness`` measures both).
 
     Raises:
         ValueError: an unknown criterion or no blocks.
