@@ -114,6 +114,15 @@ def _write(path: pathlib.Path, doc) -> None:
     os.replace(tmp, path)
 
 
+def _end(rec: dict) -> tuple[float, dict]:
+    """(objective, values) of a start's record: a finished start's result, an unfinished one's best
+    iterate so far."""
+    if rec.get("finished"):
+        return rec["result"]["objective"], rec["result"]["values"]
+    it = max(rec["iterations"], key=lambda i: i["objective"])
+    return it["objective"], it["values"]
+
+
 def schedule() -> SwitchingSchedule:
     return SwitchingSchedule(N_LOGS, N_SWITCHES, DURATION, LIMITS)
 
@@ -121,7 +130,7 @@ def schedule() -> SwitchingSchedule:
 def optimise(start: str, iterations: int, rtol: float = 1e-7, hold: tuple[str, ...] = ()) -> None:
     """One start (resumable).  With ``rtol`` other than 1e-7 or a ``hold`` (name parts of variables
     held at their values), a variant: it starts from the plain start's end (its best iterate if
-    unfinished) and keeps its own record under ``DIR / "variants"``, which ``table`` does not read."""
+    unfinished) and keeps its own record under ``DIR / "variants"``, which ``table`` reads too."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     sch = schedule()
     variant = rtol != 1e-7 or bool(hold)
@@ -133,12 +142,7 @@ def optimise(start: str, iterations: int, rtol: float = 1e-7, hold: tuple[str, .
         return
     x0 = sch.start(*STARTS[start])
     if variant:
-        plain = json.loads((DIR / f"start_{start}.json").read_text())
-        x0 = (
-            plain["result"]["values"]
-            if plain.get("finished")
-            else max(plain["iterations"], key=lambda i: i["objective"])["values"]
-        )
+        x0 = _end(json.loads((DIR / f"start_{start}.json").read_text()))[1]
     previous = []
     if rec and rec.get("iterations"):
         x0 = rec["iterations"][-1]["values"]
@@ -224,13 +228,7 @@ def table() -> None:
     for p in sorted(glob.glob(str(DIR / "variants" / "start_*.json"))):
         starts[pathlib.Path(p).stem.removeprefix("start_")] = json.loads(pathlib.Path(p).read_text())
     # a finished start's end, or an unfinished start's best iterate so far (recorded as such)
-    ends = {}
-    for k, r in starts.items():
-        if r.get("finished"):
-            ends[k] = (r["result"]["objective"], r["result"]["values"])
-        elif r["iterations"]:
-            it = max(r["iterations"], key=lambda i: i["objective"])
-            ends[k] = (it["objective"], it["values"])
+    ends = {k: _end(r) for k, r in starts.items() if r.get("finished") or r["iterations"]}
     if not starts:  # no start has recorded an iterate yet: start A's own design
         starts = {"A": {"start": "A", "start_values": sch.start(*STARTS["A"]), "iterations": [], "finished": False}}
     if ends:
@@ -478,8 +476,7 @@ def ruggedness(start: str, rtols: list[float], hold: list[str], steps: list[floa
     out of d (one row per case).  One evaluation per h; record ``RUGGED_OUT`` (rewritten per case)."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     sch = schedule()
-    r = json.loads((DIR / f"start_{start}.json").read_text())
-    vals = r["result"]["values"] if r.get("finished") else max(r["iterations"], key=lambda i: i["objective"])["values"]
+    vals = _end(json.loads((DIR / f"start_{start}.json").read_text()))[1]
     rec = {"command": "python benchmarks/experiment_design_switching.py ruggedness", "start": start, "cases": []}
     for held in [[]] + [hold] if hold else [[]]:
         for rtol in rtols:
