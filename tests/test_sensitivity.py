@@ -32,29 +32,34 @@ def _theta(u, rpm, rtol, adjoint):
     return tr.theta
 
 
+# the converged solve, the speed an argument: one program for every speed the tests use
+_converged = jax.jit(lambda u, rpm: _theta(u, rpm, 1e-12, None))
 _REF: dict[float, np.ndarray] = {}
 
 
 def _reference(rpm: float) -> np.ndarray:
     if rpm not in _REF:
-        f = jax.jit(lambda u: _theta(u, rpm, 1e-12, None))
         h = 1e-4
-        _REF[rpm] = np.stack(
-            [(np.asarray(f(U0.at[j].add(h))) - np.asarray(f(U0.at[j].add(-h)))) / (2 * h) for j in range(len(NAMES))],
-            axis=1,
-        )
+        f = lambda u: np.asarray(_converged(u, rpm))  # noqa: E731
+        _REF[rpm] = np.stack([(f(U0.at[j].add(h)) - f(U0.at[j].add(-h))) / (2 * h) for j in range(len(NAMES))], axis=1)
     return _REF[rpm]
 
 
-_CONTROLLED: dict[float, np.ndarray] = {}
+_CONTROLLED: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _controlled_solve(rtol: float) -> tuple[np.ndarray, np.ndarray]:
+    """(the error-controlled Jacobian, the primal of that differentiated solve) at 4500 rpm, from
+    one program (computed once per rtol for the tests below)."""
+    if rtol not in _CONTROLLED:
+        th = lambda u: _theta(u, 4500.0, rtol, sj.ErrorControlledForward())  # noqa: E731
+        jac, primal = jax.jit(jax.jacfwd(lambda u: (th(u), th(u)), has_aux=True))(U0)
+        _CONTROLLED[rtol] = (np.asarray(jac), np.asarray(primal))
+    return _CONTROLLED[rtol]
 
 
 def _controlled(rtol: float) -> np.ndarray:
-    """The error-controlled Jacobian at 4500 rpm (computed once per rtol for the tests below)."""
-    if rtol not in _CONTROLLED:
-        f = jax.jit(jax.jacfwd(lambda u: _theta(u, 4500.0, rtol, sj.ErrorControlledForward())))
-        _CONTROLLED[rtol] = np.asarray(f(U0))
-    return _CONTROLLED[rtol]
+    return _controlled_solve(rtol)[0]
 
 
 def _column_errors(jac, ref) -> np.ndarray:
@@ -64,12 +69,12 @@ def _column_errors(jac, ref) -> np.ndarray:
 @pytest.mark.parametrize("rtol", [1e-6, 1e-8])
 def test_error_controlled_columns_are_within_1e_3_of_converged_differences(rtol):
     ref = _reference(4500.0)
-    err = _column_errors(_controlled(rtol), ref)
+    jac, th = _controlled_solve(rtol)
+    err = _column_errors(jac, ref)
     assert np.all(err < 1e-3), dict(zip(NAMES, err))
     # the primal of the differentiated solve is the solution too (its steps are the joint system's)
-    th, _ = jax.jvp(lambda u: _theta(u, 4500.0, rtol, sj.ErrorControlledForward()), (U0,), (jnp.eye(6)[0],))
-    th_ref = _theta(U0, 4500.0, 1e-12, None)
-    assert float(jnp.max(jnp.abs(th - th_ref))) < 1e3 * rtol * float(jnp.max(jnp.abs(th_ref)))
+    th_ref = np.asarray(_converged(U0, 4500.0))
+    assert float(np.max(np.abs(th - th_ref))) < 1e3 * rtol * float(np.max(np.abs(th_ref)))
 
 
 def test_error_control_is_what_holds_the_columns_at_a_loose_tolerance():
