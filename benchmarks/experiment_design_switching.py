@@ -5,8 +5,9 @@ several starts, then the Cramer-Rao table of the bundled set, the issue-13 desig
     python benchmarks/experiment_design_switching.py table
     python benchmarks/experiment_design_switching.py physics
     python benchmarks/experiment_design_switching.py phase [--folders DIR ...] [--angles RAD ...]
+    python benchmarks/experiment_design_switching.py path [--record START_RECORD] [--every 5] [--angles RAD ...]
     python benchmarks/experiment_design_switching.py ruggedness [--start A] [--rtols 1e-7 1e-9] [--hold speed_rpm]
-    python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR] [--variant V]
+    python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR] [--variant V] [--record PATH]
     python benchmarks/experiment_design_switching.py noise [--variants V ...] [--seeds 8] [--experiments DIR] [--record PATH]
 
 ``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
@@ -46,6 +47,11 @@ sizes and tolerances, against the gradient's prediction (why L-BFGS-B stops), to
 ``phase``: each set's information with every log's initial flywheel angle moved (how much of a
 design hangs on the flywheel's angle when the drive starts), to
 ``benchmarks/results/experiment_design_switching_phase.json``.
+
+``path``: every few iterates of a start's record, at several initial flywheel angles (as
+``phase``): the design along the optimiser's path that keeps the goal at every angle (the robust
+pick, written to ``.../experiment_design_switching/experiments_robust/``), to
+``benchmarks/results/experiment_design_switching_path.json``.
 
 ``table``: the best finished start's (or variant's) descriptions (the smooth drive as a one-sample staircase) to
 ``.../experiment_design_switching/experiments/designed_K.json``, and the CRLB and the F_C-omega_s
@@ -368,21 +374,27 @@ def physics() -> None:
 MC_OUT = HERE / "results" / "experiment_design_switching_mc.json"
 
 
-def monte_carlo(seeds: int, max_iterations: int, folder: str, variant: str = "baseline") -> None:
+def monte_carlo(
+    seeds: int, max_iterations: int, folder: str, variant: str = "baseline", record: str | None = None
+) -> None:
     """Synthesize the designed set at the truth (measurement seed 1000 s + k: noise, quantisation,
     the descriptions' 0.1 % speed ripple; a ``VARIANTS`` entry switches one part off), fit the six
     from the paper's values (never the truth), record each fit; resumable (the record, ``MC_OUT``
-    or for a variant ``..._mc_VARIANT.json``, rewritten after every fit)."""
+    or for a variant ``..._mc_VARIANT.json``, or ``record``, rewritten after every fit; a record of
+    another design's drives is refused, never replaced)."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     tv = {n: float(sj.get_param(truth, n)) for n in FREE}
     descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
     if not descs:
         raise SystemExit("no designed experiments: run 'table' first")
     out = MC_OUT if variant == "baseline" else MC_OUT.with_name(f"{MC_OUT.stem}_{variant}.json")
+    out = pathlib.Path(record) if record else out
     synth_descs, patch, rewrite = _variant(variant, descs)
     rec = json.loads(out.read_text()) if out.exists() else {}
     labels = [json.dumps(d["drive"], sort_keys=True) for d in descs]
-    if rec.get("drives") != labels:
+    if rec and rec.get("drives") != labels:
+        raise SystemExit(f"{out} holds another design's record: pass --record PATH for this one")
+    if not rec:
         info = idf.information_matrix(descs, FREE, truth)
         rec = {
             "experiments": os.path.relpath(folder, REPO),
@@ -460,6 +472,74 @@ def phase_study(folders: list[str], angles: list[float]) -> None:
             print(f"{os.path.relpath(folder, REPO)} at {a:.3f} rad: log det {row['log_det_fisher']:.3f}", flush=True)
         rec["sets"][os.path.relpath(folder, REPO)] = rows
         _write(PHASE_OUT, rec)
+
+
+PATH_OUT = HERE / "results" / "experiment_design_switching_path.json"
+GOAL_CORR, GOAL_CRLB = 0.95, 0.005
+
+
+def path_study(record: str, every: int, angles: list[float]) -> None:
+    """Every ``every``-th iterate of a start's record (and its first and last) written as
+    descriptions and evaluated at the truth with every log's initial flywheel angle set to each of
+    ``angles`` (as ``phase``): which design along the optimiser's path keeps the goal (|corr(F_C,
+    omega_s)| <= 0.95, every CRLB <= 0.5 %) at every angle, and at what log det.  The robust pick,
+    the iterate with the largest smallest log det over the angles among those that keep the goal
+    at all of them, is written to ``DIR / "experiments_robust"``.  Resumable (an iterate already in
+    the record ``PATH_OUT`` is skipped)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    sch = schedule()
+    src = pathlib.Path(record)
+    its = json.loads(src.read_text())["iterations"]
+    picks = sorted({0, len(its) - 1, *range(0, len(its), every)})
+    rec = json.loads(PATH_OUT.read_text()) if PATH_OUT.exists() else {}
+    if rec.get("record") != os.path.relpath(src, REPO) or rec.get("angles_rad") != angles:
+        rec = {
+            "command": f"python benchmarks/experiment_design_switching.py path --record {os.path.relpath(src, REPO)} "
+            f"--every {every}",
+            "record": os.path.relpath(src, REPO),
+            "angles_rad": angles,
+            "goal": {"abs_corr_F_C_omega_s": GOAL_CORR, "crlb_relative": GOAL_CRLB},
+            "iterates": {},
+        }
+    for i in picks:
+        if str(i) in rec["iterates"]:
+            continue
+        t0 = time.perf_counter()
+        descs = sch.descriptions(its[i]["values"])
+        rows = []
+        for a in angles:
+            shifted = [idf.parse_experiment({**d, "initial": {**d["initial"], "spin_angle_rad": a}}) for d in descs]
+            rows.append({"spin_angle_rad": a, **_summary(idf.information_matrix(shifted, FREE, truth))})
+        ok = [abs(r["corr_F_C_omega_s"]) <= GOAL_CORR and max(r["crlb_relative"].values()) <= GOAL_CRLB for r in rows]
+        logdets = [r["log_det_fisher"] for r in rows]
+        rec["iterates"][str(i)] = {
+            "iteration": i + 1,
+            "smooth_objective": its[i]["objective"],
+            "angles": rows,
+            "goal_at_every_angle": all(ok),
+            "log_det_min": min(logdets),
+            "log_det_mean": float(np.mean(logdets)),
+            "worst_abs_corr": max(abs(r["corr_F_C_omega_s"]) for r in rows),
+            "wall_s": time.perf_counter() - t0,
+        }
+        _write(PATH_OUT, rec)
+        e = rec["iterates"][str(i)]
+        print(
+            f"iterate {i + 1}: log det min {e['log_det_min']:.2f} mean {e['log_det_mean']:.2f}, worst |corr| "
+            f"{e['worst_abs_corr']:.3f}, goal at every angle: {e['goal_at_every_angle']} ({e['wall_s']:.0f} s)",
+            flush=True,
+        )
+    robust = [k for k, e in rec["iterates"].items() if e["goal_at_every_angle"]]
+    if robust:
+        best = max(robust, key=lambda k: rec["iterates"][k]["log_det_min"])
+        rec["robust_pick"] = {
+            "iterate": int(best),
+            **{k: rec["iterates"][best][k] for k in ("iteration", "log_det_min", "log_det_mean", "worst_abs_corr")},
+        }
+        for k, d in enumerate(sch.descriptions(its[int(best)]["values"])):
+            _write(DIR / "experiments_robust" / f"robust_{k + 1}.json", d)
+        _write(PATH_OUT, rec)
+        print(f"robust pick: iteration {rec['robust_pick']['iteration']}, written to {DIR / 'experiments_robust'}")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -778,6 +858,10 @@ def main() -> None:
         help="folders of descriptions (default: the design, the one after iteration 1, start A)",
     )
     ph.add_argument("--angles", nargs="+", type=float, default=[0.0, math.pi / 2, math.pi, 3 * math.pi / 2])
+    pa = sub.add_parser("path")
+    pa.add_argument("--record", default=str(DIR / "variants" / "start_A_rtol1e-09_hold-speed_rpm.json"))
+    pa.add_argument("--every", type=int, default=5)
+    pa.add_argument("--angles", nargs="+", type=float, default=[0.0, math.pi / 2, math.pi, 3 * math.pi / 2])
     rg = sub.add_parser("ruggedness")
     rg.add_argument("--start", default="A", choices=sorted(STARTS))
     rg.add_argument("--rtols", nargs="+", type=float, default=[1e-7, 1e-9])
@@ -789,6 +873,7 @@ def main() -> None:
     m.add_argument("--max-iterations", type=int, default=40)
     m.add_argument("--experiments", default=str(DIR / "experiments"), help="folder of the set's descriptions")
     m.add_argument("--variant", default="baseline", choices=sorted(VARIANTS), help="what the synthesis leaves out")
+    m.add_argument("--record", default=None, help="the record to write (default by variant; one per design)")
     nz = sub.add_parser("noise")
     nz.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=sorted(VARIANTS))
     nz.add_argument("--seeds", type=int, default=8)
@@ -800,9 +885,11 @@ def main() -> None:
     elif a.cmd == "physics":
         physics()
     elif a.cmd == "mc":
-        monte_carlo(a.seeds, a.max_iterations, a.experiments, a.variant)
+        monte_carlo(a.seeds, a.max_iterations, a.experiments, a.variant, a.record)
     elif a.cmd == "phase":
         phase_study(a.folders, a.angles)
+    elif a.cmd == "path":
+        path_study(a.record, a.every, a.angles)
     elif a.cmd == "ruggedness":
         ruggedness(a.start, a.rtols, a.hold, a.steps)
     elif a.cmd == "noise":

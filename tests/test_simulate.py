@@ -53,6 +53,10 @@ def _loss(theta, names, rtol=1e-10, adjoint=None, ts=TS, start_rate=0.0, dt=None
 
 
 GRAD_NAMES = ["sigma0", "sigma1", "F_S", "F_C", "omega_s", "preload", "c_rock"]
+# the losses several tests differentiate, as one jitted function each: their compiled programs
+# (and gradients) are shared by those tests instead of compiled again by each
+_adaptive_loss = jax.jit(lambda x: _loss(x, GRAD_NAMES, rtol=1e-10))
+_constant_step_loss = jax.jit(lambda x: _loss(x, GRAD_NAMES, dt=2e-5))
 
 
 def _central_differences(f, x0, rel=1e-4):
@@ -69,7 +73,7 @@ def _central_differences(f, x0, rel=1e-4):
 def test_gradient_of_the_discrete_map_equals_central_finite_differences():
     """Constant steps: reverse-mode AD differentiates exactly the map that FD perturbs."""
     x0 = np.array([sj.get_param(sj.paper_params(), n) for n in GRAD_NAMES], dtype=float)
-    f = jax.jit(lambda x: _loss(x, GRAD_NAMES, dt=2e-5))
+    f = _constant_step_loss
     g = np.asarray(jax.grad(f)(jnp.asarray(x0)))
     # the stick-slip start makes the loss strongly curved: FD needs a small step (measured: FD with
     # rel. step 1e-4 is 5e-5 off, with 1e-6 it agrees with AD to 3e-9 for sigma0)
@@ -83,7 +87,7 @@ def test_gradient_through_adaptive_steps_equals_finite_differences():
     tightens (diffrax issue #499).  simulate stops the gradient through the error norm, so AD gives
     the sensitivity on the chosen grid; measured against FD of a tight solve it agrees to ~2e-3."""
     x0 = np.array([sj.get_param(sj.paper_params(), n) for n in GRAD_NAMES], dtype=float)
-    g = np.asarray(jax.grad(jax.jit(lambda x: _loss(x, GRAD_NAMES, rtol=1e-10)))(jnp.asarray(x0)))
+    g = np.asarray(jax.grad(_adaptive_loss)(jnp.asarray(x0)))
     fd = _central_differences(jax.jit(lambda x: _loss(x, GRAD_NAMES, rtol=1e-12)), x0)
     for i, n in enumerate(GRAD_NAMES):
         assert_close(g[i], fd[i], rtol=1e-2, what=f"d loss / d {n}")
@@ -91,7 +95,7 @@ def test_gradient_through_adaptive_steps_equals_finite_differences():
 
 def test_forward_mode_jacobian_equals_reverse_gradient():
     x0 = jnp.asarray([float(sj.get_param(sj.paper_params(), n)) for n in GRAD_NAMES])
-    g_rev = jax.grad(_loss)(x0, GRAD_NAMES)
+    g_rev = jax.grad(_adaptive_loss)(x0)
     g_fwd = jax.jacfwd(lambda x: _loss(x, GRAD_NAMES, adjoint=diffrax.ForwardMode()))(x0)
     assert_close(g_fwd, g_rev, rtol=1e-5, what="jacfwd vs grad")  # measured 1.2e-6 (8e-7 now)
 
@@ -241,7 +245,7 @@ def test_default_reverse_adjoint_differentiates_the_computed_solve():
     fwd = jax.jvp(lambda x: loss(x, diffrax.ForwardMode()), (f_c,), (1.0,))[1]
     assert_close(jax.grad(loss)(f_c), fwd, rtol=1e-9, what="reverse (default adjoint) vs forward mode")
     x0 = jnp.asarray([float(sj.get_param(p0, n)) for n in GRAD_NAMES])
-    ours = jax.grad(_loss)(x0, GRAD_NAMES, dt=2e-5)
+    ours = jax.grad(_constant_step_loss)(x0)
     theirs = jax.grad(_loss)(x0, GRAD_NAMES, dt=2e-5, adjoint=diffrax.RecursiveCheckpointAdjoint())
     assert_close(ours, theirs, rtol=1e-10, what="constant steps, default adjoint vs diffrax's")
 
