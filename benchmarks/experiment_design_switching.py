@@ -2,6 +2,7 @@
 several starts, then the Cramer-Rao table of the bundled set, the issue-13 design and the new one.
 
     python benchmarks/experiment_design_switching.py optimise --start A [--iterations 15] [--rtol 1e-7] [--hold NAME ...]
+        [--spin-angles RAD ...] [--from-iterate K]
     python benchmarks/experiment_design_switching.py table
     python benchmarks/experiment_design_switching.py physics
     python benchmarks/experiment_design_switching.py phase [--folders DIR ...] [--angles RAD ...]
@@ -50,8 +51,8 @@ design hangs on the flywheel's angle when the drive starts), to
 
 ``path``: every few iterates of a start's record, at several initial flywheel angles (as
 ``phase``): the design along the optimiser's path that keeps the goal at every angle (the robust
-pick, written to ``.../experiment_design_switching/experiments_robust/``), to
-``benchmarks/results/experiment_design_switching_path.json``.
+pick, written to ``.../experiment_design_switching/experiments_robust_STEM/``), to
+``benchmarks/results/experiment_design_switching_path_STEM.json`` (STEM: the start record's).
 
 ``table``: the best finished start's (or variant's) descriptions (the smooth drive as a one-sample staircase) to
 ``.../experiment_design_switching/experiments/designed_K.json``, and the CRLB and the F_C-omega_s
@@ -133,14 +134,30 @@ def schedule() -> SwitchingSchedule:
     return SwitchingSchedule(N_LOGS, N_SWITCHES, DURATION, LIMITS)
 
 
-def optimise(start: str, iterations: int, rtol: float = 1e-7, hold: tuple[str, ...] = ()) -> None:
-    """One start (resumable).  With ``rtol`` other than 1e-7 or a ``hold`` (name parts of variables
-    held at their values), a variant: it starts from the plain start's end (its best iterate if
-    unfinished) and keeps its own record under ``DIR / "variants"``, which ``table`` reads too."""
+def optimise(
+    start: str,
+    iterations: int,
+    rtol: float = 1e-7,
+    hold: tuple[str, ...] = (),
+    spin_angles: tuple[float, ...] = (0.0,),
+    from_iterate: int | None = None,
+) -> None:
+    """One start (resumable).  With ``rtol`` other than 1e-7, a ``hold`` (name parts of variables
+    held at their values) or several ``spin_angles`` (the information averaged over the flywheel's
+    angle at the start, ``SwitchingSchedule.blocks``), a variant: it starts from the plain start's
+    end (its best iterate if unfinished), or from its iterate ``from_iterate`` (0: the start
+    design), and keeps its own record under ``DIR / "variants"``, which ``table`` reads too."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     sch = schedule()
-    variant = rtol != 1e-7 or bool(hold)
-    name = f"start_{start}" + (f"_rtol{rtol:g}" + "".join(f"_hold-{h}" for h in hold) if variant else "")
+    variant = rtol != 1e-7 or bool(hold) or tuple(spin_angles) != (0.0,)
+    name = f"start_{start}" + (
+        f"_rtol{rtol:g}"
+        + "".join(f"_hold-{h}" for h in hold)
+        + (f"_spin{len(spin_angles)}" if tuple(spin_angles) != (0.0,) else "")
+        + (f"_from{from_iterate}" if from_iterate is not None else "")
+        if variant
+        else ""
+    )
     rec_path = (DIR / "variants" if variant else DIR) / f"{name}.json"
     rec = json.loads(rec_path.read_text()) if rec_path.exists() else None
     if rec and rec.get("finished"):
@@ -148,7 +165,12 @@ def optimise(start: str, iterations: int, rtol: float = 1e-7, hold: tuple[str, .
         return
     x0 = sch.start(*STARTS[start])
     if variant:
-        x0 = _end(json.loads((DIR / f"start_{start}.json").read_text()))[1]
+        plain = json.loads((DIR / f"start_{start}.json").read_text())
+        x0 = (
+            _end(plain)[1]
+            if from_iterate is None
+            else (plain["start_values"] if from_iterate == 0 else plain["iterations"][from_iterate - 1]["values"])
+        )
     previous = []
     if rec and rec.get("iterations"):
         x0 = rec["iterations"][-1]["values"]
@@ -160,11 +182,13 @@ def optimise(start: str, iterations: int, rtol: float = 1e-7, hold: tuple[str, .
         "start_values": sch.start(*STARTS[start]),
         "rtol": rtol,
         "held": list(hold),
+        "spin_angles_rad": list(spin_angles),
+        "from_iterate": from_iterate,
         "iterations": previous,
         "finished": False,
     }
     _write(rec_path, rec)
-    blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=rtol, atol=rtol))
+    blocks, _ = sch.blocks(FREE, truth, options=idf.FitOptions(rtol=rtol, atol=rtol), spin_angles_rad=spin_angles)
     bounds = {n: ((x0[n], x0[n]) if any(h in n for h in hold) else b) for n, b in sch.bounds.items()}
     t0 = time.perf_counter()
 
@@ -231,8 +255,11 @@ def table() -> None:
         starts[r["start"]] = r
     # the variants (another rtol, variables held) continue a start: the best end of all is the design
     # (their objectives differ from the plain runs' by the tolerance's error, ~0.015 in log det)
+    # (not those averaged over the flywheel's angle: another criterion, whose objectives do not compare)
     for p in sorted(glob.glob(str(DIR / "variants" / "start_*.json"))):
-        starts[pathlib.Path(p).stem.removeprefix("start_")] = json.loads(pathlib.Path(p).read_text())
+        r = json.loads(pathlib.Path(p).read_text())
+        if len(r.get("spin_angles_rad", [0.0])) == 1:
+            starts[pathlib.Path(p).stem.removeprefix("start_")] = r
     # a finished start's end, or an unfinished start's best iterate so far (recorded as such)
     ends = {k: _end(r) for k, r in starts.items() if r.get("finished") or r["iterations"]}
     if not starts:  # no start has recorded an iterate yet: start A's own design
@@ -474,7 +501,7 @@ def phase_study(folders: list[str], angles: list[float]) -> None:
         _write(PHASE_OUT, rec)
 
 
-PATH_OUT = HERE / "results" / "experiment_design_switching_path.json"
+PATH_OUT = HERE / "results" / "experiment_design_switching_path_{stem}.json"
 GOAL_CORR, GOAL_CRLB = 0.95, 0.005
 
 
@@ -484,14 +511,19 @@ def path_study(record: str, every: int, angles: list[float]) -> None:
     ``angles`` (as ``phase``): which design along the optimiser's path keeps the goal (|corr(F_C,
     omega_s)| <= 0.95, every CRLB <= 0.5 %) at every angle, and at what log det.  The robust pick,
     the iterate with the largest smallest log det over the angles among those that keep the goal
-    at all of them, is written to ``DIR / "experiments_robust"``.  Resumable (an iterate already in
-    the record ``PATH_OUT`` is skipped)."""
+    at all of them, is written to ``DIR / "experiments_robust_STEM"`` (STEM the record's).
+    Iterate 0 is the record's start design.  Resumable (an iterate already in the record
+    ``PATH_OUT`` of that STEM is skipped)."""
     truth = sj.load_params(REPO / "data" / "params_true.json")
     sch = schedule()
     src = pathlib.Path(record)
-    its = json.loads(src.read_text())["iterations"]
+    doc = json.loads(src.read_text())
+    # iterate 0: the design the record started from (a variant's: its start's end)
+    start = _end(json.loads((DIR / f"start_{doc['start']}.json").read_text()))[1] if "variants" in src.parts else None
+    its = [{"objective": float("nan"), "values": start or doc["start_values"]}] + doc["iterations"]
     picks = sorted({0, len(its) - 1, *range(0, len(its), every)})
-    rec = json.loads(PATH_OUT.read_text()) if PATH_OUT.exists() else {}
+    out = pathlib.Path(str(PATH_OUT).format(stem=src.stem))
+    rec = json.loads(out.read_text()) if out.exists() else {}
     if rec.get("record") != os.path.relpath(src, REPO) or rec.get("angles_rad") != angles:
         rec = {
             "command": f"python benchmarks/experiment_design_switching.py path --record {os.path.relpath(src, REPO)} "
@@ -513,7 +545,7 @@ def path_study(record: str, every: int, angles: list[float]) -> None:
         ok = [abs(r["corr_F_C_omega_s"]) <= GOAL_CORR and max(r["crlb_relative"].values()) <= GOAL_CRLB for r in rows]
         logdets = [r["log_det_fisher"] for r in rows]
         rec["iterates"][str(i)] = {
-            "iteration": i + 1,
+            "iteration": i,
             "smooth_objective": its[i]["objective"],
             "angles": rows,
             "goal_at_every_angle": all(ok),
@@ -522,10 +554,10 @@ def path_study(record: str, every: int, angles: list[float]) -> None:
             "worst_abs_corr": max(abs(r["corr_F_C_omega_s"]) for r in rows),
             "wall_s": time.perf_counter() - t0,
         }
-        _write(PATH_OUT, rec)
+        _write(out, rec)
         e = rec["iterates"][str(i)]
         print(
-            f"iterate {i + 1}: log det min {e['log_det_min']:.2f} mean {e['log_det_mean']:.2f}, worst |corr| "
+            f"iterate {i}: log det min {e['log_det_min']:.2f} mean {e['log_det_mean']:.2f}, worst |corr| "
             f"{e['worst_abs_corr']:.3f}, goal at every angle: {e['goal_at_every_angle']} ({e['wall_s']:.0f} s)",
             flush=True,
         )
@@ -536,10 +568,11 @@ def path_study(record: str, every: int, angles: list[float]) -> None:
             "iterate": int(best),
             **{k: rec["iterates"][best][k] for k in ("iteration", "log_det_min", "log_det_mean", "worst_abs_corr")},
         }
+        folder = DIR / f"experiments_robust_{src.stem}"
         for k, d in enumerate(sch.descriptions(its[int(best)]["values"])):
-            _write(DIR / "experiments_robust" / f"robust_{k + 1}.json", d)
-        _write(PATH_OUT, rec)
-        print(f"robust pick: iteration {rec['robust_pick']['iteration']}, written to {DIR / 'experiments_robust'}")
+            _write(folder / f"robust_{k + 1}.json", d)
+        _write(out, rec)
+        print(f"robust pick: iterate {rec['robust_pick']['iteration']}, written to {folder}")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -849,6 +882,10 @@ def main() -> None:
     o.add_argument("--iterations", type=int, default=15)
     o.add_argument("--rtol", type=float, default=1e-7, help="solver tolerance while optimising (default 1e-7)")
     o.add_argument("--hold", nargs="*", default=[], help="name parts of variables held (a variant: see optimise)")
+    o.add_argument(
+        "--spin-angles", nargs="+", type=float, default=[0.0], help="flywheel angles (rad) the information averages"
+    )
+    o.add_argument("--from-iterate", type=int, default=None, help="a variant's start: the plain start's iterate K")
     sub.add_parser("table")
     ph = sub.add_parser("phase")
     ph.add_argument(
@@ -881,7 +918,7 @@ def main() -> None:
     nz.add_argument("--record", default=str(NOISE_OUT), help="the record to write (one per design)")
     a = ap.parse_args()
     if a.cmd == "optimise":
-        optimise(a.start, a.iterations, a.rtol, tuple(a.hold))
+        optimise(a.start, a.iterations, a.rtol, tuple(a.hold), tuple(a.spin_angles), a.from_iterate)
     elif a.cmd == "physics":
         physics()
     elif a.cmd == "mc":

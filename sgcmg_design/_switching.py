@@ -450,10 +450,24 @@ class SwitchingSchedule:
         *,
         options: idf.FitOptions | None = None,
         rate_weight: float = 1e3,
+        spin_angles_rad: Sequence[float] = (0.0,),
     ) -> tuple[list[Block], idf.InformationModel]:
         """One ``Block`` per log (one shared function): its relative information F_k with the
         smooth phase (flywheel phase eliminated), and the rate penalty rate_weight *
-        mean((|rate| / limit - 1)_+^2) on the predicted sample-to-sample gimbal rate."""
+        mean((|rate| / limit - 1)_+^2) on the predicted sample-to-sample gimbal rate.
+
+        ``spin_angles_rad``: the flywheel's angle when the log starts (rad; the descriptions write
+        0).  A rig that does not start its drive at a known flywheel angle cannot choose it, and a
+        design tuned to one angle can lose its gain at another.  With several angles F_k is the
+        mean of the log's information over them (the expected information for an angle drawn
+        from those values), so the criterion rewards a design that is good whatever the angle;
+        each angle costs one more solve and its Jacobian.  The penalty is the first angle's.
+
+        Raises:
+            ValueError: no spin angle, or one that is not finite."""
+        angles = [float(a) for a in spin_angles_rad]
+        if not angles or not all(math.isfinite(a) for a in angles):
+            raise ValueError(f"spin_angles_rad {spin_angles_rad!r}: give at least one finite angle (rad)")
         mid = {n: 0.5 * (lo + hi) for n, (lo, hi) in self.bounds.items()}
         template = [self.description(mid, 0)]
         im = idf.InformationModel(template, free, params, options=options)
@@ -471,10 +485,14 @@ class SwitchingSchedule:
                 sj.Signal.constant(v[2]),
                 self.phase_signal(vals, 0),
             )
-            fk, r = im.log_fisher_and_residual(inputs, ts, jnp.zeros(2), 0.0, sigma)
+            fk, r = im.log_fisher_and_residual(inputs, ts, jnp.zeros(2), angles[0], sigma)
             # a failed solve returns the fitter's constant failure residual, whose derivatives are
             # no information: make the criterion NaN there, so that the line search backs off
             failed = jnp.any(jnp.abs(r) >= failed_level)
+            for a in angles[1:]:  # one solve each (vmap would batch the lanes unvectorised on a CPU)
+                fa, ra = im.log_fisher_and_residual(inputs, ts, jnp.zeros(2), a, sigma)
+                fk, failed = fk + fa, failed | jnp.any(jnp.abs(ra) >= failed_level)
+            fk = fk / len(angles)
             fk = jnp.where(failed, jnp.nan, fk)
             return fk, rate_penalty(r, dt, limit, rate_weight)
 

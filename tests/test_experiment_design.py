@@ -488,3 +488,31 @@ def test_switching_schedule_bounds_and_its_staircase_description():
         sd.SwitchingSchedule(1, 12, 0.13, lim).description(
             sd.SwitchingSchedule(1, 12, 0.13, lim).start([3000], [41000], [400], 1.2), 0
         )
+
+
+def test_switching_blocks_average_the_information_over_the_flywheels_starting_angle():
+    """``spin_angles_rad``: a log's F_k is the mean of its information over the flywheel's angle
+    at the start.  Reference: ``identification.information_matrix`` of the written description
+    (the 1 ms staircase of the smooth drive, so a few % apart) with the description's angle set to
+    each; the angle moves log det F by ~1 here, so the average is told from either angle alone."""
+    import sgcmg_design as sd
+
+    lim = sd.ScheduleLimits(frequency_Hz=(41000.0, 46000.0), gimbal_rate_rad_s=4.0)
+    sch = sd.SwitchingSchedule(1, 1, 0.3, lim)
+    st = sch.start([4500], [41000], [400], 1.5)
+    free = ["friction.F_S", "friction.omega_s", "bearing.preload"]
+    p = sj.paper_params()
+    (blk,), _ = sch.blocks(free, p, spin_angles_rad=(0.0, math.pi))
+    got = np.asarray(blk.fn(jnp.asarray([st[n] for n in blk.names]))[0])
+    d = sch.description(st, 0)
+    at = [
+        idf.information_matrix(idf.parse_experiment({**d, "initial": {**d["initial"], "spin_angle_rad": a}}), free, p)
+        for a in (0.0, math.pi)
+    ]
+    ref = 0.5 * (at[0].fisher + at[1].fisher)
+    logdet = lambda f: float(np.linalg.slogdet(f)[1])  # noqa: E731
+    assert np.linalg.norm(got - ref) < 0.03 * np.linalg.norm(ref)
+    assert abs(logdet(got) - logdet(ref)) < 0.1
+    assert min(abs(logdet(got) - logdet(a.fisher)) for a in at) > 0.4
+    with pytest.raises(ValueError, match="spin_angles_rad"):
+        sch.blocks(free, p, spin_angles_rad=())
