@@ -130,6 +130,13 @@ def _end(rec: dict) -> tuple[float, dict]:
     return it["objective"], it["values"]
 
 
+def _variant_start(plain: dict, from_iterate: int | None) -> dict:
+    """A variant's first design: its plain start's end, or that start's iterate K (0: the start)."""
+    if from_iterate is None:
+        return _end(plain)[1]
+    return plain["start_values"] if from_iterate == 0 else plain["iterations"][from_iterate - 1]["values"]
+
+
 def schedule() -> SwitchingSchedule:
     return SwitchingSchedule(N_LOGS, N_SWITCHES, DURATION, LIMITS)
 
@@ -165,12 +172,7 @@ def optimise(
         return
     x0 = sch.start(*STARTS[start])
     if variant:
-        plain = json.loads((DIR / f"start_{start}.json").read_text())
-        x0 = (
-            _end(plain)[1]
-            if from_iterate is None
-            else (plain["start_values"] if from_iterate == 0 else plain["iterations"][from_iterate - 1]["values"])
-        )
+        x0 = _variant_start(json.loads((DIR / f"start_{start}.json").read_text()), from_iterate)
     previous = []
     if rec and rec.get("iterations"):
         x0 = rec["iterations"][-1]["values"]
@@ -518,8 +520,10 @@ def path_study(record: str, every: int, angles: list[float]) -> None:
     sch = schedule()
     src = pathlib.Path(record)
     doc = json.loads(src.read_text())
-    # iterate 0: the design the record started from (a variant's: its start's end)
-    start = _end(json.loads((DIR / f"start_{doc['start']}.json").read_text()))[1] if "variants" in src.parts else None
+    # iterate 0: the design the record started from (a variant's: its start's end or iterate K)
+    start = None
+    if "variants" in src.parts:
+        start = _variant_start(json.loads((DIR / f"start_{doc['start']}.json").read_text()), doc.get("from_iterate"))
     its = [{"objective": float("nan"), "values": start or doc["start_values"]}] + doc["iterations"]
     picks = sorted({0, len(its) - 1, *range(0, len(its), every)})
     out = pathlib.Path(str(PATH_OUT).format(stem=src.stem))
