@@ -206,7 +206,11 @@ def _optimise(req, schedule, start, params, t0) -> tuple[dict, dict]:
     import sgcmg_design as sd
 
     opts = idf.FitOptions(rtol=req.rtol, atol=req.rtol)
-    blocks, im = schedule.blocks(None if req.free is None else list(req.free), params, options=opts)
+    free = None if req.free is None else list(req.free)
+    if req.kind == "switching":
+        blocks, im = schedule.blocks(free, params, options=opts, spin_angles_rad=req.spin_angles_rad)
+    else:
+        blocks, im = schedule.blocks(free, params, options=opts)
 
     def progress(it, obj, _vals):
         print(f"iteration {it}: criterion {obj:.4f} ({time.perf_counter() - t0:.0f} s)", flush=True)
@@ -257,7 +261,12 @@ def _optimise(req, schedule, start, params, t0) -> tuple[dict, dict]:
             first_step=req.first_step,
             rtol=req.rtol,
         ),
-        switching=dict(switches=req.switches, switch_width_s=req.switch_width_s, switch_window=req.switch_window),
+        switching=dict(
+            switches=req.switches,
+            switch_width_s=req.switch_width_s,
+            switch_window=req.switch_window,
+            spin_angles_rad=list(req.spin_angles_rad),
+        ),
     )
 
 

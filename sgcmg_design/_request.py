@@ -56,6 +56,8 @@ REQUEST_KEYS = {
     "ftol": "L-BFGS-B's tolerance on the criterion's change per iteration (default 1e-3); kind switching",
     "first_step": "the largest first step of L-BFGS-B, as a fraction of each range (default 0.05); kind switching",
     "start": "start {flywheel_speed_rpm, frequency_Hz, voltage_V: one per log, phase_rad}; kind switching",
+    "spin_angles_rad": "the flywheel's angles at a log's start (rad) the information is averaged over (default [0]: "
+    "the angle the descriptions write); kind switching",
     "speed_resolution_rpm": "the logged flywheel speed's resolution (rpm) for the designed set's SDs beside its bounds "
     "(default 0.1, the synthesizer's; 0: none)",
     "rtol": "solver tolerance while optimising (default 1e-8; the reported bounds always use the default)",
@@ -71,7 +73,16 @@ KINDS = ("segments", "switching")
 """The schedule kinds of a request: ``Schedule`` and ``SwitchingSchedule``."""
 KIND_KEYS = {
     "segments": ("segments", "learning_rate"),
-    "switching": ("switches", "switch_width_s", "switch_window", "gtol", "ftol", "first_step", "start"),
+    "switching": (
+        "switches",
+        "switch_width_s",
+        "switch_window",
+        "gtol",
+        "ftol",
+        "first_step",
+        "start",
+        "spin_angles_rad",
+    ),
 }
 """The keys that belong to one kind only."""
 START_KEYS = ("flywheel_speed_rpm", "frequency_Hz", "voltage_V", "phase_rad")
@@ -107,6 +118,8 @@ class DesignRequest:
         start: the start design {flywheel_speed_rpm, frequency_Hz, voltage_V: tuples of one value
             per log, phase_rad: a float}, or None: speeds spread over their range, the lowest
             frequency, the highest voltage, 0.95 of the phase limit (kind switching).
+        spin_angles_rad: the flywheel's angles at a log's start (rad) that each log's information is
+            averaged over (``SwitchingSchedule.blocks``; kind switching).
         speed_resolution_rpm: the logged speed's resolution (rpm) of
             ``sgcmg_design.speed_noise_covariance``, reported beside the designed set's bounds
             (0: not computed).
@@ -135,6 +148,7 @@ class DesignRequest:
     first_step: float = 0.05
     start: Mapping[str, Any] | None = None
     speed_resolution_rpm: float = 0.1
+    spin_angles_rad: tuple[float, ...] = (0.0,)
 
 
 class _RequestStyle(idf.SchemaStyle):
@@ -249,6 +263,16 @@ def _start(v, key: str, ctx) -> dict[str, Any]:
     return out
 
 
+def _angles(v, key: str, ctx) -> tuple[float, ...]:
+    if not (isinstance(v, list) and 1 <= len(v) <= 64 and all(idf.number_problem(a) is None for a in v)):
+        raise ctx.style.error(
+            key,
+            f"{v!r} is not a list of 1 to 64 finite angles",
+            "give the angles in rad, e.g. [0, 1.5708, 3.1416, 4.7124]",
+        )
+    return tuple(float(a) for a in v)
+
+
 _HALF_PI = math.pi / 2
 SCHEMA: dict[str, idf.SchemaKey] = {
     "total_duration_s": _number_key(
@@ -273,6 +297,7 @@ SCHEMA: dict[str, idf.SchemaKey] = {
     "ftol": _number_key(0.0, 1e3, default=1e-3),
     "first_step": _number_key(1e-6, 1.0, default=0.05),
     "start": idf.SchemaKey("any", null="keep", default=None, parse=_start),
+    "spin_angles_rad": idf.SchemaKey("any", default=[0.0], parse=_angles),
     "speed_resolution_rpm": _number_key(0.0, 100.0, default=0.1),
     "rtol": _number_key(1e-13, 1e-3, default=1e-8),
     "criterion": idf.SchemaKey(
@@ -369,6 +394,7 @@ def parse_design_request(doc: Any, path: str | os.PathLike) -> DesignRequest:
         first_step=r["first_step"],
         start=r["start"],
         speed_resolution_rpm=r["speed_resolution_rpm"],
+        spin_angles_rad=tuple(r["spin_angles_rad"]),
     )
 
 

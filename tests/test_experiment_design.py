@@ -234,6 +234,9 @@ def test_design_experiment_cli_reports_a_bad_request_without_a_traceback(tmp_pat
         ),
         (dict(kind="switching", segments=None, start={"speed": 1}), "start.speed: unknown key"),
         (dict(total_duration_s=0.2005), "not a whole number of samples"),
+        (dict(spin_angles_rad=[0.0]), 'spin_angles_rad: belongs to kind "switching"'),
+        (dict(kind="switching", segments=None, spin_angles_rad=[]), "spin_angles_rad.*1 to 64 finite angles"),
+        (dict(kind="switching", segments=None, spin_angles_rad=[0, "pi"]), "spin_angles_rad.*finite angles"),
     ],
 )
 def test_switching_request_errors_name_the_key_and_the_fix(tmp_path, change, match):
@@ -250,6 +253,9 @@ def test_a_switching_request_reads_with_its_defaults_and_the_example_is_valid(tm
 
     req = parse_request(_request(tmp_path, kind="switching", segments=None, limits={"voltage_V": [50, 400]}))
     assert (req.kind, req.switches, req.switch_width_s, req.switch_window) == ("switching", 2, 0.002, 0.4)
+    assert req.spin_angles_rad == (0.0,)
+    two = parse_request(_request(tmp_path, kind="switching", segments=None, spin_angles_rad=[0, 3.0]))
+    assert two.spin_angles_rad == (0.0, 3.0)
     st = switching_start(req)
     assert st["flywheel_speed_rpm"] == [3000.0, 6000.0] and st["voltage_V"] == [400.0, 400.0]
     assert st["phase_rad"] == pytest.approx(0.95 * math.pi / 2)
@@ -286,6 +292,7 @@ def test_design_experiment_cli_runs_a_switching_request_and_writes_its_outputs_a
     assert doc["kind"] == "switching" and doc["optimiser"]["method"] == "scipy L-BFGS-B"
     assert doc["optimiser"]["iterations"] == 1 and len(doc["history"]) == 1
     assert doc["free"] == ["friction.F_S", "friction.omega_s"]
+    assert doc["switching"]["spin_angles_rad"] == [0.0]
     t1 = doc["design_variables"]["e0.t1"]
     assert 0.15 - 0.4 * 0.15 <= t1 <= 0.15 + 0.4 * 0.15
     speed = doc["designed"]["with_speed_resolution"]  # the SDs with the logged speed's 0.1 rpm
