@@ -9,6 +9,7 @@ several starts, then the Cramer-Rao table of the bundled set, the issue-13 desig
     python benchmarks/experiment_design_switching.py path [--record START_RECORD] [--every 5] [--angles RAD ...]
     python benchmarks/experiment_design_switching.py ruggedness [--start A] [--rtols 1e-7 1e-9] [--hold speed_rpm]
     python benchmarks/experiment_design_switching.py mc [--seeds 10] [--experiments DIR] [--variant V] [--record PATH]
+    python benchmarks/experiment_design_switching.py refit --record MC_RECORD --seeds 0 [--starts 4]
     python benchmarks/experiment_design_switching.py noise [--variants V ...] [--seeds 8] [--experiments DIR] [--record PATH]
 
 ``optimise``: four logs of 1.75 s (7 s, the bundled set's total), six smooth phase switches per log
@@ -26,6 +27,9 @@ values), RMS error against the CRLB, to ``benchmarks/results/experiment_design_s
 
 ``mc --variant V``: the same with one part of the synthesis switched off (``VARIANTS``), to
 ``..._mc_V.json``.
+
+``refit``: seeds of an ``mc`` record fitted again from several starts (``identification.multistart``),
+into the record's ``refits``.
 
 ``noise`` (issue 31.3, why the errors exceed the bound): per ``VARIANTS`` entry (the synthesis as
 ``mc``'s, or with the speed noise, the ripple, the hall sensor's 0.1 rpm rounding or the encoder's
@@ -403,6 +407,71 @@ def physics() -> None:
 MC_OUT = HERE / "results" / "experiment_design_switching_mc.json"
 
 
+def _mc_logs(truth, synth_descs, patch, rewrite, seed: int, tmp: str) -> list:
+    """``mc``'s logs of one seed: each description synthesized at the truth (measurement seed
+    1000 seed + k), loaded back (and rewritten by a variant)."""
+    logs = []
+    for k, d in enumerate(synth_descs):
+        stem = os.path.join(tmp, f"log{k}")
+        with patch:
+            idf.synthesize(truth, d, stem, seed=1000 * seed + k)
+        log = idf.load_log(stem + ".csv")
+        logs.append(log if rewrite is None else rewrite(log, d, 1000 * seed + k))
+    return logs
+
+
+def refit(record: str, seeds: list[int], starts: int, max_iterations: int) -> None:
+    """A Monte Carlo record's seeds fitted again from ``starts`` points (``identification.multistart``:
+    the paper's values and log-uniform draws within a factor 2, draw seed 0): whether a fit that
+    ended in a second minimum is found from other starts.  Into the record's ``refits`` (only the
+    baseline variant's synthesis; resumable per seed)."""
+    truth = sj.load_params(REPO / "data" / "params_true.json")
+    tv = {n: float(sj.get_param(truth, n)) for n in FREE}
+    path = pathlib.Path(record)
+    rec = json.loads(path.read_text())
+    if rec.get("variant", "baseline") != "baseline":
+        raise SystemExit(f"{path}: refit reads the baseline synthesis only")
+    descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(REPO, rec["experiments"], "*.json")))]
+    if [json.dumps(d["drive"], sort_keys=True) for d in descs] != rec["drives"]:
+        raise SystemExit(f"{path}: its experiments folder no longer holds the drives it was run on")
+    synth_descs, patch, rewrite = _variant("baseline", descs)
+    refits = rec.setdefault("refits", {})
+    for seed in seeds:
+        if str(seed) in refits:
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            logs = _mc_logs(truth, synth_descs, patch, rewrite, seed, tmp)
+            t0 = time.perf_counter()
+            best, all_ = idf.multistart(
+                logs,
+                FREE,
+                n_starts=starts,
+                base=sj.paper_params(),
+                options=idf.FitOptions(max_iterations=max_iterations),
+            )
+            wall = time.perf_counter() - t0
+        refits[str(seed)] = {
+            "command": f"python benchmarks/experiment_design_switching.py refit --record {os.path.relpath(path, REPO)} "
+            f"--seeds {seed} --starts {starts}",
+            "starts": [
+                {
+                    "cost": float(r.cost),
+                    "relative_error": {n: float(v) / tv[n] - 1 for n, v in zip(FREE, r.values)},
+                    "status": idf.result_document(r)["status"],
+                }
+                for r in all_
+            ],
+            "best_cost": float(best.cost),
+            "best_relative_error": {n: float(v) / tv[n] - 1 for n, v in zip(FREE, best.values)},
+            "wall_s": wall,
+        }
+        _write(path, rec)
+        print(
+            f"seed {seed}: costs {[round(x['cost'], 1) for x in refits[str(seed)]['starts']]} ({wall:.0f} s)",
+            flush=True,
+        )
+
+
 def monte_carlo(
     seeds: int, max_iterations: int, folder: str, variant: str = "baseline", record: str | None = None
 ) -> None:
@@ -437,13 +506,7 @@ def monte_carlo(
         if str(seed) in rec["fits"]:
             continue
         with tempfile.TemporaryDirectory() as tmp:
-            logs = []
-            for k, d in enumerate(synth_descs):
-                stem = os.path.join(tmp, f"log{k}")
-                with patch:
-                    idf.synthesize(truth, d, stem, seed=1000 * seed + k)
-                log = idf.load_log(stem + ".csv")
-                logs.append(log if rewrite is None else rewrite(log, d, 1000 * seed + k))
+            logs = _mc_logs(truth, synth_descs, patch, rewrite, seed, tmp)
             t0, c0 = time.perf_counter(), time.process_time()
             res = idf.fit(logs, FREE, base=sj.paper_params(), options=idf.FitOptions(max_iterations=max_iterations))
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -915,6 +978,11 @@ def main() -> None:
     m.add_argument("--experiments", default=str(DIR / "experiments"), help="folder of the set's descriptions")
     m.add_argument("--variant", default="baseline", choices=sorted(VARIANTS), help="what the synthesis leaves out")
     m.add_argument("--record", default=None, help="the record to write (default by variant; one per design)")
+    rf = sub.add_parser("refit")
+    rf.add_argument("--record", default=str(MC_OUT))
+    rf.add_argument("--seeds", nargs="+", type=int, required=True)
+    rf.add_argument("--starts", type=int, default=4)
+    rf.add_argument("--max-iterations", type=int, default=40)
     nz = sub.add_parser("noise")
     nz.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=sorted(VARIANTS))
     nz.add_argument("--seeds", type=int, default=8)
@@ -927,6 +995,8 @@ def main() -> None:
         physics()
     elif a.cmd == "mc":
         monte_carlo(a.seeds, a.max_iterations, a.experiments, a.variant, a.record)
+    elif a.cmd == "refit":
+        refit(a.record, a.seeds, a.starts, a.max_iterations)
     elif a.cmd == "phase":
         phase_study(a.folders, a.angles)
     elif a.cmd == "path":
