@@ -548,6 +548,16 @@ def monte_carlo(
 PHASE_OUT = HERE / "results" / "experiment_design_switching_phase.json"
 
 
+def _at_angles(descs: list[dict], angles: list[float], params) -> list[dict]:
+    """``_summary`` of a set's information at ``params`` with every log's initial flywheel angle set
+    to each of ``angles`` (rad) in turn."""
+    rows = []
+    for a in angles:
+        shifted = [idf.parse_experiment({**d, "initial": {**d["initial"], "spin_angle_rad": a}}) for d in descs]
+        rows.append({"spin_angle_rad": a, **_summary(idf.information_matrix(shifted, FREE, params))})
+    return rows
+
+
 def phase_study(folders: list[str], angles: list[float]) -> None:
     """Each set's log det F and CRLBs at the truth with every log's initial flywheel spin angle set
     to each of ``angles`` (rad; the descriptions hold 0): how much of a design's information hangs
@@ -556,12 +566,13 @@ def phase_study(folders: list[str], angles: list[float]) -> None:
     rec = {"command": "python benchmarks/experiment_design_switching.py phase", "angles_rad": angles, "sets": {}}
     for folder in folders:
         descs = [idf.load_experiment(f) for f in sorted(glob.glob(os.path.join(folder, "*.json")))]
-        rows = []
-        for a in angles:
-            shifted = [idf.parse_experiment({**d, "initial": {**d["initial"], "spin_angle_rad": a}}) for d in descs]
-            row = {"spin_angle_rad": a, **_summary(idf.information_matrix(shifted, FREE, truth))}
-            rows.append(row)
-            print(f"{os.path.relpath(folder, REPO)} at {a:.3f} rad: log det {row['log_det_fisher']:.3f}", flush=True)
+        rows = _at_angles(descs, angles, truth)
+        for row in rows:
+            print(
+                f"{os.path.relpath(folder, REPO)} at {row['spin_angle_rad']:.3f} rad: log det "
+                f"{row['log_det_fisher']:.3f}",
+                flush=True,
+            )
         rec["sets"][os.path.relpath(folder, REPO)] = rows
         _write(PHASE_OUT, rec)
 
@@ -604,11 +615,7 @@ def path_study(record: str, every: int, angles: list[float]) -> None:
         if str(i) in rec["iterates"]:
             continue
         t0 = time.perf_counter()
-        descs = sch.descriptions(its[i]["values"])
-        rows = []
-        for a in angles:
-            shifted = [idf.parse_experiment({**d, "initial": {**d["initial"], "spin_angle_rad": a}}) for d in descs]
-            rows.append({"spin_angle_rad": a, **_summary(idf.information_matrix(shifted, FREE, truth))})
+        rows = _at_angles(sch.descriptions(its[i]["values"]), angles, truth)
         ok = [abs(r["corr_F_C_omega_s"]) <= GOAL_CORR and max(r["crlb_relative"].values()) <= GOAL_CRLB for r in rows]
         logdets = [r["log_det_fisher"] for r in rows]
         rec["iterates"][str(i)] = {

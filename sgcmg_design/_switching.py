@@ -485,16 +485,14 @@ class SwitchingSchedule:
                 sj.Signal.constant(v[2]),
                 self.phase_signal(vals, 0),
             )
-            fk, r = im.log_fisher_and_residual(inputs, ts, jnp.zeros(2), angles[0], sigma)
+            # one solve per angle (vmap would batch the lanes unvectorised on a CPU)
+            parts = [im.log_fisher_and_residual(inputs, ts, jnp.zeros(2), a, sigma) for a in angles]
+            fk = sum(f for f, _ in parts) / len(angles)
             # a failed solve returns the fitter's constant failure residual, whose derivatives are
             # no information: make the criterion NaN there, so that the line search backs off
-            failed = jnp.any(jnp.abs(r) >= failed_level)
-            for a in angles[1:]:  # one solve each (vmap would batch the lanes unvectorised on a CPU)
-                fa, ra = im.log_fisher_and_residual(inputs, ts, jnp.zeros(2), a, sigma)
-                fk, failed = fk + fa, failed | jnp.any(jnp.abs(ra) >= failed_level)
-            fk = fk / len(angles)
+            failed = jnp.any(jnp.stack([jnp.any(jnp.abs(r) >= failed_level) for _, r in parts]))
             fk = jnp.where(failed, jnp.nan, fk)
-            return fk, rate_penalty(r, dt, limit, rate_weight)
+            return fk, rate_penalty(parts[0][1], dt, limit, rate_weight)
 
         return [Block(fn, self.block_names(k)) for k in range(self.n_experiments)], im
 

@@ -52,8 +52,12 @@ def _controlled_solve(rtol: float) -> tuple[np.ndarray, np.ndarray]:
     """(the error-controlled Jacobian, the primal of that differentiated solve) at 4500 rpm, from
     one program (computed once per rtol for the tests below)."""
     if rtol not in _CONTROLLED:
-        th = lambda u: _theta(u, 4500.0, rtol, sj.ErrorControlledForward())  # noqa: E731
-        jac, primal = jax.jit(jax.jacfwd(lambda u: (th(u), th(u)), has_aux=True))(U0)
+
+        def th(u):
+            y = _theta(u, 4500.0, rtol, sj.ErrorControlledForward())
+            return y, y  # (the output differentiated, the primal as aux): one solve
+
+        jac, primal = jax.jit(jax.jacfwd(th, has_aux=True))(U0)
         _CONTROLLED[rtol] = (np.asarray(jac), np.asarray(primal))
     return _CONTROLLED[rtol]
 
