@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ._cbrt import nonnegative_cbrt
 from ._elliptic import ellipke_complementary
 from ._params import BearingParams
 
@@ -339,7 +340,7 @@ def radial_stiffness(b: BearingParams, F_r: ArrayLike, coefficient: ArrayLike | 
     """
     if coefficient is None:
         coefficient = deflection_coefficient(b)
-    return 1.5 / jnp.asarray(coefficient) * jnp.cbrt(jnp.asarray(F_r, dtype=jnp.result_type(float)) + b.preload)
+    return 1.5 / jnp.asarray(coefficient) * nonnegative_cbrt(jnp.asarray(F_r, dtype=jnp.result_type(float)) + b.preload)
 
 
 def rotational_stiffness(b: BearingParams, F_r: ArrayLike, coefficient: ArrayLike | None = None) -> Float[Array, ...]:
