@@ -92,7 +92,8 @@ def main() -> None:
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
-        print(json.dumps(dict(runtime=sj.runtime_settings().fused_loop, rows=_rows(a.repeats))))
+        doc = dict(runtime=sj.runtime_settings().fused_loop, package=sj.__file__, rows=_rows(a.repeats))
+        print(json.dumps(doc))
         return
     from _common import machine_info
 

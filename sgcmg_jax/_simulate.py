@@ -124,6 +124,8 @@ def initial_state(
         The state, shape (9,), in the order of ``STATE_NAMES`` (the PI loop's integral 0).
     """
     vals = [phi, psi, dphi, dpsi, theta, gimbal_rate, xi, spin_angle, 0.0]
+    if not any(is_traced(v) for v in vals) and all(np.ndim(v) == 0 for v in vals):
+        return jnp.asarray(np.array([np.float64(v) for v in vals]))  # one transfer, not nine ops
     return jnp.stack([jnp.asarray(v, jnp.float64) for v in vals])
 
 
