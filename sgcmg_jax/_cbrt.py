@@ -54,4 +54,5 @@ def nonnegative_cbrt(x: ArrayLike) -> Float[Array, "*shape"]:
 def _nonnegative_cbrt_jvp(primals, tangents):
     (x,), (dx,) = primals, tangents
     y = nonnegative_cbrt(x)
-    return y, dx / (3.0 * y * y)
+    # the reciprocal once on the primal side, so a batch of tangents (jacfwd) costs multiplies
+    return y, dx * (1.0 / (3.0 * y * y))
