@@ -1,17 +1,18 @@
 #!/usr/bin/env bash
-# Regenerate the bundled SYNTHETIC data set bit for bit: data/params_true.json and data/logs/*.
+# Regenerate the bundled SYNTHETIC data set: data/params_true.json and data/logs/* (what comes back
+# bit for bit and what does not: below).
 # Run from anywhere with the project's Python environment active (or PYTHON=/path/to/python).
 # Uses `sgcmg synthesize` when the installed `sgcmg` has that sub-command, otherwise the same code
 # through `python -m sgcmg_cli synthesize` (identical arguments, identical bytes).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY="${PYTHON:-python}"
-# The bundled logs were written under XLA's default CPU loop runtime.  Under the fused loop that
-# sgcmg_jax sets by default (sgcmg_jax/_runtime.py) the solves round differently and the adaptive
-# path moves at the tolerance level (~1e-3 encoder counts): 7 of the 8 CSVs come out the same and
-# constant_rate_6000 differs in one sample (t = 0.574 s, which sat 0.0015 counts from a half count),
-# and the sidecars' step counts differ.  The default runtime regenerates every byte.
-export SGCMG_FUSED_LOOP=0
+# The bundled logs were written by an earlier build (XLA's default CPU loop runtime, lax.cbrt in the
+# bearing stiffness).  Today's build rounds differently, and an adaptive path moves at the tolerance
+# level when the rounding does (~1e-3 encoder counts): the CSVs come back identical but for one
+# sample of constant_rate_6000, a reading that sat at a half count (t = 0.957 s, 58933 against 58932
+# counts; under SGCMG_FUSED_LOOP=0, t = 0.574 s instead), and the sidecars' step counts differ.  The
+# logs are the main job's data and are kept as they are.
 
 if command -v sgcmg >/dev/null 2>&1 && sgcmg synthesize --help >/dev/null 2>&1; then
     synth() { sgcmg synthesize "$@"; }
