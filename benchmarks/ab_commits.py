@@ -84,6 +84,10 @@ def main() -> None:
             rows[case].update(end_angle=angles, attempted_steps=steps,
                               us_per_step={s: 1e6 * best[s] / steps[s] for s in runs})  # fmt: skip
             extra = f"  {angles['ref']:.12f} / {angles['tree']:.12f}"
+        if "ns_per_evaluation" in runs["tree"][0][case]:
+            per = {s: min(run[case]["ns_per_evaluation"] for run in runs[s]) for s in runs}
+            rows[case].update(ns_per_evaluation=per)
+            extra = f"  {per['ref']:.1f} / {per['tree']:.1f} ns per evaluation"
         print(f"{case:<14}{1e3 * best['ref']:>11.1f} ms{1e3 * best['tree']:>11.1f} ms"
               f"{rows[case]['speedup']:>9.2f}x{extra}")  # fmt: skip
     doc = dict(

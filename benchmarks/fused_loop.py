@@ -11,6 +11,8 @@ default: each kernel of the loop body dispatched on every iteration):
 - ``forward_0.5s``: the same over 0.5 s;
 - ``jacfwd``: ``jax.jacfwd`` of the 0.5 s gimbal angle over the six fitted parameters (sigma0,
   sigma1, F_S, F_C, omega_s, preload), ``diffrax.ForwardMode``;
+- ``field``: the vector field alone, 100 000 x 6 evaluations in a ``lax.fori_loop`` (per
+  evaluation: ``ns_per_evaluation``), the physics without the solver;
 - ``grad``: ``jax.grad`` of a trajectory loss (sum of squares of the 0.5 s angle) over the same
   six, the default adjoint.
 
@@ -39,6 +41,7 @@ import numpy as np  # noqa: E402
 
 import sgcmg_jax as sj  # noqa: E402
 
+FIELD_ITERATIONS = 100_000
 NAMES = ("friction.sigma0", "friction.sigma1", "friction.F_S", "friction.F_C", "friction.omega_s", "bearing.preload")
 
 
@@ -59,8 +62,25 @@ def _rows(repeats: int) -> dict:
         return sj.simulate(with_x(x), inputs, ts, **kw).ys[:, 0]
 
     ts1, ts05 = jnp.linspace(0.0, 1.0, 1001), jnp.linspace(0.0, 0.5, 501)
+    y_field = sj.steady_initial_state(base, inputs, gimbal_rate=0.1)
+
+    @jax.jit
+    def field(x):
+        # the vector field alone: FIELD_ITERATIONS x 6 evaluations (one Tsit5 step's), each state
+        # depending on the last so that nothing is hoisted out of the loop
+        args = sj.make_args(sj.SGCMGModel(), with_x(x), inputs)
+        scale = jnp.asarray(sj.STATE_SCALE)
+
+        def body(i, z):
+            for k in range(6):
+                z = z + 1e-9 * sj.vector_field(i * 1e-6 + k * 1e-7, z * scale, args) / scale
+            return z
+
+        return jax.lax.fori_loop(0, FIELD_ITERATIONS, body, y_field / scale)
+
     solve = jax.jit(lambda x, ts: sj.simulate(with_x(x), inputs, ts))
     cases = {
+        "field": (lambda: field(x0), False),
         "forward_1s": (lambda: solve(x0, ts1), True),
         "forward_0.5s": (lambda: solve(x0, ts05), True),
         "jacfwd": (jax.jit(lambda: jax.jacfwd(lambda x: angle(x, ts05, diffrax.ForwardMode()))(x0)), False),
@@ -82,6 +102,8 @@ def _rows(repeats: int) -> dict:
             row.update(attempted_steps=steps, us_per_step=1e6 * min(walls) / steps, end_angle=float(r.ys[-1, 0]))
         else:
             row.update(result=[float(v) for v in np.ravel(r)[:6]])
+        if name == "field":
+            row.update(ns_per_evaluation=1e9 * min(walls) / (6 * FIELD_ITERATIONS))
         out[name] = row
     return out
 
