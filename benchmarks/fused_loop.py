@@ -12,7 +12,8 @@ default: each kernel of the loop body dispatched on every iteration):
 - ``jacfwd``: ``jax.jacfwd`` of the 0.5 s gimbal angle over the six fitted parameters (sigma0,
   sigma1, F_S, F_C, omega_s, preload), ``diffrax.ForwardMode``;
 - ``field``: the vector field alone, 100 000 x 6 evaluations in a ``lax.fori_loop`` (per
-  evaluation: ``ns_per_evaluation``), the physics without the solver;
+  evaluation: ``ns_per_evaluation``), the physics without the solver; ``field_traced`` the same
+  with every parameter an argument (as ``sj.simulate`` and the fits take them);
 - ``grad``: ``jax.grad`` of a trajectory loss (sum of squares of the 0.5 s angle) over the same
   six, the default adjoint.
 
@@ -64,11 +65,10 @@ def _rows(repeats: int) -> dict:
     ts1, ts05 = jnp.linspace(0.0, 1.0, 1001), jnp.linspace(0.0, 0.5, 501)
     y_field = sj.steady_initial_state(base, inputs, gimbal_rate=0.1)
 
-    @jax.jit
-    def field(x):
+    def field_of(params):
         # the vector field alone: FIELD_ITERATIONS x 6 evaluations (one Tsit5 step's), each state
         # depending on the last so that nothing is hoisted out of the loop
-        args = sj.make_args(sj.SGCMGModel(), with_x(x), inputs)
+        args = sj.make_args(sj.SGCMGModel(), params, inputs)
         scale = jnp.asarray(sj.STATE_SCALE)
 
         def body(i, z):
@@ -78,9 +78,13 @@ def _rows(repeats: int) -> dict:
 
         return jax.lax.fori_loop(0, FIELD_ITERATIONS, body, y_field / scale)
 
+    field = jax.jit(lambda x: field_of(with_x(x)))
+    field_traced = jax.jit(field_of)
+
     solve = jax.jit(lambda x, ts: sj.simulate(with_x(x), inputs, ts))
     cases = {
         "field": (lambda: field(x0), False),
+        "field_traced": (lambda: field_traced(base), False),
         "forward_1s": (lambda: solve(x0, ts1), True),
         "forward_0.5s": (lambda: solve(x0, ts05), True),
         "jacfwd": (jax.jit(lambda: jax.jacfwd(lambda x: angle(x, ts05, diffrax.ForwardMode()))(x0)), False),
@@ -102,7 +106,7 @@ def _rows(repeats: int) -> dict:
             row.update(attempted_steps=steps, us_per_step=1e6 * min(walls) / steps, end_angle=float(r.ys[-1, 0]))
         else:
             row.update(result=[float(v) for v in np.ravel(r)[:6]])
-        if name == "field":
+        if name.startswith("field"):
             row.update(ns_per_evaluation=1e9 * min(walls) / (6 * FIELD_ITERATIONS))
         out[name] = row
     return out

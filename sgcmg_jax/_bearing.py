@@ -318,7 +318,7 @@ def gyroscopic_radial_load(
         F_r, N, the broadcast shape.
     """
     spin = jnp.asarray(spin_rate, dtype=jnp.result_type(float))
-    return smooth_magnitude(gimbal_rate, b.eps_rate) * I_p * jnp.abs(spin) / b.l
+    return smooth_magnitude(gimbal_rate, b.eps_rate) * (I_p / b.l) * jnp.abs(spin)
 
 
 def radial_stiffness(b: BearingParams, F_r: ArrayLike, coefficient: ArrayLike | None = None) -> Float[Array, ...]:

@@ -96,7 +96,7 @@ def stribeck_curve(
     Returns:
         g(v) in N, even in v, between F_C and F_S.
     """
-    u = jnp.asarray(v) / v_s
+    u = jnp.asarray(v) * (1.0 / jnp.asarray(v_s))
     # For the paper's exponent 2, u*u avoids |u|**p, whose derivative with respect to p is 0*log(0)
     # = NaN at u = 0 and whose derivative with respect to u is infinite there for p < 1.
     if isinstance(exponent, (int, float)) and exponent == 2:

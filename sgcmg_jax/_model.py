@@ -172,7 +172,7 @@ def _terms(t, y: Float[Array, " 9"], args: ModelArgs) -> dict:
     force, dxi = model.friction(slip, xi, contact_coefficients(fr))
     drive_torque = usm.r0 * force
     inertia = usm.I_R + fw.I_r + p.gimbal.I_gy
-    domega = (drive_torque - p.gimbal.C_R * omega - t_z) / inertia  # Eq. 26
+    domega = (drive_torque - p.gimbal.C_R * omega - t_z) * (1.0 / inertia)  # Eq. 26
     dy = jnp.stack([dq[0], dq[1], ddq[0], ddq[1], omega, domega, dxi, spin_rate, e])
     return dict(dy=dy, k_phi=k_phi, T_z=t_z, w_st=w_st, drive_torque=drive_torque, spin_rate=spin_rate)
 
