@@ -1,13 +1,12 @@
-"""The cube root of the bearing stiffness (Eq. 22), at half of XLA's CPU cost.
+"""The cube root of the bearing stiffness (Eq. 22), at a fraction of XLA's CPU cost.
 
 k = (3/2) (A + B)^-1 (F_r + preload)^(1/3) is evaluated at every stage of every solver step, and
 XLA's CPU backend expands ``lax.cbrt`` in float64 into a long sequence (a ``pow``-like log/exp pair
-with corrections): about 75 ns of the vector field's 135-145 ns per evaluation on a 2-core EPYC,
-against about 30 ns for the root below (``benchmarks/step_cost.py``'s "fori" row).  It is the
-classic one: a seed from the float's bits (the exponent divided by three, with Kahan's tuned
-constant), then two Halley steps and one Newton step (cubic, cubic and quadratic convergence:
-relative error 3e-2 -> 2e-5 -> 6e-15 -> 1 ulp).  Within 2 ulp of the C library's ``cbrt``; XLA's
-own is within 3.
+with corrections) that cost more than half of the vector field (docs/performance.md, "The vector
+field's cube root").  The root here is the classic one: a seed from the float's bits (the exponent
+divided by three, with Kahan's tuned constant), then two Halley steps and one Newton step (cubic,
+cubic and quadratic convergence: relative error 3e-2 -> 2e-5 -> 6e-15 -> 1 ulp).  Within 2 ulp of
+the C library's ``cbrt``; XLA's own is within 3.
 """
 
 from __future__ import annotations

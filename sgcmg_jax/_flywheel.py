@@ -61,8 +61,7 @@ def rocking_acceleration(
     t_u = unbalance_torque(fw, spin_rate)
     gyro = spin_rate * fw.I_p
     # Multiplies by reciprocals: inside a solver loop the reciprocal of a parameter is computed once
-    # (loop-invariant), a division at every evaluation is not (with the other three such in the
-    # vector field: ~8 % of its cost with traced parameters, benchmarks/ab_commits.py).
+    # (loop-invariant), a division at every evaluation is not (docs/performance.md).
     inv_I_r = 1.0 / fw.I_r
     ddphi = (t_u * jnp.cos(spin_angle) - fw.c_rock * dphi - gyro * dpsi - k_phi * phi) * inv_I_r
     ddpsi = (t_u * jnp.sin(spin_angle) - fw.c_rock * dpsi + gyro * dphi - k_phi * psi) * inv_I_r
