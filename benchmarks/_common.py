@@ -139,5 +139,25 @@ def ratio(a, b):
     return None if (a is None or b is None or b == 0) else float(a) / float(b)
 
 
+def field_evaluations(args, y0, n_iter: int):
+    """The vector field alone, without a solver: ``n_iter`` x 6 evaluations (one Tsit5 step's) in
+    a ``lax.fori_loop`` on the scaled state, each state depending on the last so that nothing is
+    hoisted out of the loop.  ``args``: ``sj.make_args(...)``; ``y0``: a state (SI units).  Returns
+    the final scaled state (traceable: call it inside ``jax.jit``)."""
+    import jax
+    import jax.numpy as jnp
+
+    import sgcmg_jax as sj
+
+    scale = jnp.asarray(sj.STATE_SCALE)
+
+    def body(i, z):
+        for k in range(6):
+            z = z + 1e-9 * sj.vector_field(i * 1e-6 + k * 1e-7, z * scale, args) / scale
+        return z
+
+    return jax.lax.fori_loop(0, n_iter, body, y0 / scale)
+
+
 def ts_grid(duration: float) -> np.ndarray:
     return np.linspace(0.0, duration, int(round(duration / OUT_DT)) + 1)

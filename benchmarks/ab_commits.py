@@ -74,9 +74,13 @@ def main() -> None:
     rows = {}
     print(f"{'case':<14}{ref:>14}{'tree':>14}{'speed-up':>10}  end angle ref / tree")
     for case in runs["tree"][0]:
-        best = {s: min(run[case]["best_s"] for run in runs[s]) for s in runs}
-        first = {s: min(run[case]["first_call_s"] for run in runs[s]) for s in runs}
-        rows[case] = dict(best_s=best, first_call_s=first, speedup=best["ref"] / best["tree"])
+
+        def best_of(key, case=case):
+            # per side, the best over rounds of each child's figure
+            return {s: min(run[case][key] for run in runs[s]) for s in runs}
+
+        best = best_of("best_s")
+        rows[case] = dict(best_s=best, first_call_s=best_of("first_call_s"), speedup=best["ref"] / best["tree"])
         extra = ""
         if "end_angle" in runs["tree"][0][case]:
             angles = {s: runs[s][0][case]["end_angle"] for s in runs}
@@ -85,7 +89,7 @@ def main() -> None:
                               us_per_step={s: 1e6 * best[s] / steps[s] for s in runs})  # fmt: skip
             extra = f"  {angles['ref']:.12f} / {angles['tree']:.12f}"
         if "ns_per_evaluation" in runs["tree"][0][case]:
-            per = {s: min(run[case]["ns_per_evaluation"] for run in runs[s]) for s in runs}
+            per = best_of("ns_per_evaluation")
             rows[case].update(ns_per_evaluation=per)
             extra = f"  {per['ref']:.1f} / {per['tree']:.1f} ns per evaluation"
         print(f"{case:<14}{1e3 * best['ref']:>11.1f} ms{1e3 * best['tree']:>11.1f} ms"
@@ -93,8 +97,7 @@ def main() -> None:
     doc = dict(
         command="python benchmarks/ab_commits.py " + " ".join(sys.argv[1:]),
         ref=ref,
-        tree=_git("rev-parse", "--short", "HEAD") + (" (dirty)" if _git("status", "--porcelain") else ""),
-        machine=machine_info(),
+        machine=machine_info(),  # the tree's side: its git_commit and git_dirty
         load_before=load_before,
         load_after=os.getloadavg(),
         rounds=a.rounds,

@@ -65,18 +65,10 @@ def _rows(repeats: int) -> dict:
     ts1, ts05 = jnp.linspace(0.0, 1.0, 1001), jnp.linspace(0.0, 0.5, 501)
     y_field = sj.steady_initial_state(base, inputs, gimbal_rate=0.1)
 
+    from _common import field_evaluations
+
     def field_of(params):
-        # the vector field alone: FIELD_ITERATIONS x 6 evaluations (one Tsit5 step's), each state
-        # depending on the last so that nothing is hoisted out of the loop
-        args = sj.make_args(sj.SGCMGModel(), params, inputs)
-        scale = jnp.asarray(sj.STATE_SCALE)
-
-        def body(i, z):
-            for k in range(6):
-                z = z + 1e-9 * sj.vector_field(i * 1e-6 + k * 1e-7, z * scale, args) / scale
-            return z
-
-        return jax.lax.fori_loop(0, FIELD_ITERATIONS, body, y_field / scale)
+        return field_evaluations(sj.make_args(sj.SGCMGModel(), params, inputs), y_field, FIELD_ITERATIONS)
 
     field = jax.jit(lambda x: field_of(with_x(x)))
     field_traced = jax.jit(field_of)

@@ -96,19 +96,11 @@ def _lean_t1(solver, tol):
 
 
 def _fori(n_iter):
-    scale = jnp.asarray(STATE_SCALE)
+    from _common import field_evaluations
 
     @jax.jit
     def run(p, inp, ts, y0):
-        args = make_args(SGCMGModel(), p, inp)
-
-        def body(i, z):
-            acc = z
-            for k in range(6):
-                acc = acc + 1e-9 * vector_field(i * 1e-6 + k * 1e-7, acc * scale, args) / scale
-            return acc
-
-        return jax.lax.fori_loop(0, n_iter, body, y0 / scale), jnp.asarray(n_iter)
+        return field_evaluations(make_args(SGCMGModel(), p, inp), y0, n_iter), jnp.asarray(n_iter)
 
     return run
 
