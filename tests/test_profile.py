@@ -174,6 +174,28 @@ def test_logit_coordinate_of_a_ratio_below_a_fixed_upper():
     assert "logit-Wald" in res.table()
 
 
+def test_a_profile_starts_from_the_jacobian_the_fit_remembered(linear_fit, monkeypatch):
+    """The Gauss-Newton tangent at the estimate uses the Jacobian the fit remembered there: profiling
+    every parameter (F_C held below a free F_S among them) runs no Jacobian program of the fit's.
+    The estimate carried through the held embedding is the same point only to rounding, so looking
+    it up there missed, and a fresh process compiled that program only for this (~9 s on the main
+    job: benchmarks/results/compile_breakdown.json)."""
+    import identification.fitting._problem as problem_module
+
+    res, _ = linear_fit
+    calls = []
+    original = problem_module._value_and_jac
+
+    def counted(core, u):
+        calls.append(np.asarray(u))
+        return original(core, u)
+
+    monkeypatch.setattr(problem_module, "_value_and_jac", counted)
+    prof = idn.profile(res, "all")
+    assert all(p.status == "identified" for p in prof.values())
+    assert calls == [], f"{len(calls)} Jacobian evaluations outside the profiles' own programs"
+
+
 def test_profile_rejects_bad_requests(linear_fit):
     res, _ = linear_fit
     with pytest.raises(idn.FitSpecError, match="not a free parameter"):

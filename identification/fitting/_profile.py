@@ -260,11 +260,16 @@ class _Held:
                 v[self.jv] = math.log(f / (1 - f))
         return v
 
-    def tangent(self, v, t) -> np.ndarray:
+    def tangent(self, v, t, u=None) -> np.ndarray:
         """dv/dt of the Gauss-Newton conditional optimum at (v, t): -(J_v^T J_v)^-1 J_v^T J_t, J the
-        residuals' Jacobian in (v, t) (the fit's, chained through the embedding; the one the fit
-        remembered at its estimate); zeros where it is not finite."""
-        u = self.embed(jnp.asarray(v), jnp.asarray(t))
+        residuals' Jacobian in (v, t) (the fit's, chained through the embedding); zeros where it is
+        not finite.
+
+        ``u``: the fit's own u of the point (v, t), where known (the estimate): the Jacobian the fit
+        remembered there is used.  embed(v, t) is the same point only to rounding (t and v are u
+        transformed and back), so it would miss that Jacobian and compile and run another program."""
+        if u is None:
+            u = self.embed(jnp.asarray(v), jnp.asarray(t))
         _, jac = self.problem.value_and_jac_u(np.asarray(u))
         ev, et = jax.jacfwd(self.embed, argnums=(0, 1))(jnp.asarray(v), jnp.asarray(t, jnp.float64))
         jv, jt = jac @ np.asarray(ev), jac @ np.asarray(et)
@@ -456,7 +461,7 @@ def _profile_one(result, name, u_hat, c_hat, var, crit, max_points, z_tol, max_i
         return math.sqrt(max(lr, 0.0)) if math.isfinite(lr) else math.inf
 
     v_hat = held.start(u_hat, t_hat)
-    dv_dt = held.tangent(v_hat, t_hat)  # the Gauss-Newton path of the optimum at the estimate
+    dv_dt = held.tangent(v_hat, t_hat, u=u_hat)  # the Gauss-Newton path of the optimum at the estimate
     crossing, sides = {}, {}
     h0 = _first_step(se_t, t_hat, coord.kind)
     for side, d in (("upper", 1.0), ("lower", -1.0)):
