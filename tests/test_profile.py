@@ -178,8 +178,8 @@ def test_a_profile_starts_from_the_jacobian_the_fit_remembered(linear_fit, monke
     """The Gauss-Newton tangent at the estimate uses the Jacobian the fit remembered there: profiling
     every parameter (F_C held below a free F_S among them) runs no Jacobian program of the fit's.
     The estimate carried through the held embedding is the same point only to rounding, so looking
-    it up there missed, and a fresh process compiled that program only for this (~9 s on the main
-    job: benchmarks/results/compile_breakdown.json)."""
+    it up there missed, and a fresh process compiled that program only for this (on the main job:
+    benchmarks/results/compile_breakdown_c398c4d.json)."""
     import identification.fitting._problem as problem_module
 
     res, _ = linear_fit
