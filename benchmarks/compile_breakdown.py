@@ -68,14 +68,15 @@ def _run(out: pathlib.Path, env: dict, no_profile: bool) -> dict:
 def breakdown(lines: list[tuple[float, str]]) -> dict:
     """Per phase: its span (s), and per event kind the number of programs and their seconds; the
     largest compiles by name.  Pure: the lines of ``_run``."""
-    phase, start = "fit", 0.0
+    phase = "fit"
     phases: dict[str, dict] = collections.OrderedDict()
     programs: list[dict] = []
+    said: list[tuple[float, str]] = []
 
     def open_phase(name, t):
         phases[name] = dict(start_s=t, end_s=t, cache_hits=0, **{k: dict(n=0, s=0.0) for k, _ in _EVENTS})
 
-    open_phase(phase, start)
+    open_phase(phase, 0.0)
     last = 0.0
     for t, ln in lines:
         last = t
@@ -84,6 +85,7 @@ def breakdown(lines: list[tuple[float, str]]) -> dict:
             phases[phase]["end_s"] = t
             phase = f"profile {m.group(1)}"
             open_phase(phase, t)
+            said.append((round(t, 2), ln))
             continue
         if phase.startswith("profile") and ln.startswith("parameter "):
             # the result's table (FitResult.table's header): the profiles are done
@@ -92,24 +94,23 @@ def breakdown(lines: list[tuple[float, str]]) -> dict:
             open_phase(phase, t)
         if _CACHE_HIT in ln:
             phases[phase]["cache_hits"] += 1
+            continue
+        jax_line = False
         for kind, rx in _EVENTS:
             m = rx.search(ln)
             if m:
+                jax_line = True
                 s = float(m.group(2))
                 phases[phase][kind]["n"] += 1
                 phases[phase][kind]["s"] += s
                 if kind == "compile":
                     programs.append(dict(name=m.group(1), seconds=s, phase=phase, at_s=t))
+        if ln and not jax_line:
+            said.append((round(t, 2), ln))  # what the command itself printed (progress, report)
     phases[phase]["end_s"] = last
     for p in phases.values():
         p["span_s"] = p["end_s"] - p["start_s"]
     top = sorted(programs, key=lambda d: -d["seconds"])[:15]
-    # what the command itself printed (its progress and report), stamped, without jax's log lines
-    said = [
-        (round(t, 2), ln)
-        for t, ln in lines
-        if ln and not any(rx.search(ln) for _, rx in _EVENTS) and _CACHE_HIT not in ln
-    ]
     totals = {
         k: dict(n=sum(p[k]["n"] for p in phases.values()), s=sum(p[k]["s"] for p in phases.values()))
         for k, _ in _EVENTS
